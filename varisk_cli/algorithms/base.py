@@ -1,0 +1,118 @@
+"""The algorithm contract the runner drives.
+
+The runner owns the loop (thesis Alg. 1/2/3 step "execute θ', observe cost, append"): for each
+phase of the config it repeatedly asks ``algorithm.propose(history, phase, n_max, rng)`` for at
+least one and at most ``n_max`` proposals, evaluates them (batched when there are several),
+stores them, and appends them to the history. An algorithm is therefore a function of the stored
+history (+ an rng derived from the run seed and the trial index), which is what makes
+``varisk run --resume`` reproduce an uninterrupted run: all state an algorithm carries between
+proposals is either recomputable from the history, or returned in ``Proposal.info`` (stored with
+the trial) / ``snapshot()`` (stored under ``models/``) and handed back by ``restore``.
+
+Pure numpy here: no mujoco, h5py, typer, rich or pydantic.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from varisk_cli.policies.base import Policy
+
+Array = np.ndarray
+
+
+@dataclass
+class PhaseSpec:
+    """One phase of an algorithm: a criterion run for a number of trials, with its settings.
+
+    Attributes:
+        index: position of the phase in the config (0-based).
+        criterion: name of the proposal rule (``random``, ``grid``, ``ei``, ``cb``, ``rcb``, ``eri``, ...).
+        trials: number of trials the phase runs.
+        settings: every other key of the phase (``xi``, ``epsilon``, ``kappa``, ``points``, ``repeats``, ...).
+    """
+
+    index: int
+    criterion: str
+    trials: int
+    settings: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class History:
+    """The data so far, in physical units (one row per trial, in trial order).
+
+    Attributes:
+        theta: shape (N, D). cost: shape (N,), total cost under the run's weights.
+        terms: shape (N, K), cost-term integrals, columns named by ``term_names``.
+        failed: shape (N,) bool. phase: shape (N,) int. info: per-trial dicts from `Proposal.info`.
+    """
+
+    theta: Array
+    cost: Array
+    terms: Array
+    term_names: tuple[str, ...]
+    failed: Array
+    phase: Array
+    info: list[dict[str, Any]] = field(default_factory=list)
+
+    @classmethod
+    def empty(cls, dim: int, term_names: tuple[str, ...]) -> History:
+        return cls(np.zeros((0, dim)), np.zeros(0), np.zeros((0, len(term_names))), term_names,
+                   np.zeros(0, bool), np.zeros(0, int), [])
+
+    def __len__(self) -> int:
+        return int(self.cost.shape[0])
+
+
+@dataclass
+class Proposal:
+    """A θ to evaluate and the record of how it was chosen.
+
+    Attributes:
+        theta: shape (D,), physical units, feasible.
+        criterion: the rule that produced it (stored per trial).
+        kappa: the risk factor used, NaN when none.
+        info: small JSON-serialisable record stored with the trial (e.g. RSSGD's current θ).
+    """
+
+    theta: Array
+    criterion: str
+    kappa: float = float("nan")
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class Algorithm(ABC):
+    """Base class: settings are stored unchanged at construction; state changes only in ``propose``.
+
+    Args:
+        policy: the parameter space (bounds, constraints).
+        settings: the algorithm's own config keys (``model``, ``restarts``, ...), validated upstream.
+        phases: the phases it will be asked to run, in order.
+    """
+
+    name: ClassVar[str] = ""
+    #: Phase criteria the algorithm understands (the config validator lists them in errors).
+    criteria: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, policy: Policy, settings: Mapping[str, Any], phases: list[PhaseSpec]) -> None:
+        self.policy = policy
+        self.settings = dict(settings)
+        self.phases = phases
+
+    @abstractmethod
+    def propose(self, history: History, phase: PhaseSpec, n_max: int,
+                rng: np.random.Generator) -> list[Proposal]:
+        """Return 1..n_max proposals for the given phase, from the data so far."""
+
+    def snapshot(self) -> dict[str, Any] | None:
+        """Arrays/scalars describing the model fitted for the last proposal (stored under ``models/``)."""
+        return None
+
+    def restore(self, snapshot: Mapping[str, Any]) -> None:  # noqa: B027 - optional hook
+        """Take back the state of a stored snapshot (``--resume``); default: nothing to restore."""

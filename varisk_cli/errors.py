@@ -1,0 +1,41 @@
+"""Error types shared by every layer.
+
+`UserError` is the one exception the CLI turns into a clean exit code 2: it always names the field
+(or argument) that is wrong and says how to fix it. Everything else is a runtime failure (exit 1).
+"""
+
+from __future__ import annotations
+
+
+class UserError(Exception):
+    """An input the user can fix: a config field, a CLI argument, a run folder.
+
+    Args:
+        field: dotted path of the offending field or the CLI argument name (e.g. ``policy.bounds.t1``).
+        message: what is wrong, in one sentence.
+        fix: what to do about it, in one sentence.
+        value: the value the user gave, if any (shown back to them).
+    """
+
+    def __init__(self, field: str, message: str, fix: str = "", value: object = None) -> None:
+        self.field = field
+        self.message = message
+        self.fix = fix
+        self.value = value
+        super().__init__(self.render())
+
+    def render(self) -> str:
+        text = f"{self.field}: {self.message}"
+        if self.value is not None:
+            text += f" (got {self.value!r})"
+        if self.fix:
+            text += f". {self.fix}"
+        return text
+
+
+class InfeasibleTheta(UserError):
+    """A policy parameter vector outside its bounds or violating a constraint (raised before simulating)."""
+
+
+class ModelError(ValueError):
+    """A model cannot be fitted or evaluated on the data given (e.g. NaN in y, empty data)."""

@@ -1,0 +1,1 @@
+"""Cost-distribution models (GP, VHGP). numpy/scipy(/nlopt via optim) only."""

@@ -1,0 +1,1 @@
+"""Policy parameterizations: map a parameter vector θ (physical units) to controls."""
