@@ -97,8 +97,12 @@ class Algorithm(ABC):
     """
 
     name: ClassVar[str] = ""
-    #: Phase criteria the algorithm understands (the config validator lists them in errors).
-    criteria: ClassVar[tuple[str, ...]] = ()
+    #: Algorithm-level settings: ``key -> (default, description)``. The config validator rejects
+    #: unknown keys, checks each value against the default's type, and fills in defaults.
+    settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {}
+    #: Phase criteria the algorithm understands and their settings:
+    #: ``criterion -> {key -> (default, description)}`` (keys besides ``criterion`` and ``trials``).
+    phase_doc: ClassVar[dict[str, dict[str, tuple[Any, str]]]] = {}
 
     def __init__(self, policy: Policy, settings: Mapping[str, Any], phases: list[PhaseSpec]) -> None:
         self.policy = policy
