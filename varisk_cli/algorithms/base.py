@@ -120,3 +120,11 @@ class Algorithm(ABC):
 
     def restore(self, snapshot: Mapping[str, Any]) -> None:  # noqa: B027 - optional hook
         """Take back the state of a stored snapshot (``--resume``); default: nothing to restore."""
+
+    def finalize(self, history: History, rng: np.random.Generator) -> list[dict[str, Any]]:
+        """Selections the algorithm makes once all phases ran (e.g. BO's greedy pick by PI, eq. 3.11).
+
+        Each dict has ``label``, ``theta`` (D,), ``criterion``, ``kappa``, ``pred_mean``, ``pred_sd``;
+        the runner stores them under ``selections/``. Default: none.
+        """
+        return []
