@@ -36,6 +36,8 @@ class Policy(ABC):
     kind: ClassVar[str] = ""
     #: Parameter names a parameterization requires (empty: any names, any D).
     required_names: ClassVar[tuple[str, ...]] = ()
+    #: Default bounds when neither the config nor the task gives any.
+    default_bounds: ClassVar[dict[str, tuple[float, float]]] = {}
     #: Kind-specific settings: ``key -> (default, description)`` (validated by the config layer).
     settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {}
 

@@ -86,6 +86,25 @@ class Task(ABC):
     def param_fields(cls) -> dict[str, dataclasses.Field[Any]]:
         return {f.name: f for f in dataclasses.fields(cls.Params)}
 
+    @classmethod
+    def term_names(cls, params: Any) -> tuple[str, ...]:
+        """Names of the cost terms this task reports with these params (default: `cost_terms`)."""
+        return tuple(cls.cost_terms)
+
+    @classmethod
+    def weights_for(cls, params: Any) -> dict[str, float]:
+        """Default weights with these params (default: `default_weights`)."""
+        return dict(cls.default_weights)
+
+    @classmethod
+    def bounds_for(cls, params: Any, kind: str) -> dict[str, tuple[float, float]]:
+        """Default bounds for a policy kind (default: `default_bounds`, else the policy's own)."""
+        if cls.default_bounds:
+            return dict(cls.default_bounds)
+        from varisk_cli.policies.registry import get_policy_class
+
+        return dict(get_policy_class(kind).default_bounds)
+
     @abstractmethod
     def rollout(self, theta: Array, rng: np.random.Generator) -> Rollout:
         """Run one episode of θ (shape (D,), physical units, already feasible)."""

@@ -1,0 +1,481 @@
+"""The experiment config: pydantic models of the YAML, and the only place user input is validated.
+
+Loading is two-step:
+
+1. *structure* — `ExperimentConfig` checks shapes and types (unknown keys rejected, finite
+   numbers, positive budgets);
+2. *meaning* — `resolve` checks names against the registries (task, policy, algorithm,
+   criterion, cost term), validates task params, policy settings and algorithm/phase settings
+   against what each component declares, and fills in every default, so the config stored in a
+   run is complete and `varisk run` on it again gives the same run.
+
+Every failure becomes a `ConfigError` (a `UserError`): field path, message, value given, fix.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
+
+from varisk_cli.errors import UserError
+
+NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+
+
+class ConfigError(UserError):
+    """One or more config problems; `render` lists each with its field path."""
+
+    def __init__(self, problems: list[UserError]) -> None:
+        self.problems = problems
+        first = problems[0]
+        super().__init__(first.field, first.message, first.fix, first.value)
+
+    def render(self) -> str:
+        if not getattr(self, "problems", None):
+            return super().render()
+        lines = [f"config has {len(self.problems)} problem(s):"] if len(self.problems) > 1 else []
+        lines += [p.render() for p in self.problems]
+        return "\n".join(lines)
+
+
+def _finite(v: float) -> float:
+    if isinstance(v, float) and not math.isfinite(v):
+        raise ValueError("must be a finite number, not NaN or inf")
+    return v
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_default=True)
+
+
+class TaskConfig(_Strict):
+    """Which system to optimise."""
+
+    name: str = Field(description="Registered task name (see `varisk tasks`), or `python` for a user function.")
+    params: dict[str, Any] = Field(default_factory=dict,
+                                   description="Task parameters; unknown names are rejected, omitted ones take the task's defaults.")
+
+
+class PolicyConfig(_Strict):
+    """The policy parameterization: what θ means and where it may lie."""
+
+    kind: str | None = Field(default=None, description="Parameterization kind (scalar, bang_bang, spline, exponential); default: the task's first.")
+    bounds: dict[str, tuple[float, float]] | None = Field(
+        default=None, description="`name: [lower, upper]` per parameter in physical units; default: the task's bounds.")
+    settings: dict[str, Any] = Field(default_factory=dict, description="Kind-specific settings (e.g. max_speed for spline).")
+
+    @field_validator("bounds")
+    @classmethod
+    def _bounds_ok(cls, v: dict[str, tuple[float, float]] | None) -> dict[str, tuple[float, float]] | None:
+        if v is None:
+            return v
+        if not v:
+            raise ValueError("needs at least one parameter")
+        for name, (lo, hi) in v.items():
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                raise ValueError(f"bounds of {name!r} must be finite numbers")
+            if lo >= hi:
+                raise ValueError(f"lower bound of {name!r} ({lo}) must be below its upper bound ({hi})")
+        return v
+
+
+class CostConfig(_Strict):
+    """How named cost terms are combined: J = Σ_k w_k · term_k (eq. 5.17)."""
+
+    weights: dict[str, float] | None = Field(default=None, description="Weight per named cost term; default: the task's (the thesis' cost function). Terms left out get weight 0.")
+
+    @field_validator("weights")
+    @classmethod
+    def _weights_finite(cls, v: dict[str, float] | None) -> dict[str, float] | None:
+        for k, w in (v or {}).items():
+            if not math.isfinite(w):
+                raise ValueError(f"weight of {k!r} must be a finite number")
+        return v
+
+
+class PhaseConfig(BaseModel):
+    """One phase: a criterion for a number of trials; other keys are the criterion's settings."""
+
+    model_config = ConfigDict(extra="allow")
+    criterion: str = Field(description="Proposal rule of the phase (random, grid, ei, cb, rcb, eri, ...).")
+    trials: int = Field(gt=0, description="Number of trials (rollouts) the phase runs; > 0.")
+
+
+class AlgorithmConfig(BaseModel):
+    """The learning algorithm; keys besides name/phases are the algorithm's settings."""
+
+    model_config = ConfigDict(extra="allow")
+    name: str = Field(description="Algorithm name (random, grid, bo, vbo, rssgd, cmaes, mvbo).")
+    phases: list[PhaseConfig] = Field(min_length=1, description="Phases run in order.")
+
+
+class EvaluationConfig(_Strict):
+    """What to do once learning ends: CB selections per κ, optionally re-evaluated with new rollouts."""
+
+    kappas: list[float] = Field(default_factory=list, description="Risk factors κ for which a policy is selected at the end (criterion below).")
+    criterion: str = Field(default="cb", description="Selection criterion for the end-of-run selections.")
+    repeats: int = Field(default=0, ge=0, description="New rollouts of each selected policy (0: select only).")
+
+    @field_validator("kappas")
+    @classmethod
+    def _kappas_finite(cls, v: list[float]) -> list[float]:
+        for k in v:
+            _finite(k)
+        return v
+
+
+class ExecutorConfig(_Strict):
+    """Where rollouts run."""
+
+    kind: Literal["serial", "process", "dask"] = Field(default="serial", description="serial (in-process), process (local pool), dask (distributed).")
+    workers: int = Field(default=1, gt=0, description="Worker processes for `process` (and local Dask clusters).")
+    address: str | None = Field(default=None, description="Dask scheduler address (tcp://host:port); none: start a LocalCluster.")
+
+
+class OutputConfig(_Strict):
+    """Where the run is written and what it keeps."""
+
+    dir: str = Field(default="results", description="Folder that holds run folders; the run is `<dir>/<name>`.")
+    series: bool = Field(default=True, description="Store every rollout's full time series (false: term integrals, flags and seeds only; each rollout stays replayable from its seed).")
+    shard_size: int = Field(default=64, gt=0, description="Most trials per shard file: a crash loses at most the shard being written.")
+
+
+class ExperimentConfig(_Strict):
+    """A whole experiment. Every field is documented; `varisk validate CFG` prints the resolved form."""
+
+    name: str = Field(pattern=NAME_RE, description="Run name: letters, digits, `_ . -`; the run folder is output.dir/name.")
+    seed: int = Field(default=0, ge=0, description="Root seed: every rollout's seed is derived from it (SeedSequence).")
+    task: TaskConfig
+    policy: PolicyConfig = Field(default_factory=PolicyConfig)
+    cost: CostConfig = Field(default_factory=CostConfig)
+    algorithm: AlgorithmConfig
+    evaluation: EvaluationConfig = Field(default_factory=EvaluationConfig)
+    executor: ExecutorConfig = Field(default_factory=ExecutorConfig)
+    output: OutputConfig = Field(default_factory=OutputConfig)
+
+    @field_validator("seed", mode="before")
+    @classmethod
+    def _seed_int(cls, v: Any) -> Any:
+        if isinstance(v, float):
+            raise ValueError("must be a whole number")
+        return v
+
+    def to_dict(self) -> dict[str, Any]:
+        return self.model_dump(mode="json")
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.to_dict(), sort_keys=False)
+
+    def digest(self) -> str:
+        """sha256 of the canonical JSON of the resolved config (stored as `config_hash`)."""
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+
+    def comparable(self) -> dict[str, Any]:
+        """The part of the config that must match for `--resume` (the executor may change)."""
+        d = self.to_dict()
+        d.pop("executor", None)
+        return d
+
+
+# ----------------------------------------------------------------------------------------------
+# Loading
+
+
+def _problems_from(err: ValidationError, prefix: str = "") -> list[UserError]:
+    out = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-after"))
+        field = f"{prefix}{loc}" if loc else prefix.rstrip(".") or "config"
+        msg = e["msg"]
+        fix = "remove it or check its spelling" if e["type"] == "extra_forbidden" else "correct the value"
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key"
+        if e["type"] == "missing":
+            fix = "add it"
+        value = e.get("input") if e["type"] not in ("missing", "extra_forbidden") else None
+        if isinstance(value, dict):
+            value = None
+        out.append(UserError(field, msg, fix, value))
+    return out
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """Parse a YAML config file into a dict (errors name the file and line)."""
+    p = Path(path)
+    if not p.is_file():
+        raise UserError("CONFIG", f"no such config file: {p}", "give the path of a YAML config (see configs/)")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise UserError("CONFIG", f"{p} is not valid YAML{where}: {getattr(exc, 'problem', exc)}",
+                        "fix the YAML syntax (indentation, colons, brackets)") from None
+    if not isinstance(data, dict):
+        raise UserError("CONFIG", f"{p} must hold a mapping of config keys at the top level",
+                        "start from a file in configs/")
+    return data
+
+
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """Apply `key.path=value` overrides (values parsed as YAML) to a resolved config dict.
+
+    Only existing keys may be overridden (the resolved config holds every default), list
+    elements are addressed by index (``algorithm.phases.1.trials=30``); the one exception is a
+    new key inside an open mapping (task params, policy settings, cost weights), which the
+    validation that follows then checks.
+    """
+    out = json.loads(json.dumps(data))
+    for item in overrides:
+        if "=" not in item:
+            raise UserError(item, "an override must look like key.path=value", "e.g. seed=3 or algorithm.phases.0.trials=20")
+        key, raw = item.split("=", 1)
+        try:
+            value = yaml.safe_load(raw) if raw != "" else ""
+        except yaml.YAMLError:
+            value = raw
+        parts = key.strip().split(".")
+        node: Any = out
+        for i, part in enumerate(parts):
+            last = i == len(parts) - 1
+            where = ".".join(parts[: i + 1])
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise UserError(key, f"{where} is not an element of a list of length {len(node)}",
+                                    "use an index that exists, e.g. algorithm.phases.0.trials")
+                if last:
+                    node[int(part)] = value
+                else:
+                    node = node[int(part)]
+            elif isinstance(node, dict):
+                open_map = ".".join(parts[:i]) in {"task.params", "policy.settings", "cost.weights", "policy.bounds"}
+                if part not in node and not (last and open_map):
+                    known = ", ".join(sorted(node)) or "none"
+                    raise UserError(key, f"the config has no key {where!r}", f"known keys here: {known}")
+                if last:
+                    node[part] = value
+                else:
+                    node = node[part]
+            else:
+                raise UserError(key, f"{'.'.join(parts[:i])} is a value, not a section", "override the value itself")
+    return out
+
+
+def load_config(path: str | Path, overrides: Sequence[str] = ()) -> ExperimentConfig:
+    """Read, validate and resolve a config file, then apply overrides and validate again."""
+    cfg = resolve(parse(read_yaml(path)))
+    if overrides:
+        cfg = resolve(parse(apply_overrides(cfg.to_dict(), overrides)))
+    return cfg
+
+
+def parse(data: Mapping[str, Any]) -> ExperimentConfig:
+    """Structural validation only (see `resolve` for names and defaults)."""
+    try:
+        return ExperimentConfig.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_problems_from(err)) from None
+
+
+# ----------------------------------------------------------------------------------------------
+# Resolution against the registries
+
+
+def _unknown(field: str, kind: str, given: str, known: Sequence[str]) -> UserError:
+    return UserError(field, f"unknown {kind} {given!r}", f"known {kind}s: {', '.join(known)}")
+
+
+def _check_settings(field: str, given: Mapping[str, Any], doc: Mapping[str, tuple[Any, str]]) -> tuple[dict[str, Any], list[UserError]]:
+    """Validate free-form settings against ``key -> (default, description)``; fill in defaults."""
+    problems: list[UserError] = []
+    out: dict[str, Any] = {}
+    for key, value in given.items():
+        if key not in doc:
+            known = ", ".join(sorted(doc)) or "none"
+            problems.append(UserError(f"{field}.{key}", "unknown key", f"known keys: {known}"))
+            continue
+        default = doc[key][0]
+        checked, why = _check_like(value, default)
+        if why:
+            problems.append(UserError(f"{field}.{key}", why, f"give a value like the default {default!r}", value))
+        else:
+            out[key] = checked
+    for key, (default, _desc) in doc.items():
+        out.setdefault(key, json.loads(json.dumps(default)))
+    return out, problems
+
+
+def _check_like(value: Any, default: Any) -> tuple[Any, str]:
+    """Check `value` against the type of `default`; returns (coerced value, error sentence or '')."""
+    if default is None:
+        return value, ""
+    if isinstance(default, bool):
+        return (value, "") if isinstance(value, bool) else (value, "must be true or false")
+    if isinstance(default, int) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, int):
+            return value, "must be a whole number"
+        return value, ""
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return value, "must be a number"
+        if not math.isfinite(float(value)):
+            return value, "must be a finite number, not NaN or inf"
+        return float(value), ""
+    if isinstance(default, str):
+        return (value, "") if isinstance(value, str) else (value, "must be a string")
+    if isinstance(default, (list, tuple)):
+        if not isinstance(value, (list, tuple)):
+            return value, "must be a list"
+        for v in value:
+            if isinstance(v, float) and not math.isfinite(v):
+                return value, "must hold finite numbers"
+        return list(value), ""
+    if isinstance(default, dict):
+        return (value, "") if isinstance(value, dict) else (value, "must be a mapping")
+    return value, ""
+
+
+def _task_params(cfg: ExperimentConfig, task_cls: Any, problems: list[UserError]) -> dict[str, Any]:
+    fields = task_cls.param_fields()
+    params: dict[str, Any] = {}
+    for key, value in cfg.task.params.items():
+        if key not in fields:
+            known = ", ".join(sorted(fields)) or "none"
+            problems.append(UserError(f"task.params.{key}", f"unknown parameter of task {cfg.task.name!r}", f"known parameters: {known}"))
+            continue
+        try:
+            checked = TypeAdapter(fields[key].type if not isinstance(fields[key].type, str) else Any).validate_python(value)
+        except ValidationError as err:
+            problems.append(UserError(f"task.params.{key}", err.errors()[0]["msg"], "correct the value", value))
+            continue
+        if isinstance(checked, float) and not math.isfinite(checked):
+            problems.append(UserError(f"task.params.{key}", "must be a finite number, not NaN or inf", "correct the value", value))
+            continue
+        params[key] = checked
+    try:
+        obj = task_cls.Params(**params)
+    except (TypeError, ValueError) as err:
+        problems.append(UserError("task.params", str(err), "correct the task parameters"))
+        return params
+    return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+def resolve(cfg: ExperimentConfig) -> ExperimentConfig:
+    """Check every name against the registries and fill in all defaults (see module docstring)."""
+    from varisk_cli.algorithms.registry import algorithm_names, get_algorithm_class
+    from varisk_cli.policies.registry import get_policy_class, policy_kinds
+    from varisk_cli.tasks.registry import get_task_class, task_names
+
+    problems: list[UserError] = []
+    data = cfg.to_dict()
+
+    # task
+    if cfg.task.name not in task_names():
+        raise ConfigError([_unknown("task.name", "task", cfg.task.name, task_names())])
+    task_cls = get_task_class(cfg.task.name)
+    data["task"]["params"] = _task_params(cfg, task_cls, problems)
+    if problems:
+        raise ConfigError(problems)
+    params_obj = task_cls.Params(**{k: tuple(v) if isinstance(v, list) else v for k, v in data["task"]["params"].items()})
+
+    # policy
+    kind = cfg.policy.kind or task_cls.policy_kinds[0]
+    if kind not in policy_kinds():
+        problems.append(_unknown("policy.kind", "policy kind", kind, policy_kinds()))
+    elif kind not in task_cls.policy_kinds:
+        problems.append(UserError("policy.kind", f"task {cfg.task.name!r} cannot execute {kind!r} policies",
+                                  f"use one of: {', '.join(task_cls.policy_kinds)}"))
+    else:
+        pol_cls = get_policy_class(kind)
+        bounds = cfg.policy.bounds
+        if bounds is None:
+            bounds = {k: tuple(v) for k, v in task_cls.bounds_for(params_obj, kind).items()}
+            if not bounds:
+                problems.append(UserError("policy.bounds", f"task {cfg.task.name!r} has no default parameters",
+                                          "give bounds, e.g. {x: [0.0, 1.0]}"))
+        if bounds and pol_cls.required_names and tuple(bounds) != pol_cls.required_names:
+            problems.append(UserError("policy.bounds", f"a {kind!r} policy needs exactly the parameters {list(pol_cls.required_names)} in that order",
+                                      "rename the bounds", list(bounds)))
+        settings, probs = _check_settings("policy.settings", cfg.policy.settings, pol_cls.settings_doc)
+        problems += probs
+        data["policy"] = {"kind": kind, "bounds": {k: list(v) for k, v in (bounds or {}).items()}, "settings": settings}
+
+    # cost weights
+    terms = task_cls.term_names(params_obj)
+    weights = cfg.cost.weights
+    if weights is None:
+        weights = task_cls.weights_for(params_obj)
+    for k in weights:
+        if k not in terms:
+            problems.append(UserError(f"cost.weights.{k}", f"task {cfg.task.name!r} has no cost term {k!r}",
+                                      f"known terms: {', '.join(terms)}"))
+    data["cost"] = {"weights": {t: float(weights.get(t, 0.0)) for t in terms}}
+
+    # algorithm
+    if cfg.algorithm.name not in algorithm_names():
+        problems.append(_unknown("algorithm.name", "algorithm", cfg.algorithm.name, algorithm_names()))
+    else:
+        alg_cls = get_algorithm_class(cfg.algorithm.name)
+        extra = {k: v for k, v in data["algorithm"].items() if k not in ("name", "phases")}
+        settings, probs = _check_settings("algorithm", extra, alg_cls.settings_doc)
+        problems += probs
+        phases = []
+        for i, ph in enumerate(cfg.algorithm.phases):
+            pdata = ph.model_dump()
+            crit = pdata.pop("criterion")
+            trials = pdata.pop("trials")
+            if crit not in alg_cls.phase_doc:
+                problems.append(UserError(f"algorithm.phases.{i}.criterion",
+                                          f"algorithm {cfg.algorithm.name!r} has no criterion {crit!r}",
+                                          f"known criteria: {', '.join(alg_cls.phase_doc)}"))
+                continue
+            psettings, probs = _check_settings(f"algorithm.phases.{i}", pdata, alg_cls.phase_doc[crit])
+            problems += probs
+            phases.append({"criterion": crit, "trials": trials, **psettings})
+        data["algorithm"] = {"name": cfg.algorithm.name, **settings, "phases": phases}
+
+    if cfg.evaluation.kappas:
+        from varisk_cli.criteria import CRITERIA
+
+        if cfg.evaluation.criterion not in CRITERIA:
+            problems.append(_unknown("evaluation.criterion", "criterion", cfg.evaluation.criterion, sorted(CRITERIA)))
+    if problems:
+        raise ConfigError(problems)
+    try:
+        return ExperimentConfig.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_problems_from(err)) from None
+
+
+def field_docs(model: type[BaseModel] = ExperimentConfig, prefix: str = "") -> list[tuple[str, str, str]]:
+    """(dotted field, default, description) for the config reference in the README and `validate --docs`."""
+    rows: list[tuple[str, str, str]] = []
+    for name, f in model.model_fields.items():
+        ann = f.annotation
+        sub = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+        if sub is not None:
+            rows.append((f"{prefix}{name}", "", (sub.__doc__ or "").strip().splitlines()[0]))
+            rows += field_docs(sub, f"{prefix}{name}.")
+        else:
+            default = "required" if f.is_required() else repr(f.get_default(call_default_factory=True))
+            rows.append((f"{prefix}{name}", default, f.description or ""))
+    return rows
+
+
+def slug_ok(name: str) -> bool:
+    return re.match(NAME_RE, name) is not None
