@@ -69,6 +69,14 @@ class History:
     def __len__(self) -> int:
         return int(self.cost.shape[0])
 
+    def usable(self) -> Array:
+        """Mask (N,) of rows a model can learn from: finite total cost.
+
+        A user task that raised or returned NaN leaves a failed row with NaN cost; it stays in the
+        history (the runner counts it against the budget) but must not reach a model.
+        """
+        return np.isfinite(self.cost)
+
 
 @dataclass
 class Proposal:
