@@ -30,9 +30,11 @@ Objective = Callable[[np.ndarray, np.random.Generator], float]
 
 
 def append(history: History, props: list[Proposal], phase: int, objective: Objective,
-           rng: np.random.Generator) -> History:
+           seed: int) -> History:
+    """History plus the proposals, each evaluated with its own rollout rng (seed, trial index)."""
     theta = np.array([p.theta for p in props])
-    cost = np.array([objective(t, rng) for t in theta])
+    cost = np.array([objective(t, np.random.default_rng([seed, 999, len(history) + i]))
+                     for i, t in enumerate(theta)])
     return History(np.vstack([history.theta, theta]), np.concatenate([history.cost, cost]),
                    np.vstack([history.terms, cost[:, None]]), history.term_names,
                    np.concatenate([history.failed, np.zeros(len(cost), bool)]),
@@ -48,7 +50,6 @@ def drive(alg: Algorithm, objective: Objective, seed: int, *, batch: int = 1,
     """
     dim = alg.policy.dim
     hist = history if history is not None else History.empty(dim, ("cost",))
-    noise_rng = np.random.default_rng([seed, 999])
     proposals: list[Proposal] = []
     snaps = []
     start = 0
@@ -65,7 +66,7 @@ def drive(alg: Algorithm, objective: Objective, seed: int, *, batch: int = 1,
             snaps.append(alg.snapshot())
             for p in props:
                 assert alg.policy.violation(p.theta, tol=1e-6) == "", p.theta
-            hist = append(hist, props, ph.index, objective, noise_rng)
+            hist = append(hist, props, ph.index, objective, seed)
         start = end
     return hist, proposals, snaps
 
