@@ -172,9 +172,9 @@ def test_incumbent_and_registry():
 
 
 def test_bad_shapes_are_named():
-    with pytest.raises(ValueError, match="Moments.c2"):
+    with pytest.raises(ValueError, match=r"Moments\.c2"):
         C.expected_improvement(Moments(np.zeros(3), np.zeros(2), np.zeros(3), np.zeros(3)), 0.0)
-    with pytest.raises(ValueError, match="Moments.ds2"):
+    with pytest.raises(ValueError, match=r"Moments\.ds2"):
         C.mean(Moments(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2),
                        np.zeros((2, 1)), None, None, np.zeros((2, 3))))
 
