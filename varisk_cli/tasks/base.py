@@ -113,6 +113,10 @@ class Task(ABC):
         """Run len(rngs) episodes; ``thetas`` has shape (B, D). Default: one by one."""
         return [self.rollout(th, r) for th, r in zip(np.asarray(thetas, dtype=float), rngs, strict=True)]
 
+    def provenance(self) -> dict[str, str]:
+        """Extra provenance entries stored with a run (e.g. the hash of a model file)."""
+        return {}
+
     def truth(self, theta: Array) -> tuple[Array, Array] | None:
         """True mean and sd of the *default-weighted* total cost at θ of shape (M, D), if known."""
         return None

@@ -1,0 +1,110 @@
+"""Where rollouts run: in-process, a local process pool, or a Dask cluster.
+
+Every executor evaluates a batch ``(thetas (B, D), seeds (B,))`` and returns the B rollouts in
+order. A rollout depends only on its θ and its own seed, so the trials table is identical whatever
+the executor and worker count (tested). Batches are split into one contiguous chunk per worker and
+each chunk goes through ``Task.rollout_batch`` (the MuJoCo tasks step a chunk together).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from varisk_cli.errors import UserError
+from varisk_cli.factory import TaskSpec, build_task
+from varisk_cli.seeding import rng_from_seed
+from varisk_cli.tasks.base import Rollout
+
+
+def run_chunk(spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]:
+    """Evaluate one chunk in this process (the function worker processes run)."""
+    task = build_task(spec)
+    return task.rollout_batch(np.asarray(thetas, dtype=float), [rng_from_seed(s) for s in seeds])
+
+
+def _chunks(n: int, parts: int) -> list[slice]:
+    parts = max(1, min(parts, n))
+    edges = np.linspace(0, n, parts + 1).round().astype(int)
+    return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+class Executor(Protocol):
+    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]: ...
+
+    def close(self) -> None: ...
+
+
+class SerialExecutor:
+    """In-process; the whole batch goes to ``rollout_batch`` at once."""
+
+    workers = 1
+
+    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]:
+        return run_chunk(spec, thetas, seeds)
+
+    def close(self) -> None:
+        pass
+
+
+class ProcessExecutor:
+    """A local pool of ``workers`` processes (spawned, so MuJoCo's threads are never forked)."""
+
+    def __init__(self, workers: int) -> None:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.workers = workers
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+
+    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]:
+        futs = [self._pool.submit(run_chunk, spec, thetas[s], list(seeds[s])) for s in _chunks(len(seeds), self.workers)]
+        return [r for f in futs for r in f.result()]
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor:
+    """A Dask distributed cluster: the scheduler at ``address``, or a LocalCluster on loopback."""
+
+    def __init__(self, workers: int, address: str | None = None) -> None:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise UserError("--executor", "dask is not installed", "pip install 'varisk[dask]'") from None
+        self._cluster: Any = None
+        if address:
+            try:
+                self._client = Client(address, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                raise UserError("--address", f"cannot reach a Dask scheduler at {address}: {exc}",
+                                "start one (dask scheduler) or leave --address out for a local cluster") from None
+            self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
+        else:
+            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                         host="127.0.0.1", dashboard_address=None)
+            self._client = Client(self._cluster)
+            self.workers = workers
+
+    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]:
+        futs = [self._client.submit(run_chunk, spec, thetas[s], list(seeds[s]), pure=False)
+                for s in _chunks(len(seeds), self.workers)]
+        return [r for chunk in self._client.gather(futs) for r in chunk]
+
+    def close(self) -> None:
+        self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def make_executor(kind: str, workers: int = 1, address: str | None = None) -> Executor:
+    if kind == "serial":
+        return SerialExecutor()
+    if kind == "process":
+        return ProcessExecutor(workers)
+    if kind == "dask":
+        return DaskExecutor(workers, address)
+    raise UserError("--executor", f"unknown executor {kind!r}", "use serial, process or dask")

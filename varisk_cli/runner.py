@@ -1,0 +1,263 @@
+"""The learning loop: propose → execute → store → append (Alg. 1/2/3 steps c-d), crash-safe.
+
+Decision points. The algorithm is asked for proposals at *decision* trial indices; a batch of
+proposals made at decision ``d`` is evaluated and stored in shards, and every trial records its
+``decision`` and ``batch_size``. The proposal rng of decision ``d`` is derived from the run seed
+and ``d`` (seeding.py), the model snapshot the algorithm made at ``d`` is stored as ``models/d``.
+On ``--resume`` the index is rebuilt from the shards, a batch cut short by the crash is proposed
+again from the history before ``d`` with the snapshot before ``d`` restored — which yields the
+same proposals — and only its missing trials are run. So a resumed run ends with the same trials
+table as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
+from varisk_cli.config import ExperimentConfig, parse
+from varisk_cli.errors import UserError
+from varisk_cli.executors import Executor, make_executor
+from varisk_cli.factory import build_task, make_algorithm, make_policy, phase_specs, task_spec
+from varisk_cli.seeding import proposal_rng, rollout_seed
+from varisk_cli.store.lock import RunLock
+from varisk_cli.store.provenance import provenance
+from varisk_cli.store.run import RunStore, is_run
+from varisk_cli.store.schema import LOCK
+from varisk_cli.tasks.base import Rollout, total_cost
+
+Progress = Callable[[int, int, str], None]
+
+
+@dataclass
+class RunResult:
+    run_dir: Path
+    n_trials: int
+    resumed_from: int
+    selections: list[int]
+    seconds: float
+
+
+def run_dir_for(cfg: ExperimentConfig, out: str | Path | None = None) -> Path:
+    return Path(out) if out is not None else Path(cfg.output.dir) / cfg.name
+
+
+def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> None:
+    """Refuse anything that would modify or lose data the user did not ask to replace."""
+    exists = run_dir.exists() and any(run_dir.iterdir())
+    if resume and force:
+        raise UserError("--resume/--force", "--resume continues a run and --force replaces it", "give only one of them")
+    if resume:
+        if not is_run(run_dir):
+            raise UserError("--resume", f"there is no run to resume at {run_dir}", "drop --resume to start it")
+        stored = RunStore.open(run_dir)
+        old = parse(__import__("yaml").safe_load(stored.config_yaml)).comparable()
+        if old != cfg.comparable():
+            diff = _first_difference(old, cfg.comparable())
+            raise UserError("--resume", f"the config differs from the one stored in {run_dir} (first difference: {diff})",
+                            "resume with the stored config (varisk show RUN --config), or start a new run under another name")
+        return
+    if exists and not force:
+        what = "a varisk run" if is_run(run_dir) else "a folder that is not empty"
+        raise UserError("output", f"{run_dir} already holds {what}",
+                        "pass --resume to continue it, --force to replace it, or change `name`/output.dir")
+    if exists and force and not is_run(run_dir):
+        raise UserError("--force", f"{run_dir} is not a varisk run; refusing to delete it", "choose another name or output.dir")
+
+
+def _first_difference(a: Any, b: Any, path: str = "") -> str:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            if a.get(k) != b.get(k):
+                return _first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else k)
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            if x != y:
+                return _first_difference(x, y, f"{path}.{i}")
+    return f"{path}: stored {a!r}, given {b!r}"
+
+
+def _phase_at(phases: list[PhaseSpec], trial: int) -> tuple[PhaseSpec, int] | None:
+    """The phase containing trial index ``trial`` and the number of trials left in it."""
+    start = 0
+    for ph in phases:
+        if trial < start + ph.trials:
+            return ph, start + ph.trials - trial
+        start += ph.trials
+    return None
+
+
+def _rows(trials: list[int], proposals: list[Proposal], rollouts: list[Rollout], seeds: list[int], phase: int,
+          decision: int, batch_size: int, weights: dict[str, float], term_names: list[str], seconds: float) -> dict[str, np.ndarray]:
+    n = len(trials)
+    terms = np.array([[r.terms.get(t, math.nan) for t in term_names] for r in rollouts], dtype=float).reshape(n, len(term_names))
+    cost = np.array([total_cost(dict(zip(term_names, row, strict=True)), weights) for row in terms])
+    return {
+        "trial": np.array(trials, dtype=np.int64),
+        "theta": np.array([p.theta for p in proposals], dtype=float),
+        "cost": cost,
+        "terms": terms,
+        "failed": np.array([r.failed for r in rollouts], dtype=np.uint8),
+        "diverged": np.array([r.diverged for r in rollouts], dtype=np.uint8),
+        "seed": np.array(seeds, dtype=np.uint64),
+        "phase": np.full(n, phase, dtype=np.int64),
+        "decision": np.full(n, decision, dtype=np.int64),
+        "batch_size": np.full(n, batch_size, dtype=np.int64),
+        "criterion": np.array([p.criterion for p in proposals], dtype=object),
+        "kappa": np.array([p.kappa for p in proposals], dtype=float),
+        "wall_time": np.full(n, seconds / max(n, 1)),
+        "error": np.array([r.error for r in rollouts], dtype=object),
+        "info": np.array([json.dumps(_jsonable(p.info)) for p in proposals], dtype=object),
+        "rollout_info": np.array([json.dumps(_jsonable(r.info)) for r in rollouts], dtype=object),
+    }
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, np.ndarray):
+            out[k] = v.tolist()
+        elif isinstance(v, np.generic):
+            out[k] = v.item()
+        else:
+            out[k] = v
+    return out
+
+
+def _series(r: Rollout, keep: bool) -> dict[str, np.ndarray]:
+    return {k: np.asarray(v) for k, v in r.series.items()} if keep else {}
+
+
+def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force: bool = False,
+            executor: Executor | None = None, progress: Progress | None = None) -> RunResult:
+    """Run (or resume) the experiment into ``run_dir``. Raises UserError for bad targets."""
+    started = time.time()
+    _check_target(cfg, run_dir, resume, force)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with RunLock(run_dir / LOCK):
+        if force:
+            for child in run_dir.iterdir():
+                if child.name != LOCK:
+                    shutil.rmtree(child) if child.is_dir() else child.unlink()
+        spec = task_spec(cfg)
+        task = build_task(spec)
+        policy = make_policy(cfg.to_dict()["policy"])
+        algorithm = make_algorithm(cfg, policy)
+        weights = dict(cfg.cost.weights or {})
+        term_names = list(weights)
+        if resume:
+            store = RunStore.open(run_dir)
+            resumed_from = store.rebuild_index()
+        else:
+            store = RunStore.create(
+                run_dir, name=cfg.name, config_yaml=cfg.to_yaml(), config_hash=cfg.digest(), seed=cfg.seed,
+                task=cfg.task.name, algorithm=cfg.algorithm.name, theta_names=list(policy.names),
+                term_names=term_names, weights=weights, provenance=provenance(task.provenance()),
+            )
+            resumed_from = 0
+        own = executor is None
+        ex = executor or make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
+        try:
+            _loop(cfg, store, algorithm, spec, policy, ex, weights, term_names, progress)
+            selections = _finish(cfg, store, algorithm, ex, spec, progress)
+        finally:
+            if own:
+                ex.close()
+        store.set_status("complete")
+    return RunResult(run_dir, store.n_trials, resumed_from, selections, time.time() - started)
+
+
+def _loop(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, spec: Any, policy: Any, ex: Executor,
+          weights: dict[str, float], term_names: list[str], progress: Progress | None) -> None:
+    phases = phase_specs(cfg)
+    total = sum(p.trials for p in phases)
+    done = store.n_trials
+    rows = store.trials()
+    pending: tuple[int, int] | None = None  # (decision, batch size) of a batch cut short
+    if done:
+        d, bs = int(rows["decision"][-1]), int(rows["batch_size"][-1])
+        if d + bs > done:
+            pending = (d, bs)
+    decision = pending[0] if pending else done
+    snap = store.latest_snapshot(before=decision)
+    if snap is not None:
+        algorithm.restore(snap[1])
+    if progress:
+        progress(done, total, "resumed" if done else "started")
+    while done < total:
+        decision = pending[0] if pending else done
+        where = _phase_at(phases, decision)
+        assert where is not None
+        phase, left = where
+        history: History = store.history(upto=decision)
+        proposals = algorithm.propose(history, phase, left, proposal_rng(cfg.seed, decision))
+        if not 1 <= len(proposals) <= left:
+            raise RuntimeError(f"{algorithm.name} proposed {len(proposals)} points with {left} left in phase {phase.index}")
+        for p in proposals:
+            why = policy.violation(p.theta)
+            if why:
+                raise RuntimeError(f"{algorithm.name} proposed an infeasible θ: {why}")
+        snapshot = algorithm.snapshot()
+        batch = len(proposals)
+        first_new = done - decision
+        pending = None
+        for start in range(first_new, batch, cfg.output.shard_size):
+            stop = min(batch, start + cfg.output.shard_size)
+            trials = list(range(decision + start, decision + stop))
+            chunk = proposals[start:stop]
+            seeds = [rollout_seed(cfg.seed, i) for i in trials]
+            t0 = time.time()
+            rollouts = ex.map(spec, np.array([p.theta for p in chunk]), seeds)
+            secs = time.time() - t0
+            models = {decision: snapshot} if (start == 0 and snapshot is not None) else {}
+            store.append_shard(
+                _rows(trials, chunk, rollouts, seeds, phase.index, decision, batch, weights, term_names, secs),
+                {i: _series(r, cfg.output.series) for i, r in zip(trials, rollouts, strict=True)}, models,
+            )
+            done = decision + stop
+            if progress:
+                progress(done, total, f"phase {phase.index} ({phase.criterion})")
+
+
+def _finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Executor, spec: Any,
+            progress: Progress | None) -> list[int]:
+    """End-of-run selections: the algorithm's own (BO's greedy PI pick) and CB per κ of `evaluation`."""
+    from varisk_cli.offline import evaluate_selection, reselect_run
+
+    existing = {str(store.selection(s).get("label", "")) for s in store.selection_ids()}
+    out: list[int] = []
+    history = store.history()
+    final = algorithm.finalize(history, proposal_rng(cfg.seed, len(history) + 1))
+    if final and "final" not in existing:
+        out.append(store.add_selection(_selection_record("final", final, store.weights)))
+    if cfg.evaluation.kappas and "evaluation" not in existing:
+        sid = reselect_run(store, kappas=list(cfg.evaluation.kappas), criterion=cfg.evaluation.criterion,
+                           label="evaluation", seed=cfg.seed)
+        out.append(sid)
+        if cfg.evaluation.repeats > 0:
+            if progress:
+                progress(store.n_trials, store.n_trials, f"evaluating {len(cfg.evaluation.kappas)} policies")
+            evaluate_selection(store, sid, repeats=cfg.evaluation.repeats, executor=ex, spec=spec, seed=cfg.seed)
+    return out
+
+
+def _selection_record(label: str, rows: list[dict[str, Any]], weights: dict[str, float]) -> dict[str, Any]:
+    return {
+        "label": label,
+        "criterion": json.dumps([str(r["criterion"]) for r in rows]),
+        "kappa": np.array([float(r.get("kappa", math.nan)) for r in rows]),
+        "theta": np.array([np.asarray(r["theta"], dtype=float) for r in rows]),
+        "pred_mean": np.array([float(r.get("pred_mean", math.nan)) for r in rows]),
+        "pred_sd": np.array([float(r.get("pred_sd", math.nan)) for r in rows]),
+        "weights": json.dumps(weights),
+        "local": False,
+    }

@@ -1,0 +1,51 @@
+"""The on-disk layout of a run (documented in docs/run-store.md). Bump SCHEMA_VERSION on any change.
+
+::
+
+    <run>/run.h5                      index, rewritten atomically after every shard
+        attrs: schema, schema_version, varisk_version, created, name, config (YAML),
+               config_hash, seed, task, algorithm, status, n_trials, provenance (JSON)
+               + one attr per provenance entry (git_commit, git_dirty, python, numpy, ...)
+        trials/<column>               one row per trial (see TRIAL_COLUMNS)
+        rollouts/<trial>              external link → shard's /rollouts/<trial>
+        models/<trial>                external link → shard's /models/<trial> (model fitted to
+                                      propose the batch that starts at that trial)
+        selections/<id>               external link → selections/sel_<id>.h5:/selection
+        evaluations/<id>              external link → evaluations/eval_<id>.h5:/evaluation
+    <run>/shards/shard_<k>.h5         trials/<column> for its rows, rollouts/<trial>, models/<trial>
+    <run>/selections/sel_<id>.h5      /selection: attrs + rows (kappa, theta, pred_mean, pred_sd)
+    <run>/evaluations/eval_<id>.h5    /evaluation: per-policy costs, terms, stats, rollouts/<p>/<j>
+    <run>/.lock                       pid, host, time of the one writer
+"""
+
+from __future__ import annotations
+
+SCHEMA_NAME = "varisk-run"
+SCHEMA_VERSION = 1
+INDEX = "run.h5"
+SHARDS = "shards"
+SELECTIONS = "selections"
+EVALUATIONS = "evaluations"
+LOCK = ".lock"
+TMP_SUFFIX = ".tmp"
+
+#: trials table: column -> (dtype, description). theta is (N, D), terms (N, K); the rest (N,).
+TRIAL_COLUMNS: dict[str, tuple[str, str]] = {
+    "trial": ("i8", "trial index, 0-based, in execution order"),
+    "theta": ("f8", "policy parameters in physical units, columns named by attr `names`"),
+    "cost": ("f8", "total cost Σ w·terms under the run's weights (NaN for a failed user function)"),
+    "terms": ("f8", "cost-term integrals, columns named by attr `names`, weights in attr `weights`"),
+    "failed": ("u1", "1 when the episode failed (fell, function raised, ...)"),
+    "diverged": ("u1", "1 when the simulation was numerically unstable"),
+    "seed": ("u8", "rollout seed: np.random.default_rng(np.random.SeedSequence(seed)) replays it"),
+    "phase": ("i8", "index of the config phase that proposed it"),
+    "decision": ("i8", "trial index at which the batch containing this trial was proposed"),
+    "batch_size": ("i8", "size of that batch"),
+    "criterion": ("str", "rule that proposed it"),
+    "kappa": ("f8", "risk factor used by the rule (NaN: none)"),
+    "wall_time": ("f8", "seconds of rollout time (a batch's time shared evenly)"),
+    "error": ("str", "error/warning text of failed or diverged rollouts"),
+    "info": ("str", "JSON: the proposal's record (e.g. RSSGD's current θ)"),
+    "rollout_info": ("str", "JSON: the rollout's scalar diagnostics (e.g. momentum drawn)"),
+    "shard": ("i8", "shard file number holding the rollout"),
+}
