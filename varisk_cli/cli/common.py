@@ -1,0 +1,100 @@
+"""What every command shares: error → exit-code mapping, consoles, progress reporting, JSON output."""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any, TypeVar
+
+import typer
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _err_console() -> Any:
+    from rich.console import Console
+
+    return Console(stderr=True, highlight=False, soft_wrap=True)
+
+
+def console() -> Any:
+    from rich.console import Console
+
+    return Console(highlight=False)
+
+
+def guarded(fn: F) -> F:
+    """Turn domain errors into clean exits: UserError → 2, Ctrl-C → 130, anything else → 1."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from varisk_cli.errors import UserError
+
+        try:
+            return fn(*args, **kwargs)
+        except UserError as exc:
+            _err_console().print(f"[bold red]error:[/] {exc.render()}", markup=True)
+            raise typer.Exit(EXIT_USAGE) from None
+        except KeyboardInterrupt:
+            _err_console().print("interrupted: finished trials are stored; continue with `varisk run CFG --resume`")
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+        except typer.Exit:
+            raise
+        except Exception as exc:
+            if os.environ.get("VARISK_DEBUG"):
+                raise
+            _err_console().print(f"[bold red]varisk failed:[/] {type(exc).__name__}: {exc}\n"
+                                 "(set VARISK_DEBUG=1 for the traceback)")
+            raise typer.Exit(EXIT_FAILURE) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def print_json(obj: Any) -> None:
+    sys.stdout.write(json.dumps(obj, indent=2, default=_default) + "\n")
+
+
+def _default(o: Any) -> Any:
+    import numpy as np
+
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    return str(o)
+
+
+@contextmanager
+def progress_reporter(label: str, quiet: bool = False) -> Iterator[Callable[[int, int, str], None]]:
+    """A `(done, total, message)` callback: a rich bar with ETA on a terminal, plain lines otherwise."""
+    if quiet:
+        yield lambda done, total, msg: None
+        return
+    if sys.stdout.isatty():
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("{task.fields[msg]}"), TimeElapsedColumn(), TimeRemainingColumn()) as bar:
+            tid = bar.add_task(label, total=None, msg="")
+
+            def update(done: int, total: int, msg: str) -> None:
+                bar.update(tid, completed=done, total=total, msg=msg)
+
+            yield update
+        return
+    last = [0.0]
+
+    def plain(done: int, total: int, msg: str) -> None:
+        now = time.time()
+        if now - last[0] >= 1.0 or done >= total:
+            last[0] = now
+            print(f"{label}: {done}/{total} trials  {msg}", flush=True)
+
+    yield plain

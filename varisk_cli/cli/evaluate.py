@@ -1,0 +1,73 @@
+"""`varisk evaluate RUN --selection ID --repeats N`: new rollouts of chosen policies, with tests."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from varisk_cli.cli.common import console, guarded, print_json
+from varisk_cli.errors import UserError
+
+
+@guarded
+def command(
+    run: Annotated[Path, typer.Argument(help="Run folder.")],
+    selection: Annotated[int | None, typer.Option("--selection", help="Selection id (see `varisk show RUN`).")] = None,
+    theta: Annotated[list[str] | None, typer.Option("--theta", help="A policy as comma-separated values (repeatable).")] = None,
+    repeats: Annotated[int, typer.Option("--repeats", min=1, help="New rollouts per policy.")] = 10,
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 1,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the statistics as JSON.")] = False,
+) -> None:
+    """Roll out selected policies again; report mean, sd, failures, Welch and F tests; store all."""
+    import numpy as np
+
+    from varisk_cli.cli.reselect import parse_theta
+    from varisk_cli.executors import make_executor
+    from varisk_cli.offline import evaluate_selection, evaluate_thetas
+    from varisk_cli.store.lock import RunLock
+    from varisk_cli.store.run import RunStore
+    from varisk_cli.store.schema import LOCK
+
+    if (selection is None) == (not theta):
+        raise UserError("--selection/--theta", "give either --selection ID or one or more --theta", "e.g. --selection 0 --repeats 10")
+    store = RunStore.open(run)
+    ex = make_executor("process" if workers > 1 else "serial", workers)
+    try:
+        with RunLock(store.dir / LOCK):
+            if selection is not None:
+                store.selection(selection)
+                eid = evaluate_selection(store, selection, repeats=repeats, executor=ex)
+            else:
+                thetas = np.array([parse_theta(t, store.theta_names) for t in theta or []])
+                eid = evaluate_thetas(store, thetas, [f"θ{i}" for i in range(len(thetas))], repeats=repeats, executor=ex)
+    finally:
+        ex.close()
+    ev = store.evaluation(eid)
+    labels = json.loads(ev["labels"])
+    tests = json.loads(ev["tests"])
+    result = {"evaluation": eid, "policies": [
+        {"label": lab, "theta": dict(zip(store.theta_names, map(float, ev["theta"][i]), strict=True)),
+         "mean": float(ev["mean"][i]), "sd": float(ev["sd"][i]), "failed": int(ev["n_failed"][i]), "n": repeats}
+        for i, lab in enumerate(labels)], "tests": tests}
+    if as_json:
+        print_json(result)
+        return
+    from rich.table import Table
+
+    t = Table(title=f"evaluation {eid}: {repeats} new rollouts per policy")
+    for col in ("policy", "θ", "mean", "sd", "failed"):
+        t.add_column(col)
+    for p in result["policies"]:
+        t.add_row(p["label"], ", ".join(f"{v:.4g}" for v in p["theta"].values()), f"{p['mean']:.4g}", f"{p['sd']:.4g}", f"{p['failed']}/{repeats}")
+    out = console()
+    out.print(t)
+    if tests:
+        tt = Table(title="pairwise tests (Welch t on means, F on variances)")
+        for col in ("a", "b", "Welch t", "p", "F", "p"):
+            tt.add_column(col)
+        for x in tests:
+            tt.add_row(x["a"], x["b"], f"{x['welch_t']:.3g}", f"{x['welch_p']:.3g}", f"{x['f']:.3g}", f"{x['f_p']:.3g}")
+        out.print(tt)

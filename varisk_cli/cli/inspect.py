@@ -1,0 +1,130 @@
+"""`varisk ls`, `varisk show RUN`, `varisk tasks`: look at what exists."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from varisk_cli.cli.common import console, guarded, print_json
+
+
+def _summary(store: Any) -> dict[str, Any]:
+    import numpy as np
+
+    t = store.trials()
+    cost = np.asarray(t["cost"], dtype=float)
+    finite = cost[np.isfinite(cost)]
+    best = int(np.nanargmin(cost)) if finite.size else None
+    a = store.attrs
+    return {
+        "run": str(store.dir), "name": a.get("name"), "task": a.get("task"), "algorithm": a.get("algorithm"),
+        "status": a.get("status"), "created": a.get("created"), "seed": int(a.get("seed", 0)),
+        "n_trials": store.n_trials, "failed": int(np.sum(t["failed"])), "diverged": int(np.sum(t["diverged"])),
+        "best_trial": best, "best_cost": float(cost[best]) if best is not None else None,
+        "best_theta": dict(zip(store.theta_names, map(float, t["theta"][best]), strict=True)) if best is not None else None,
+        "selections": store.selection_ids(), "evaluations": store.evaluation_ids(),
+    }
+
+
+@guarded
+def ls(
+    folder: Annotated[Path, typer.Argument(help="Folder holding run folders.")] = Path("results"),
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """List the runs under FOLDER (default results/)."""
+    from varisk_cli.errors import UserError
+    from varisk_cli.store.run import RunStore, is_run
+
+    if not folder.is_dir():
+        raise UserError("FOLDER", f"{folder} is not a folder", "give the folder that holds your runs (default results/)")
+    rows, broken = [], []
+    for p in sorted(x for x in folder.iterdir() if x.is_dir()):
+        if is_run(p):
+            try:
+                rows.append(_summary(RunStore.open(p)))
+            except UserError as exc:
+                broken.append({"run": str(p), "error": exc.message})
+    if as_json:
+        print_json({"runs": rows, "unreadable": broken})
+        return
+    from rich.table import Table
+
+    table = Table(title=f"runs in {folder}")
+    for col in ("name", "task", "algorithm", "trials", "failed", "best cost", "status", "created"):
+        table.add_column(col)
+    for r in rows:
+        best = "—" if r["best_cost"] is None else f"{r['best_cost']:.4g}"
+        table.add_row(str(r["name"]), str(r["task"]), str(r["algorithm"]), str(r["n_trials"]), str(r["failed"]),
+                      best, str(r["status"]), str(r["created"]))
+    c = console()
+    c.print(table)
+    for b in broken:
+        c.print(f"[yellow]unreadable:[/] {b['run']}: {b['error']}")
+
+
+@guarded
+def show(
+    run: Annotated[Path, typer.Argument(help="Run folder.")],
+    trial: Annotated[int | None, typer.Option("--trial", help="Show one trial and its stored time series.")] = None,
+    config: Annotated[bool, typer.Option("--config", help="Print the stored (resolved) config YAML.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """Summarise RUN: config, provenance, trials, selections."""
+    import numpy as np
+
+    from varisk_cli.store.run import RunStore
+
+    store = RunStore.open(run)
+    if config:
+        typer.echo(store.config_yaml, nl=False)
+        return
+    if trial is not None:
+        series = store.rollout(trial)
+        t = store.trials()
+        row = {k: (v[trial].tolist() if isinstance(v[trial], np.ndarray) else v[trial]) for k, v in t.items()}
+        row["series"] = {k: {"shape": list(v.shape), "min": float(np.min(v)) if v.size else None,
+                             "max": float(np.max(v)) if v.size else None} for k, v in series.items()}
+        if as_json:
+            print_json(row)
+        else:
+            c = console()
+            for k, v in row.items():
+                c.print(f"[bold]{k}[/]: {json.dumps(v, default=str)}")
+        return
+    summary = _summary(store)
+    summary["provenance"] = store.provenance()
+    summary["weights"] = store.weights
+    if as_json:
+        print_json(summary)
+        return
+    c = console()
+    for k, v in summary.items():
+        c.print(f"[bold]{k}[/]: {v if not isinstance(v, dict) else json.dumps(v, default=str)}")
+
+
+@guarded
+def tasks(as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False) -> None:
+    """List the registered tasks with their policy kinds, cost terms and parameters."""
+    from varisk_cli.tasks.registry import get_task_class, task_names
+
+    rows = []
+    for name in task_names():
+        cls = get_task_class(name)
+        params = {f: {"default": repr(fl.default) if fl.default is not fl.default_factory else "", "doc": fl.metadata.get("doc", "")}  # type: ignore[comparison-overlap]
+                  for f, fl in cls.param_fields().items()}
+        rows.append({"name": name, "summary": cls.summary, "policies": list(cls.policy_kinds),
+                     "terms": dict(cls.cost_terms), "weights": dict(cls.default_weights), "params": params})
+    if as_json:
+        print_json(rows)
+        return
+    from rich.table import Table
+
+    table = Table(title="tasks")
+    for col in ("name", "policies", "cost terms", "summary"):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(r["name"], ", ".join(r["policies"]), ", ".join(r["terms"]) or "(from params.terms)", r["summary"])
+    console().print(table)

@@ -1,0 +1,122 @@
+"""`varisk reselect RUN --kappa K`: choose policies offline from stored data, no new rollouts."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from varisk_cli.cli.common import console, guarded, print_json
+from varisk_cli.errors import UserError
+
+
+def parse_kappas(values: list[str]) -> list[float]:
+    """``2``, ``-2,0,2`` or ``start:stop:count`` (inclusive, evenly spaced), repeatable."""
+    out: list[float] = []
+    for raw in values:
+        for part in raw.split(","):
+            part = part.strip()
+            try:
+                if ":" in part:
+                    a, b, n = part.split(":")
+                    count = int(n)
+                    if count < 1:
+                        raise ValueError
+                    lo, hi = float(a), float(b)
+                    out += [lo + (hi - lo) * i / max(count - 1, 1) for i in range(count)]
+                else:
+                    out.append(float(part))
+            except ValueError:
+                raise UserError("--kappa", "κ must be a number, a list a,b,c or a range start:stop:count",
+                                "e.g. --kappa 2, --kappa -2,0,2 or --kappa -2:2:9", raw) from None
+    if not out or not all(math.isfinite(k) for k in out):
+        raise UserError("--kappa", "κ must be finite", "e.g. --kappa -2:2:9", values)
+    return out
+
+
+def parse_weights(values: list[str]) -> dict[str, float]:
+    out = {}
+    for raw in values:
+        name, sep, w = raw.partition("=")
+        try:
+            if not sep or not name:
+                raise ValueError
+            out[name.strip()] = float(w)
+        except ValueError:
+            raise UserError("--weight", "a weight must look like term=number", "e.g. --weight energy=10", raw) from None
+    return out
+
+
+def parse_theta(raw: str, names: list[str]) -> list[float]:
+    try:
+        vals = [float(x) for x in raw.split(",")]
+    except ValueError:
+        raise UserError("--center/--theta", "θ must be comma-separated numbers", f"give {len(names)} values for {names}", raw) from None
+    if len(vals) != len(names):
+        raise UserError("--center/--theta", f"θ needs {len(names)} values ({', '.join(names)})", "give one per parameter", raw)
+    return vals
+
+
+@guarded
+def command(
+    run: Annotated[Path, typer.Argument(help="Run folder.")],
+    kappa: Annotated[list[str], typer.Option("--kappa", help="Risk factor(s): 2 | -2,0,2 | -2:2:9 (start:stop:count).")],
+    criterion: Annotated[str, typer.Option("--criterion", help="cb | gamma | gamma_approx | pi | sharpe | mean.")] = "cb",
+    weight: Annotated[list[str] | None, typer.Option("--weight", help="Reweight a cost term, term=w (repeatable); refits the model.")] = None,
+    local: Annotated[bool, typer.Option("--local", help="Optimise locally around --center (Alg. 4).")] = False,
+    center: Annotated[str, typer.Option("--center", help="`best` (lowest-cost trial) or θ as comma-separated values.")] = "best",
+    radius: Annotated[float | None, typer.Option("--radius", help="Neighbourhood radius ε in unit-scaled parameter space.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the selection as JSON.")] = False,
+) -> None:
+    """Re-select θ* for each κ from RUN's stored data; the result is stored under selections/."""
+    import numpy as np
+
+    from varisk_cli.criteria import CRITERIA
+    from varisk_cli.offline import reselect_run
+    from varisk_cli.store.run import RunStore
+
+    kappas = parse_kappas(kappa)
+    choices = [c for c in CRITERIA if CRITERIA[c].sense == "min"] + ["pi"]
+    if criterion not in choices:
+        raise UserError("--criterion", f"cannot select policies by {criterion!r}", f"use one of: {', '.join(sorted(set(choices)))}", criterion)
+    store = RunStore.open(run)
+    weights = parse_weights(weight or [])
+    c = None
+    if local:
+        if radius is None or not (radius > 0 and math.isfinite(radius)):
+            raise UserError("--radius", "--local needs a positive neighbourhood radius", "e.g. --radius 0.2 (unit-scaled)", radius)
+        if center == "best":
+            cost = store.history(weights=None).cost
+            if not np.isfinite(cost).any():
+                raise UserError("--center", "the run has no trial with a finite cost", "give --center as θ values")
+            c = store.trials()["theta"][int(np.nanargmin(cost))]
+        else:
+            c = np.array(parse_theta(center, store.theta_names))
+    elif radius is not None:
+        raise UserError("--radius", "--radius only applies with --local", "add --local or drop --radius")
+    sid = reselect_run(store, kappas=kappas, criterion=criterion, weights=weights or None, local=local,
+                       center=c, radius=radius)
+    sel = store.selection(sid)
+    rows = []
+    for i, k in enumerate(np.atleast_1d(sel["kappa"])):
+        rows.append({"kappa": float(k), "theta": dict(zip(store.theta_names, map(float, np.atleast_2d(sel["theta"])[i]), strict=True)),
+                     "pred_mean": float(np.atleast_1d(sel["pred_mean"])[i]), "pred_sd": float(np.atleast_1d(sel["pred_sd"])[i])})
+    if as_json:
+        print_json({"selection": sid, "run": str(store.dir), "criterion": criterion, "local": local,
+                    "weights": store.weights | weights, "rows": rows})
+        return
+    from rich.table import Table
+
+    t = Table(title=f"selection {sid} of {store.dir} ({criterion}{', local' if local else ''})")
+    t.add_column("κ")
+    for n in store.theta_names:
+        t.add_column(n)
+    t.add_column("predicted mean")
+    t.add_column("predicted sd")
+    for r in rows:
+        t.add_row(f"{r['kappa']:g}", *[f"{v:.4g}" for v in r["theta"].values()], f"{r['pred_mean']:.4g}", f"{r['pred_sd']:.4g}")
+    out = console()
+    out.print(t)
+    out.print(f"stored as selection {sid}; evaluate it with: varisk evaluate {store.dir} --selection {sid} --repeats 10")

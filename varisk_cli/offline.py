@@ -1,0 +1,135 @@
+"""Offline work on a stored run: re-selection under a new κ or weights (no rollouts), and evaluation
+of selected policies with new rollouts. Wires the store to `selection` and `evaluation`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import yaml
+
+from varisk_cli.config import ExperimentConfig, parse
+from varisk_cli.errors import UserError
+from varisk_cli.executors import Executor
+from varisk_cli.factory import TaskSpec, make_policy, task_spec
+from varisk_cli.seeding import evaluation_seed, selection_rng
+from varisk_cli.store.run import RunStore
+from varisk_cli.tasks.base import total_cost
+
+DEFAULT_MODEL = {"kind": "vhgp", "restarts": 10}
+
+
+def stored_config(store: RunStore) -> ExperimentConfig:
+    return parse(yaml.safe_load(store.config_yaml))
+
+
+def model_settings(cfg: ExperimentConfig) -> dict[str, Any]:
+    """The model the run's algorithm used (``algorithm.model``), BO's GP, or the VHGP default."""
+    alg = cfg.to_dict()["algorithm"]
+    if isinstance(alg.get("model"), dict):
+        return dict(alg["model"])
+    if alg["name"] == "bo":
+        return {"kind": "gp", "restarts": int(alg.get("restarts", 30))}
+    return dict(DEFAULT_MODEL)
+
+
+def check_weights(store: RunStore, weights: Mapping[str, float] | None) -> dict[str, float] | None:
+    """Full weight vector: stored weights with the given terms replaced (unknown terms rejected)."""
+    if not weights:
+        return None
+    out = dict(store.weights)
+    for k, w in weights.items():
+        if k not in out:
+            raise UserError("--weight", f"the run has no cost term {k!r}", f"known terms: {', '.join(out)}", k)
+        if not math.isfinite(w):
+            raise UserError("--weight", f"weight of {k!r} must be a finite number", "e.g. --weight energy=10", w)
+        out[k] = float(w)
+    return out
+
+
+def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "cb",
+                 weights: Mapping[str, float] | None = None, local: bool = False,
+                 center: np.ndarray | None = None, radius: float | None = None, label: str = "reselect",
+                 seed: int | None = None, starts: int = 25, model: Mapping[str, Any] | None = None) -> int:
+    """Select θ* per κ from the stored data (Alg. 2 step b / Alg. 4), store it, return its id.
+
+    No rollouts happen. With ``weights``, each trial's cost is recomputed from its stored term
+    integrals (eq. 5.17) and the model is refitted; otherwise the stored model snapshot is rebuilt.
+    """
+    from varisk_cli.selection import reselect
+
+    cfg = stored_config(store)
+    full_w = check_weights(store, weights)
+    policy = make_policy(cfg.to_dict()["policy"])
+    history = store.history(weights=full_w)
+    settings = dict(model) if model else model_settings(cfg)
+    snap = None if (full_w or local) else store.latest_snapshot()
+    sid_next = len(store.selection_ids())
+    rng = selection_rng(cfg.seed if seed is None else seed, sid_next)
+    selections = reselect(history, policy, model_settings=settings, snapshot=None if snap is None else snap[1],
+                          criterion=criterion, kappas=list(kappas), weights=full_w, local=local, center=center,
+                          radius=radius, starts=starts, rng=rng)
+    record = {
+        "label": label,
+        "criterion": json.dumps([s.criterion for s in selections]),
+        "kappa": np.array([s.kappa for s in selections], dtype=float),
+        "theta": np.array([np.asarray(s.theta, dtype=float) for s in selections]),
+        "pred_mean": np.array([s.pred_mean for s in selections], dtype=float),
+        "pred_sd": np.array([s.pred_sd for s in selections], dtype=float),
+        "weights": json.dumps(full_w or store.weights),
+        "local": bool(local),
+        "center": np.asarray(center if center is not None else [], dtype=float),
+        "radius": float(radius) if radius is not None else math.nan,
+        "n_data": int(selections[0].n_data) if selections else 0,
+        "model": json.dumps(settings),
+    }
+    return store.add_selection(record)
+
+
+def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, repeats: int, executor: Executor,
+                    spec: TaskSpec | None = None, seed: int | None = None, selection: int | None = None) -> int:
+    """New rollouts of each θ (rows of ``thetas`` (P, D)), ``repeats`` each; stats + rollouts stored."""
+    from varisk_cli.evaluation import compare
+
+    cfg = stored_config(store)
+    spec = spec or task_spec(cfg)
+    policy = make_policy(cfg.to_dict()["policy"])
+    for th in thetas:
+        policy.check(th)
+    root = cfg.seed if seed is None else seed
+    eid = len(store.evaluation_ids())
+    seeds = [evaluation_seed(root, eid, p, j) for p in range(len(thetas)) for j in range(repeats)]
+    batch = np.repeat(np.asarray(thetas, dtype=float), repeats, axis=0)
+    rollouts = executor.map(spec, batch, seeds)
+    weights = store.weights
+    costs = np.array([total_cost(r.terms, weights) for r in rollouts]).reshape(len(thetas), repeats)
+    failed = np.array([r.failed for r in rollouts], dtype=bool).reshape(len(thetas), repeats)
+    terms = np.array([[r.terms.get(t, math.nan) for t in store.term_names] for r in rollouts]).reshape(len(thetas), repeats, -1)
+    summaries, pairs = compare(dict(zip(labels, costs, strict=True)), dict(zip(labels, failed, strict=True)))
+    record: dict[str, Any] = {
+        "labels": json.dumps(labels), "selection": -1 if selection is None else int(selection), "repeats": repeats,
+        "theta": np.asarray(thetas, dtype=float), "costs": costs, "failed": failed.astype(np.uint8), "terms": terms,
+        "term_names": json.dumps(store.term_names), "seeds": np.array(seeds, dtype=np.uint64).reshape(len(thetas), repeats),
+        "mean": np.array([s.mean for s in summaries]), "sd": np.array([s.sd for s in summaries]),
+        "n_failed": np.array([s.n_failed for s in summaries]),
+        "tests": json.dumps([{"a": c.a, "b": c.b, "welch_t": c.welch.statistic, "welch_df": c.welch.df,
+                              "welch_p": c.welch.p_value, "f": c.f.statistic, "f_df1": c.f.df, "f_df2": c.f.df2,
+                              "f_p": c.f.p_value} for c in pairs]),
+    }
+    series = {f"{p}/{j}": rollouts[p * repeats + j].series for p in range(len(thetas)) for j in range(repeats)}
+    return store.add_evaluation(record, series if cfg.output.series else {})
+
+
+def evaluate_selection(store: RunStore, sid: int, *, repeats: int, executor: Executor,
+                       spec: TaskSpec | None = None, seed: int | None = None) -> int:
+    sel = store.selection(sid)
+    thetas = np.atleast_2d(np.asarray(sel["theta"], dtype=float))
+    kappas = np.atleast_1d(np.asarray(sel.get("kappa", np.full(len(thetas), np.nan)), dtype=float))
+    labels = [f"κ={k:g}" if math.isfinite(k) else f"policy {i}" for i, k in enumerate(kappas)]
+    if len(set(labels)) < len(labels):
+        labels = [f"{lab} #{i}" for i, lab in enumerate(labels)]
+    return evaluate_thetas(store, thetas, labels, repeats=repeats, executor=executor, spec=spec, seed=seed, selection=sid)

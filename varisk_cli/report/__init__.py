@@ -1,0 +1,1 @@
+"""Reports: terminal tables, PNG figures, one offline HTML page."""

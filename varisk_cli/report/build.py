@@ -1,0 +1,75 @@
+"""Assemble a report for one or more runs: figures on disk, an HTML page, a JSON-able summary."""
+
+from __future__ import annotations
+
+import html as _html
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from varisk_cli.report import plots
+from varisk_cli.report.data import grid_statistics, trial_summary
+from varisk_cli.report.html import figure, page, table
+from varisk_cli.store.run import RunStore
+
+
+def run_sections(store: RunStore, out: Path) -> tuple[list[tuple[str, str]], dict[str, Any]]:
+    """HTML sections and the summary of one run; figures go to ``out`` (prefixed by the run name)."""
+    summary = trial_summary(store)
+    name = str(summary["name"])
+    t = store.trials()
+    figures: list[tuple[Path, str]] = []
+    cost = np.asarray(t["cost"], dtype=float)
+    lc = plots.learning_curve(cost, np.asarray(t["failed"]), np.asarray(t["phase"]), out / f"{name}_learning.png",
+                              f"{name}: cost per trial")
+    figures.append((lc, "Cost per trial and best so far; dashed lines separate the phases."))
+    stats = grid_statistics(store)
+    if stats is not None and stats["theta"].shape[1] <= 2:
+        g = plots.grid_figure(stats, out / f"{name}_grid.png", f"{name}: sample mean and sd per grid point")
+        figures.append((g, f"Sample mean and sd of the cost at each of {len(stats['theta'])} grid points "
+                           f"({int(stats['n'].min())}-{int(stats['n'].max())} rollouts each)."))
+        summary["grid"] = {"points": len(stats["theta"]), "best_mean_theta": stats["theta"][int(np.nanargmin(stats["mean"]))].tolist(),
+                           "best_mean": float(np.nanmin(stats["mean"]))}
+    from varisk_cli.report import extras
+
+    extra_sections, extra_figs, extra_summary = extras.sections(store, out, name)
+    figures += extra_figs
+    summary.update(extra_summary)
+    summary["figures"] = [str(p) for p, _ in figures]
+
+    overview = table(["field", "value"], [
+        ("task", summary["task"]), ("algorithm", summary["algorithm"]), ("status", summary["status"]),
+        ("trials", summary["n_trials"]), ("failed", summary["failed"]), ("diverged", summary["diverged"]),
+        ("weights", ", ".join(f"{k}={v:g}" for k, v in summary["weights"].items())),
+        ("best trial", None if summary["best"] is None else summary["best"]["trial"]),
+        ("best cost", None if summary["best"] is None else summary["best"]["cost"]),
+        ("best θ", None if summary["best"] is None else ", ".join(f"{k}={v:.4g}" for k, v in summary["best"]["theta"].items())),
+    ])
+    phases = table(["phase", "criterion", "trials", "failed", "mean cost", "min cost"],
+                   [(p["phase"], p["criterion"], p["trials"], p["failed"], p["mean_cost"], p["min_cost"]) for p in summary["phases"]], left=2)
+    figs = "".join(figure(p, cap) for p, cap in figures)
+    sections = [(f"{name}: overview", overview + phases), (f"{name}: figures", figs), *extra_sections]
+    return sections, summary
+
+
+def build_report(stores: list[RunStore], out: Path) -> dict[str, Any]:
+    """Write figures and ``index.html`` into ``out``; return the summary (what ``--json`` prints)."""
+    out.mkdir(parents=True, exist_ok=True)
+    sections: list[tuple[str, str]] = []
+    summaries = []
+    for store in stores:
+        s, summary = run_sections(store, out)
+        sections += s
+        summaries.append(summary)
+    if len(stores) > 1:
+        from varisk_cli.report import extras
+
+        cmp_sections, cmp_summary = extras.comparison(stores, out)
+        sections = cmp_sections + sections
+        summaries.append(cmp_summary)
+    title = "varisk report: " + ", ".join(_html.escape(str(s["name"])) for s in summaries if "name" in s)
+    meta = " | ".join(f"{s['name']}: {s['run']}" for s in summaries if "run" in s)
+    html_path = out / "index.html"
+    html_path.write_text(page(title, sections, meta))
+    return {"html": str(html_path), "runs": summaries}

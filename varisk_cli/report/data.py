@@ -1,0 +1,61 @@
+"""What a report shows, computed from a run (plain dicts and arrays, no drawing)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from varisk_cli.store.run import RunStore
+
+
+def trial_summary(store: RunStore) -> dict[str, Any]:
+    """Counts, best trial, per-phase statistics."""
+    t = store.trials()
+    cost = np.asarray(t["cost"], dtype=float)
+    ok = np.isfinite(cost)
+    best = int(np.argmin(np.where(ok, cost, np.inf))) if ok.any() else None
+    phases = []
+    for p in sorted(set(np.asarray(t["phase"]).tolist())):
+        m = np.asarray(t["phase"]) == p
+        c = cost[m & ok]
+        phases.append({"phase": int(p), "criterion": str(t["criterion"][m][0]), "trials": int(m.sum()),
+                       "failed": int(np.asarray(t["failed"])[m].sum()),
+                       "mean_cost": float(c.mean()) if c.size else None, "min_cost": float(c.min()) if c.size else None})
+    a = store.attrs
+    return {
+        "name": a.get("name"), "run": str(store.dir), "task": a.get("task"), "algorithm": a.get("algorithm"),
+        "status": a.get("status"), "n_trials": int(len(cost)), "failed": int(np.sum(t["failed"])),
+        "diverged": int(np.sum(t["diverged"])), "theta_names": store.theta_names, "weights": store.weights,
+        "best": None if best is None else {"trial": best, "cost": float(cost[best]),
+                                           "theta": dict(zip(store.theta_names, map(float, t["theta"][best]), strict=True))},
+        "phases": phases,
+    }
+
+
+def best_so_far(cost: np.ndarray) -> np.ndarray:
+    """Running minimum of the finite costs, shape (N,) (NaN until the first finite one)."""
+    c = np.where(np.isfinite(cost), cost, np.inf)
+    out = np.minimum.accumulate(c) if c.size else c
+    return np.where(np.isinf(out), np.nan, out)
+
+
+def grid_statistics(store: RunStore) -> dict[str, Any] | None:
+    """Sample mean and sd of the cost per distinct θ of a grid run (thesis Fig. 4.4a), else None."""
+    t = store.trials()
+    crit = np.asarray(t["criterion"])
+    m = crit == "grid"
+    if m.sum() < 2:
+        return None
+    theta = np.asarray(t["theta"], dtype=float)[m]
+    cost = np.asarray(t["cost"], dtype=float)[m]
+    uniq, inv = np.unique(theta, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    n = np.bincount(inv, minlength=len(uniq))
+    ok = np.isfinite(cost)
+    s1 = np.bincount(inv[ok], weights=cost[ok], minlength=len(uniq))
+    s2 = np.bincount(inv[ok], weights=cost[ok] ** 2, minlength=len(uniq))
+    k = np.bincount(inv[ok], minlength=len(uniq))
+    mean = np.where(k > 0, s1 / np.maximum(k, 1), np.nan)
+    var = np.where(k > 1, (s2 - k * mean**2) / np.maximum(k - 1, 1), np.nan)
+    return {"theta": uniq, "n": n, "mean": mean, "sd": np.sqrt(np.maximum(var, 0.0)), "names": store.theta_names}

@@ -1,0 +1,76 @@
+"""PNG figures (matplotlib, Agg backend). Each function writes one file and returns its path."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from varisk_cli.report.data import best_so_far
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def learning_curve(cost: np.ndarray, failed: np.ndarray, phase: np.ndarray, path: Path, title: str) -> Path:
+    """Cost per trial (failed trials marked ×) and the best so far, phases shaded."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 3.6), dpi=110)
+    x = np.arange(len(cost))
+    ok = ~failed.astype(bool)
+    ax.plot(x[ok], cost[ok], "o", ms=4, color="#4477aa", label="trial cost")
+    if (~ok).any():
+        ax.plot(x[~ok], cost[~ok], "x", ms=6, color="#cc3311", label="failed")
+    ax.plot(x, best_so_far(cost), "-", color="#222222", lw=1.5, label="best so far")
+    for p in np.unique(phase)[1:]:
+        ax.axvline(np.argmax(phase == p) - 0.5, color="#999999", lw=0.8, ls="--")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("cost")
+    ax.set_title(title)
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def grid_figure(stats: dict[str, Any], path: Path, title: str) -> Path:
+    """Sample mean and sd of the cost per grid point: curves (1-D) or heatmaps (2-D)."""
+    plt = _plt()
+    theta, mean, sd, names = stats["theta"], stats["mean"], stats["sd"], stats["names"]
+    if theta.shape[1] == 1:
+        fig, ax = plt.subplots(figsize=(7, 3.6), dpi=110)
+        order = np.argsort(theta[:, 0])
+        x = theta[order, 0]
+        ax.plot(x, mean[order], "-", color="#4477aa", label="sample mean")
+        ax.fill_between(x, mean[order] - 2 * sd[order], mean[order] + 2 * sd[order], color="#4477aa", alpha=0.2, label="± 2 sd")
+        ax.set_xlabel(names[0])
+        ax.set_ylabel("cost")
+        ax.legend(fontsize=8)
+    else:
+        xs, ys = np.unique(theta[:, 0]), np.unique(theta[:, 1])
+        grids = []
+        for values in (mean, sd):
+            g = np.full((len(ys), len(xs)), np.nan)
+            ix, iy = np.searchsorted(xs, theta[:, 0]), np.searchsorted(ys, theta[:, 1])
+            g[iy, ix] = values
+            grids.append(g)
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.8), dpi=110)
+        for ax, g, lab in zip(axes, grids, ("sample mean", "sample sd"), strict=True):
+            im = ax.imshow(g, origin="lower", aspect="auto", extent=(xs[0], xs[-1], ys[0], ys[-1]), cmap="viridis")
+            ax.set_xlabel(names[0])
+            ax.set_ylabel(names[1])
+            ax.set_title(lab)
+            fig.colorbar(im, ax=ax)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
