@@ -404,7 +404,7 @@ def resolve(cfg: ExperimentConfig) -> ExperimentConfig:
         pol_cls = get_policy_class(kind)
         bounds = cfg.policy.bounds
         if bounds is None:
-            bounds = {k: tuple(v) for k, v in task_cls.bounds_for(params_obj, kind).items()}
+            bounds = {k: (float(v[0]), float(v[1])) for k, v in task_cls.bounds_for(params_obj, kind).items()}
             if not bounds:
                 problems.append(UserError("policy.bounds", f"task {cfg.task.name!r} has no default parameters",
                                           "give bounds, e.g. {x: [0.0, 1.0]}"))

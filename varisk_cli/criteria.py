@@ -144,21 +144,26 @@ def _given_g(kind: str, d: Array, V: Array) -> tuple[Array, Array, Array, Array]
     ``kind == "pi"``: F = Φ(u) (eq. 3.11); the indicator d > 0 where V = 0.
     """
     pos = V > 0.0
-    Vs = np.where(pos, V, 1.0)
+    all_pos = bool(np.all(pos))
+    Vs = V if all_pos else np.where(pos, V, 1.0)
     s = np.sqrt(Vs)
     u = d / s
     Phi = ndtr(u)
     phi = _INV_SQRT_2PI * np.exp(-0.5 * u * u)
     if kind == "ei":
-        F = np.where(pos, np.maximum(s * (u * Phi + phi), 0.0), 0.0)
-        Fd = np.where(pos, Phi, 0.0)
-        FV = np.where(pos, phi / (2.0 * s), 0.0)
-        FVV = np.where(pos, phi * (u * u - 1.0) / (4.0 * s * Vs), 0.0)
+        F = np.maximum(s * (u * Phi + phi), 0.0)
+        Fd = Phi
+        FV = phi / (2.0 * s)
+        FVV = phi * (u * u - 1.0) / (4.0 * s * Vs)
     else:
-        F = np.where(pos, Phi, np.broadcast_to(d > 0.0, V.shape).astype(float))
-        Fd = np.where(pos, phi / s, 0.0)
-        FV = np.where(pos, -u * phi / (2.0 * Vs), 0.0)
-        FVV = np.where(pos, u * phi * (3.0 - u * u) / (4.0 * Vs * Vs), 0.0)
+        F = Phi
+        Fd = phi / s
+        FV = -u * phi / (2.0 * Vs)
+        FVV = u * phi * (3.0 - u * u) / (4.0 * Vs * Vs)
+    if not all_pos:
+        flat = 0.0 if kind == "ei" else np.broadcast_to(d > 0.0, V.shape).astype(float)
+        F = np.where(pos, F, flat)
+        Fd, FV, FVV = (np.where(pos, t, 0.0) for t in (Fd, FV, FVV))
     return F, Fd, FV, FVV
 
 

@@ -8,6 +8,7 @@ each chunk goes through ``Task.rollout_batch`` (the MuJoCo tasks step a chunk to
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -28,7 +29,7 @@ def run_chunk(spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[
 def _chunks(n: int, parts: int) -> list[slice]:
     parts = max(1, min(parts, n))
     edges = np.linspace(0, n, parts + 1).round().astype(int)
-    return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+    return [slice(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
 
 
 class Executor(Protocol):

@@ -6,10 +6,18 @@ optimisation of a selection criterion over the unit box under the policy's const
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+from typing import Any
+
 import numpy as np
 from scipy import optimize as sopt
 
+from varisk_cli import criteria
+from varisk_cli.algorithms.base import History
+from varisk_cli.errors import ModelError, UserError
+from varisk_cli.models.base import Moments
 from varisk_cli.policies.base import Policy
+from varisk_cli.scaling import UnitBox
 
 Array = np.ndarray
 
@@ -48,3 +56,203 @@ def project_feasible(policy: Policy, theta: Array) -> Array:
     if best is None:
         raise RuntimeError(f"could not project {theta0} onto the feasible set of the policy")
     return best
+
+
+
+def unit_box(policy: Policy) -> UnitBox:
+    """The policy's box as a `UnitBox`: every model and criterion works in u ∈ [0, 1]^D."""
+    return UnitBox(policy.lower, policy.upper)
+
+
+def usable_data(history: History, cost: Array | None = None) -> tuple[Array, Array, Array]:
+    """The rows a model can learn from: finite cost (`History.usable`), θ in physical units.
+
+    Failed trials carry a finite penalty cost built in by the task, so they are data like any
+    other; rows with a NaN cost (a user task that raised) are left out.
+
+    Args:
+        cost: shape (N,), costs to use instead of ``history.cost`` (e.g. reweighted, eq. 5.17).
+
+    Returns:
+        theta (n, D), y (n,), indices of those rows in the history (n,).
+    """
+    y_all = history.cost if cost is None else np.asarray(cost, dtype=float)
+    rows = np.flatnonzero(np.isfinite(y_all))
+    return history.theta[rows], y_all[rows], rows
+
+
+def fit_model(X_unit: Array, y: Array, settings: Mapping[str, Any], *, rng: np.random.Generator,
+              warm_start: Mapping[str, Any] | None = None) -> Any:
+    """Fit the cost model ``settings`` describes on X_unit (n, D) and costs y (n,).
+
+    ``settings`` is the algorithm's ``model`` block: ``kind`` (``vhgp`` | ``gp``) and the model's
+    own keyword settings (``restarts``, ``log_ls_prior``, ...); ``random_state`` is ``rng``. A warm
+    start from a previous fit (``state()``) of the same kind and dimension is used (Alg. 2 step a),
+    one that does not fit these data is dropped and the model is fitted from its restarts.
+    """
+    from varisk_cli.models import make_model
+
+    opts = {k: v for k, v in settings.items() if k != "kind"}
+    if "log_ls_prior" in opts and opts["log_ls_prior"] is not None:
+        opts["log_ls_prior"] = tuple(opts["log_ls_prior"])
+    kind = str(settings.get("kind", "vhgp"))
+    model = make_model(kind, **opts, random_state=rng)
+    if warm_start is not None and str(warm_start.get("kind", kind)) == kind:
+        try:
+            return model.fit(X_unit, y, warm_start=warm_start)
+        except (ModelError, KeyError, ValueError):
+            model = make_model(kind, **opts, random_state=rng)
+    return model.fit(X_unit, y)
+
+
+def state_matches(state: Mapping[str, Any], X_unit: Array, y: Array) -> bool:
+    """True when a stored model state was fitted on exactly these data (so it can be rebuilt)."""
+    if "X" not in state or "y" not in state:
+        return False
+    Xs, ys = np.asarray(state["X"], dtype=float), np.asarray(state["y"], dtype=float)
+    return bool(Xs.shape == X_unit.shape and ys.shape == y.shape and np.allclose(Xs, X_unit, atol=1e-12)
+                and np.allclose(ys, y, rtol=1e-12, atol=1e-12))
+
+
+def predictive(model: Any, X_unit: Array) -> tuple[Array, Array]:
+    """Predictive mean E_q[Ĵ] (eq. 4.9) and sd √V_q[Ĵ] (eq. 4.10) at X_unit (M, D), each (M,)."""
+    m: Moments = model.moments(np.atleast_2d(X_unit))
+    return m.mean, np.sqrt(np.maximum(m.var, 0.0))
+
+
+def check_criterion(name: str, field: str = "criterion") -> criteria.CriterionInfo:
+    """The registered criterion ``name``, or a `UserError` listing the known ones."""
+    if name not in criteria.CRITERIA:
+        raise UserError(field, f"unknown criterion {name!r}",
+                        f"choose one of {sorted(criteria.CRITERIA)}", name)
+    return criteria.CRITERIA[name]
+
+
+def criterion_params(name: str, model: Any, X_data_unit: Array, *, kappa: float = 0.0,
+                     xi: float = 0.0) -> dict[str, float]:
+    """Arguments of criterion ``name`` computed from the model and its data points.
+
+    μ_best, s_best: E_q and √V_q of the data point minimising E_q + κ√V_q (Alg. 2, eq. 4.36-4.38;
+    κ = 0 gives μ_best = min_j E_q[Ĵ(θ_j)] for EI/PI); ``xi`` is ξ·σ_f (Lizotte's scaling, 2.3.2),
+    with σ_f the model's signal sd in cost units.
+    """
+    info = check_criterion(name)
+    params: dict[str, float] = {}
+    needs = set(info.args) | ({"xi"} & set(info.options))
+    if {"mu_best", "s_best"} & needs:
+        m = model.moments(X_data_unit)
+        k = kappa if "kappa" in info.args else 0.0
+        _, mu_best, s_best = criteria.incumbent(m, k)
+        params["mu_best"] = mu_best
+        if "s_best" in needs:
+            params["s_best"] = s_best
+    if "kappa" in needs:
+        params["kappa"] = float(kappa)
+    if "xi" in needs:
+        params["xi"] = float(xi) * float(model.signal_sd_)
+    return params
+
+
+Objective = Callable[[Array], tuple[float, Array]]
+
+
+def criterion_objective(name: str, model: Any, params: Mapping[str, float]) -> Objective:
+    """u (D,) -> (criterion value, gradient (D,)) in unit space, in the criterion's own sense."""
+    info = check_criterion(name)
+    args = [params[a] for a in info.args]
+    opts = {k: params[k] for k in info.options if k in params}
+
+    def fun(u: Array) -> tuple[float, Array]:
+        m = model.moments(np.atleast_2d(u), grad=True)
+        v, g = info.func(m, *args, **opts)
+        return float(v[0]), np.zeros(u.shape[-1]) if g is None else np.asarray(g[0], dtype=float)
+
+    return fun
+
+
+def criterion_values(name: str, model: Any, params: Mapping[str, float], X_unit: Array) -> Array:
+    """Criterion ``name`` at X_unit (M, D), shape (M,), in the criterion's own sense."""
+    info = check_criterion(name)
+    m = model.moments(np.atleast_2d(X_unit))
+    v, _ = info.func(m, *[params[a] for a in info.args],
+                     **{k: params[k] for k in info.options if k in params})
+    return np.asarray(v, dtype=float)
+
+
+def unit_constraints(policy: Policy, center: Array | None = None, radius: float | None = None
+                     ) -> tuple[Callable[[Array], tuple[Array, Array]] | None, int]:
+    """The policy's c(θ) <= 0 in unit space, plus the ball ‖u − center‖² − radius² <= 0 if given.
+
+    Returns:
+        (u (D,) -> (c (m,), dc/du (m, D)), m), or (None, 0) when there is nothing to impose.
+    """
+    box = unit_box(policy)
+    cfun = box.constraints_in_unit(policy.constraints) if policy.n_constraints else None
+    if center is None or radius is None:
+        return cfun, policy.n_constraints
+    c0, r2 = np.asarray(center, dtype=float), float(radius) ** 2
+
+    def combined(u: Array) -> tuple[Array, Array]:
+        d = u - c0
+        ball_c, ball_dc = np.array([d @ d - r2]), 2.0 * d[None, :]
+        if cfun is None:
+            return ball_c, ball_dc
+        c, dc = cfun(u)
+        return np.concatenate([c, ball_c]), np.vstack([dc, ball_dc])
+
+    return combined, policy.n_constraints + 1
+
+
+def optimize_criterion(name: str, model: Any, params: Mapping[str, float], policy: Policy, *,
+                       starts: int, rng: np.random.Generator, candidates: Array | None = None,
+                       center: Array | None = None, radius: float | None = None) -> tuple[Array, float]:
+    """Multi-start constrained optimisation of a criterion over the unit box (Alg. 1/2 step b).
+
+    Searches u ∈ [0, 1]^D (or the box around ``center`` of half-width ``radius`` intersected
+    with the ball ‖u − center‖ <= radius, Alg. 4) under the policy's constraints mapped to unit
+    space, with ``starts`` random starts plus the best of ``candidates`` (e.g. the data points) as
+    an extra start; the result is never worse than that candidate.
+
+    Args:
+        candidates: unit-space points (K, D), feasible, scored as fall-back starts.
+
+    Returns:
+        (u* (D,) feasible, criterion value at u* in the criterion's own sense).
+    """
+    from varisk_cli.optim import NoFeasiblePoint, optimize
+
+    info = check_criterion(name)
+    maximize = info.sense == "max"
+    dim = policy.dim
+    lower, upper = np.zeros(dim), np.ones(dim)
+    if center is not None and radius is not None:
+        lower = np.clip(np.asarray(center) - radius, 0.0, 1.0)
+        upper = np.clip(np.asarray(center) + radius, 0.0, 1.0)
+    cfun, m = unit_constraints(policy, center, radius)
+    fun = criterion_objective(name, model, params)
+    best_u, best_v = None, None
+    if candidates is not None and len(candidates):
+        vals = criterion_values(name, model, params, candidates)
+        j = int(np.nanargmax(vals) if maximize else np.nanargmin(vals))
+        best_u, best_v = np.asarray(candidates[j], dtype=float), float(vals[j])
+    try:
+        res = optimize(fun, lower, upper, constraints=cfun, n_constraints=m, starts=int(starts), rng=rng,
+                       x0=None if best_u is None else best_u[None, :], maximize=maximize,
+                       batch_fun=lambda X: criterion_values(name, model, params, X))
+    except NoFeasiblePoint:
+        res = None
+    if res is not None and res.feasible and np.all(np.isfinite(res.x)):
+        better = best_v is None or (res.f > best_v if maximize else res.f < best_v)
+        if better:
+            best_u, best_v = np.asarray(res.x, dtype=float), float(res.f)
+    if best_u is None or best_v is None:
+        raise RuntimeError(f"the optimisation of {name} found no feasible point")
+    return np.clip(best_u, 0.0, 1.0), best_v
+
+
+def to_feasible_theta(policy: Policy, u: Array) -> Array:
+    """θ = from_unit(u), projected onto the feasible set when round-off left it just outside."""
+    theta = np.clip(unit_box(policy).from_unit(u), policy.lower, policy.upper)
+    if policy.violation(theta):
+        theta = project_feasible(policy, theta)
+    return theta

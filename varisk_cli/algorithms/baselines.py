@@ -30,7 +30,8 @@ class CMAES(Algorithm):
     by replaying ask/tell over the phase's complete generations in the history (same seed ⇒ same
     asks), then asks the current generation and returns its next ``n_max`` members. A resumed run
     therefore proposes exactly what the uninterrupted run did. A phase budget that is not a
-    multiple of the population size ends inside the last generation.
+    multiple of the population size ends inside the last generation. Trials without a finite cost
+    (`History.usable`) rank last in their generation.
 
     Constraints c(θ) <= 0: an infeasible candidate is replaced by its projection onto the feasible
     set (`project_feasible`), the projection is evaluated, and the candidate is ranked by
@@ -89,7 +90,7 @@ class CMAES(Algorithm):
         for g in range(n_gen):
             asked = es.ask()
             idx = rows[g * lam:(g + 1) * lam]
-            f = history.cost[idx].astype(float)
+            f = _rank_costs(history.cost[idx])
             d2 = np.array([self._phenotype(u)[1] for u in asked])
             spread = float(np.ptp(f)) if f.size > 1 else 1.0
             es.tell(asked, list(f + 100.0 * max(spread, 1e-12) * d2))
@@ -101,3 +102,13 @@ class CMAES(Algorithm):
                                 info={"cma_seed": seed, "generation": n_gen, "member": i,
                                       "repair_d2": moved}))
         return out
+
+
+def _rank_costs(cost: Array) -> Array:
+    """Costs of shape (λ,) with NaN replaced by a value worse than every finite one."""
+    f = np.asarray(cost, dtype=float).copy()
+    ok = np.isfinite(f)
+    if not ok.any():
+        return np.zeros_like(f)
+    f[~ok] = f[ok].max() + max(float(np.ptp(f[ok])), 1.0)
+    return f

@@ -78,7 +78,14 @@ def progress_reporter(label: str, quiet: bool = False) -> Iterator[Callable[[int
         yield lambda done, total, msg: None
         return
     if sys.stdout.isatty():
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("{task.fields[msg]}"), TimeElapsedColumn(), TimeRemainingColumn()) as bar:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Annotated, Any
@@ -110,11 +111,11 @@ def tasks(as_json: Annotated[bool, typer.Option("--json", help="Machine-readable
     """List the registered tasks with their policy kinds, cost terms and parameters."""
     from varisk_cli.tasks.registry import get_task_class, task_names
 
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name in task_names():
         cls = get_task_class(name)
-        params = {f: {"default": repr(fl.default) if fl.default is not fl.default_factory else "", "doc": fl.metadata.get("doc", "")}  # type: ignore[comparison-overlap]
-                  for f, fl in cls.param_fields().items()}
+        params = {f: {"default": repr(fl.default if fl.default is not dataclasses.MISSING else fl.default_factory()),  # type: ignore[operator]
+                      "doc": fl.metadata.get("doc", "")} for f, fl in cls.param_fields().items()}
         rows.append({"name": name, "summary": cls.summary, "policies": list(cls.policy_kinds),
                      "terms": dict(cls.cost_terms), "weights": dict(cls.default_weights), "params": params})
     if as_json:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -99,7 +99,7 @@ def command(
     sid = reselect_run(store, kappas=kappas, criterion=criterion, weights=weights or None, local=local,
                        center=c, radius=radius)
     sel = store.selection(sid)
-    rows = []
+    rows: list[dict[str, Any]] = []
     for i, k in enumerate(np.atleast_1d(sel["kappa"])):
         rows.append({"kappa": float(k), "theta": dict(zip(store.theta_names, map(float, np.atleast_2d(sel["theta"])[i]), strict=True)),
                      "pred_mean": float(np.atleast_1d(sel["pred_mean"])[i]), "pred_sd": float(np.atleast_1d(sel["pred_sd"])[i])})

@@ -7,7 +7,7 @@ from collections.abc import Callable
 
 import nlopt
 import numpy as np
-from scipy.linalg import cho_factor, lapack
+from scipy.linalg import lapack
 
 from varisk_cli.errors import ModelError
 
@@ -17,25 +17,24 @@ Array = np.ndarray
 JITTERS = (0.0, 1e-10, 1e-8, 1e-6, 1e-4)
 
 
+def _potrf(A: Array) -> Array | None:
+    """Lower Cholesky factor of A with the upper triangle zeroed, or None if A is not positive definite."""
+    L, info = lapack.dpotrf(A, lower=1, clean=1, overwrite_a=0)
+    return L if info == 0 and np.all(np.isfinite(np.diag(L))) else None
+
+
 def cholesky_jitter(A: Array, jitter: float | None = None) -> tuple[Array, float]:
     """Lower Cholesky factor of A (N, N) and the absolute jitter added to its diagonal.
 
     With ``jitter`` given, exactly that jitter is used (rebuilding a stored model); otherwise the
     ladder `JITTERS` (relative to mean(diag A)) is climbed until the factorisation succeeds.
     """
-    if jitter is not None:
-        L, _ = cho_factor(A + jitter * np.eye(A.shape[0]), lower=True, check_finite=False)
-        return np.tril(L), jitter
-    scale = float(np.mean(np.diag(A)))
-    for rel in JITTERS:
-        j = rel * scale
-        try:
-            L, _ = cho_factor(A + j * np.eye(A.shape[0]), lower=True, check_finite=False)
-        except np.linalg.LinAlgError:
-            continue
-        if np.all(np.isfinite(L)):
-            return np.tril(L), j
-    raise np.linalg.LinAlgError("matrix is not positive definite even with 1e-4 relative jitter")
+    ladder = (jitter,) if jitter is not None else tuple(r * float(np.mean(np.diag(A))) for r in JITTERS)
+    for j in ladder:
+        L = _potrf(A if j == 0.0 else A + j * np.eye(A.shape[0]))
+        if L is not None:
+            return L, j
+    raise np.linalg.LinAlgError("matrix is not positive definite even with the largest jitter")
 
 
 def cho_inverse(L: Array) -> Array:

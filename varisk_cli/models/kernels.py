@@ -21,22 +21,36 @@ Array = np.ndarray
 
 
 def se_scaled_sqdist(X1: Array, X2: Array | None, log_ls: Array) -> Array:
-    """Σ_d (x1_d - x2_d)² / ℓ_d², X1 (N, D), X2 (M, D) or None (= X1, exactly symmetric) -> (N, M)."""
+    """Σ_d (x1_d - x2_d)² / ℓ_d², X1 (N, D), X2 (M, D) or None (= X1) -> (N, M).
+
+    Computed as |a|² + |b|² - 2 a·b (one matrix product); with X2 None the result is exactly
+    symmetric with an exactly zero diagonal, which keeps K(X, X) symmetric for the Cholesky.
+    """
     ls = np.exp(np.asarray(log_ls, dtype=float))
     A = X1 / ls
-    Bm = A if X2 is None else X2 / ls
-    # Per-dimension differences instead of |a|²+|b|²-2a·b: exact zeros on the diagonal and for
-    # duplicated θ, which keeps K symmetric and its Cholesky factor well defined.
-    d2 = np.zeros((A.shape[0], Bm.shape[0]))
-    for d in range(A.shape[1]):
-        diff = A[:, d, None] - Bm[None, :, d]
-        d2 += diff * diff
-    return d2
+    sa = np.einsum("nd,nd->n", A, A)
+    if X2 is None:
+        d2 = A @ A.T
+        # The BLAS product is not bitwise symmetric; averaging with its transpose makes it so.
+        d2 += d2.T
+        d2 *= -1.0
+        d2 += sa[:, None] + sa[None, :]
+        np.fill_diagonal(d2, 0.0)
+    else:
+        Bm = X2 / ls
+        d2 = A @ Bm.T
+        d2 *= -2.0
+        d2 += sa[:, None]
+        d2 += np.einsum("nd,nd->n", Bm, Bm)[None, :]
+    return np.maximum(d2, 0.0, out=d2)
 
 
 def se(X1: Array, X2: Array | None, log_sf: float, log_ls: Array) -> Array:
     """k(X1, X2) (eq. 2.11), X1 (N, D), X2 (M, D) or None (= X1) -> (N, M)."""
-    return np.exp(2.0 * log_sf - 0.5 * se_scaled_sqdist(X1, X2, log_ls))
+    K = se_scaled_sqdist(X1, X2, log_ls)
+    K *= -0.5
+    K += 2.0 * log_sf
+    return np.exp(K, out=K)
 
 
 def se_trace_grad(X: Array, K: Array, G: Array, log_ls: Array) -> tuple[float, Array]:

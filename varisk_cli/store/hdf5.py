@@ -133,10 +133,10 @@ def create_index(path: Path, attrs: Mapping[str, Any], theta_names: list[str], t
     with h5py.File(tmp, "w") as f:
         for k, v in attrs.items():
             f.attrs[k] = v
-        dim, k = len(theta_names), len(term_names)
+        dim, n_terms = len(theta_names), len(term_names)
         empty: dict[str, np.ndarray] = {}
         for name in TRIAL_COLUMNS:
-            shape: tuple[int, ...] = (0, dim) if name == "theta" else (0, k) if name == "terms" else (0,)
+            shape: tuple[int, ...] = (0, dim) if name == "theta" else (0, n_terms) if name == "terms" else (0,)
             empty[name] = np.zeros(shape, dtype=object if _col_dtype(name) is STR else _col_dtype(name))
         g = f.create_group("trials")
         _write_columns(g, empty, resizable=True)

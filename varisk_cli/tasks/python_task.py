@@ -48,7 +48,7 @@ def load_callable(path: str) -> Callable[..., Any]:
     if not callable(fn):
         raise UserError("task.params.function", f"module {mod_name!r} has no callable {attr!r}",
                         "name a function defined in that module", path)
-    return fn  # type: ignore[no-any-return]
+    return fn
 
 
 @register_task
