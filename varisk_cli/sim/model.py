@@ -1,0 +1,294 @@
+"""The uBot-5 and its impact pendulum as an MJCF model generated from `UbotParams`.
+
+Bodies: a free-floating ``base`` (hip, wheel axle at its origin) with two sphere ``wheel_l/r``
+(differential drive; a sphere on a hinge rolls like a wheel and is the cheapest smooth contact), the
+``torso`` on a trunk-yaw hinge, a ``head``, two 4-DoF arms (shoulder pitch, roll, yaw; elbow) ending in
+unactuated spherical hands, and the pendulum ``bob`` on a world hinge behind the torso.
+
+Contacts are explicit pairs only: wheels-floor, hands-floor, torso/head-floor (bracing and falls), and
+bob-torso (the impact, soft: `UbotParams.bob_timeconst`). Warm-starting of the constraint solver is
+disabled so a step depends on the physics state alone: the chunked batch engine and the per-step
+reference loop then produce bit-identical trajectories.
+
+Joint sign conventions: positive shoulder pitch / elbow raise the arm forward, positive shoulder roll
+moves the arm outward, for both arms (mirrored axes). All eleven joints are driven by MuJoCo
+``dcmotor`` actuators (quasi-static DC motor: i = (v − K·ω_m)/R, τ_m = K·i, τ_joint = G·τ_m,
+|i| ≤ current limit), see `varisk_cli.sim.motors`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from varisk_cli.sim.params import UbotParams
+
+ArmMode = Literal["pd", "power"]
+
+ARM_JOINTS: tuple[str, ...] = (
+    "l_shoulder_pitch", "l_shoulder_roll", "l_shoulder_yaw", "l_elbow",
+    "r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow",
+)
+"""The 8 arm joints, in the column order of every ``(…, 8)`` arm array."""
+MOTORS: tuple[str, ...] = ("wheel_l", "wheel_r", "trunk_yaw", *ARM_JOINTS)
+"""The 11 DC motors, in the column order of every ``(…, 11)`` motor array (currents, voltages)."""
+
+
+def _arm_xml(side: str, y: float, p: UbotParams) -> str:
+    s = 1.0 if side == "l" else -1.0
+    la, lf = p.upper_arm_length, p.forearm_length
+    return f"""
+        <body name="{side}_upper_arm" pos="0 {y:.6g} {p.torso_size[2] - 0.03:.6g}">
+          <joint name="{side}_shoulder_pitch" axis="0 -1 0" range="-3.0 3.0"/>
+          <joint name="{side}_shoulder_roll" axis="{s:g} 0 0" range="-0.3 2.8"/>
+          <joint name="{side}_shoulder_yaw" axis="0 0 {s:g}" range="-1.6 1.6"/>
+          <geom type="capsule" size="0.03" fromto="0 0 0 0 0 {-la:.6g}" mass="{p.upper_arm_mass:.6g}"/>
+          <body name="{side}_forearm" pos="0 0 {-la:.6g}">
+            <joint name="{side}_elbow" axis="0 -1 0" range="-2.4 2.4"/>
+            <geom type="capsule" size="0.025" fromto="0 0 0 0 0 {-lf:.6g}" mass="{p.forearm_mass:.6g}"/>
+            <geom name="{side}_hand" type="sphere" size="{p.hand_radius:.6g}" pos="0 0 {-lf:.6g}"
+                  mass="{p.hand_mass:.6g}"/>
+            <site name="{side}_hand" pos="0 0 {-lf:.6g}"/>
+          </body>
+        </body>"""
+
+
+def _motor_xml(joint: str, gear: float, k: float, r: float, i_max: float, inputs: str, controller: str) -> str:
+    return (f'<dcmotor name="{joint}" joint="{joint}" gear="{gear:.9g}" motorconst="{k:.9g}" '
+            f'resistance="{r:.9g}" saturation="0 {i_max:.9g} 0" input="{inputs}" controller="{controller}"/>')
+
+
+def bob_pivot(p: UbotParams) -> np.ndarray:
+    """World position of the pendulum hinge, shape (3,) (m): the hanging bob rests `bob_gap` behind
+    the upright torso's back at `impact_height`."""
+    x = -(p.torso_size[0] / 2.0 + p.bob_radius + p.bob_gap)
+    return np.array([x, 0.0, p.impact_height + p.pendulum_length])
+
+
+def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd") -> str:
+    """MJCF text of the robot + pendulum.
+
+    ``arm_mode="pd"``: the arm motors take (position, velocity) set-points, tracked by a PD law in
+    torque space inside the motor driver (`arm_kp`, `arm_kd`), with back-EMF and the 13.1 V limit.
+    ``arm_mode="power"``: the arm motors take a raw terminal voltage (sec. 4.4.3).
+    The trunk always holds its set-point; the wheels take a torque command (LQR, current-controlled
+    driver limited by the supply voltage and `wheel_current_limit`).
+    """
+    r = p.wheel_radius
+    dx, wy, hz = p.torso_size
+    v = p.supply_voltage
+    g_a, k_a, g_w, k_w = p.arm_gear, p.arm_motorconst, p.wheel_gear, p.wheel_motorconst
+    kp_m, kd_m = p.arm_kp / g_a**2, p.arm_kd / g_a**2
+    pd_ctrl = f"{kp_m:.9g} 0 {kd_m:.9g} 0 0 {v:.9g}"
+    arm_inputs, arm_ctrl = ("pos vel", pd_ctrl) if arm_mode == "pd" else ("voltage", "0 0 0 0 0 0")
+    motors = [
+        _motor_xml(w, g_w, k_w, p.wheel_motor_resistance, p.wheel_current_limit, "ff", f"0 0 0 0 0 {v:.9g}")
+        for w in ("wheel_l", "wheel_r")
+    ]
+    motors.append(_motor_xml("trunk_yaw", g_a, k_a, p.arm_motor_resistance, p.arm_current_limit, "pos vel",
+                             pd_ctrl))
+    motors += [_motor_xml(j, g_a, k_a, p.arm_motor_resistance, p.arm_current_limit, arm_inputs, arm_ctrl)
+               for j in ARM_JOINTS]
+    sensors = "\n    ".join(
+        [f'<actuatorfrc name="frc_{m}" actuator="{m}"/>' for m in MOTORS]
+        + [f'<actuatorvel name="vel_{m}" actuator="{m}"/>' for m in MOTORS]
+    )
+    pivot = bob_pivot(p)
+    shoulder_y = wy / 2.0 + 0.04
+    ts, td = p.bob_timeconst, p.bob_dampratio
+    return f"""<mujoco model="ubot5">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{p.timestep:.9g}" integrator="implicitfast">
+    <flag warmstart="disable"/>
+  </option>
+  <default>
+    <joint damping="{p.joint_damping:.9g}"/>
+    <geom contype="0" conaffinity="0" friction="1 0.01 0.001"/>
+  </default>
+  <worldbody>
+    <geom name="floor" type="plane" size="0 0 0.05"/>
+    <body name="base" pos="0 0 {r:.9g}">
+      <freejoint name="root"/>
+      <geom name="base" type="box" size="0.07 0.13 0.05" pos="0 0 0.02" mass="{p.base_mass:.9g}"/>
+      <body name="wheel_l" pos="0 {p.wheel_track / 2:.9g} 0">
+        <joint name="wheel_l" axis="0 1 0" damping="0"/>
+        <geom name="wheel_l" type="sphere" size="{r:.9g}" mass="{p.wheel_mass:.9g}"/>
+      </body>
+      <body name="wheel_r" pos="0 {-p.wheel_track / 2:.9g} 0">
+        <joint name="wheel_r" axis="0 1 0" damping="0"/>
+        <geom name="wheel_r" type="sphere" size="{r:.9g}" mass="{p.wheel_mass:.9g}"/>
+      </body>
+      <body name="torso" pos="0 0 {p.trunk_height:.9g}">
+        <joint name="trunk_yaw" axis="0 0 1" range="-1.5 1.5"/>
+        <geom name="torso" type="box" size="{dx / 2:.9g} {wy / 2:.9g} {hz / 2:.9g}" pos="0 0 {hz / 2:.9g}"
+              mass="{p.torso_mass:.9g}"/>
+        <geom name="head" type="sphere" size="{p.head_radius:.9g}" pos="0 0 {hz + 0.03:.9g}"
+              mass="{p.head_mass:.9g}"/>
+        <site name="imu" pos="0 0 {hz / 2:.9g}"/>
+        {_arm_xml("l", shoulder_y, p)}
+        {_arm_xml("r", -shoulder_y, p)}
+      </body>
+    </body>
+    <body name="bob" pos="{pivot[0]:.9g} 0 {pivot[2]:.9g}">
+      <joint name="bob_hinge" axis="0 1 0" damping="0"/>
+      <geom name="bob" type="sphere" size="{p.bob_radius:.9g}" pos="0 0 {-p.pendulum_length:.9g}"
+            mass="{p.bob_mass:.9g}"/>
+    </body>
+  </worldbody>
+  <contact>
+    <pair geom1="floor" geom2="wheel_l"/>
+    <pair geom1="floor" geom2="wheel_r"/>
+    <pair geom1="floor" geom2="l_hand"/>
+    <pair geom1="floor" geom2="r_hand"/>
+    <pair geom1="floor" geom2="torso"/>
+    <pair geom1="floor" geom2="head"/>
+    <pair geom1="bob" geom2="torso" condim="1" solref="{ts:.9g} {td:.9g}"/>
+  </contact>
+  <actuator>
+    {chr(10).join("    " + m for m in motors).strip()}
+    <motor name="bob_catch" joint="bob_hinge"/>
+  </actuator>
+  <sensor>
+    <framequat name="imu_quat" objtype="site" objname="imu"/>
+    <gyro name="imu_gyro" site="imu"/>
+    <accelerometer name="imu_acc" site="imu"/>
+    {sensors}
+  </sensor>
+</mujoco>
+"""
+
+
+@dataclass(frozen=True)
+class UbotIndex:
+    """Addresses into the FULLPHYSICS state vector, ``ctrl`` and ``sensordata`` of a compiled model.
+
+    State layout (``mj_stateSize(m, mjSTATE_FULLPHYSICS)``): [time, qpos (nq), qvel (nv), ...].
+    """
+
+    nstate: int
+    nu: int
+    qpos: int
+    qvel: int
+    base_quat: int
+    wheel_q: np.ndarray
+    wheel_v: np.ndarray
+    arm_q: np.ndarray
+    arm_v: np.ndarray
+    trunk_q: int
+    bob_q: int
+    bob_v: int
+    wheel_ctrl: np.ndarray
+    trunk_ctrl: np.ndarray
+    arm_ctrl: np.ndarray
+    bob_ctrl: int
+    quat_sensor: int
+    gyro_sensor: int
+    acc_sensor: int
+    frc_sensor: np.ndarray
+    vel_sensor: np.ndarray
+    motorconst: np.ndarray
+    resistance: np.ndarray
+
+
+def model_index(m: mujoco.MjModel) -> UbotIndex:
+    """Named addresses for a model built by `build_model`."""
+    nq = m.nq
+    q0, v0 = 1, 1 + nq
+
+    def jq(name: str) -> int:
+        return q0 + int(m.joint(name).qposadr[0])
+
+    def jv(name: str) -> int:
+        return v0 + int(m.joint(name).dofadr[0])
+
+    def ca(name: str) -> np.ndarray:
+        i = m.actuator(name).id
+        return np.arange(int(m.actuator_ctrladr[i]), int(m.actuator_ctrladr[i] + m.actuator_ctrlnum[i]))
+
+    def sa(name: str) -> int:
+        return int(m.sensor(name).adr[0])
+
+    motor_ids = [m.actuator(n).id for n in MOTORS]
+    return UbotIndex(
+        nstate=mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS),
+        nu=mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_CTRL),
+        qpos=q0,
+        qvel=v0,
+        base_quat=jq("root") + 3,
+        wheel_q=np.array([jq("wheel_l"), jq("wheel_r")]),
+        wheel_v=np.array([jv("wheel_l"), jv("wheel_r")]),
+        arm_q=np.array([jq(j) for j in ARM_JOINTS]),
+        arm_v=np.array([jv(j) for j in ARM_JOINTS]),
+        trunk_q=jq("trunk_yaw"),
+        bob_q=jq("bob_hinge"),
+        bob_v=jv("bob_hinge"),
+        wheel_ctrl=np.array([ca("wheel_l")[0], ca("wheel_r")[0]]),
+        trunk_ctrl=ca("trunk_yaw"),
+        arm_ctrl=np.stack([ca(j) for j in ARM_JOINTS]),
+        bob_ctrl=int(ca("bob_catch")[0]),
+        quat_sensor=sa("imu_quat"),
+        gyro_sensor=sa("imu_gyro"),
+        acc_sensor=sa("imu_acc"),
+        frc_sensor=np.array([sa(f"frc_{n}") for n in MOTORS]),
+        vel_sensor=np.array([sa(f"vel_{n}") for n in MOTORS]),
+        motorconst=np.array([m.actuator_gainprm[i, 1] for i in motor_ids]),
+        resistance=np.array([m.actuator_gainprm[i, 0] for i in motor_ids]),
+    )
+
+
+def release_angle(p: UbotParams, momentum: float) -> float:
+    """Bob hinge angle (rad, positive = behind the robot) from which a release at rest reaches the torso
+    with linear momentum ``momentum`` (Ns): energy conservation, v² = 2gL(cos θ_c − cos θ_0), where
+    θ_c ≈ 0 is the angle at first contact. Raises if the momentum needs more than a horizontal release."""
+    if momentum <= 0.0:
+        return 0.0
+    v = momentum / p.bob_mass
+    c = 1.0 - v * v / (2.0 * 9.81 * p.pendulum_length)
+    if c <= 0.0:
+        raise ValueError(f"impact momentum {momentum} Ns needs a release beyond horizontal; "
+                         f"increase UbotParams.pendulum_length")
+    return math.acos(c)
+
+
+@functools.lru_cache(maxsize=16)
+def build_model(p: UbotParams, arm_mode: ArmMode = "pd") -> mujoco.MjModel:
+    """Compile the model (cached per parameter set and arm mode; treat the result as read-only)."""
+    if arm_mode not in ("pd", "power"):
+        raise ValueError(f"arm_mode must be 'pd' or 'power', got {arm_mode!r}")
+    return mujoco.MjModel.from_xml_string(ubot_xml(p, arm_mode))
+
+
+def upright_qpos(m: mujoco.MjModel, p: UbotParams) -> np.ndarray:
+    """qpos (nq,) of the upright robot at rest, arms at `UbotParams.arm_initial`, bob hanging, with
+    the base at the height where the soft wheel contacts carry the weight (bisection on the vertical
+    acceleration), so an episode starts without a drop."""
+    d = mujoco.MjData(m)
+    qpos = m.qpos0.copy()
+    for name, angle in zip(ARM_JOINTS, p.arm_initial, strict=True):
+        qpos[m.joint(name).qposadr[0]] = angle
+    z_adr = int(m.joint("root").qposadr[0]) + 2
+    lo, hi = qpos[z_adr] - 0.01, qpos[z_adr]
+    for _ in range(50):
+        qpos[z_adr] = 0.5 * (lo + hi)
+        d.qpos[:] = qpos
+        mujoco.mj_forward(m, d)
+        lo, hi = (qpos[z_adr], hi) if d.qacc[2] > 0.0 else (lo, qpos[z_adr])
+    qpos[z_adr] = 0.5 * (lo + hi)
+    return qpos
+
+
+def initial_state(m: mujoco.MjModel, p: UbotParams, bob_angle: float) -> np.ndarray:
+    """FULLPHYSICS state (nstate,) at t = 0: `upright_qpos` at rest with the bob held at ``bob_angle``
+    (rad, positive behind the robot)."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = upright_qpos(m, p)
+    d.qpos[m.joint("bob_hinge").qposadr[0]] = bob_angle
+    mujoco.mj_forward(m, d)
+    s = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(m, d, s, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    return s

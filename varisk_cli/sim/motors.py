@@ -1,0 +1,30 @@
+"""Motor current, terminal voltage and electrical energy from MuJoCo ``dcmotor`` outputs.
+
+MuJoCo's quasi-static DC motor (``dcmotor`` without inductance): the motor-side torque is
+τ_m = K·i (the actuator force, clamped by the driver's current limit) and the terminal voltage is
+v = i·R + K·ω_m, with ω_m = G·q̇ the motor speed (the actuator velocity). So the current of every
+motor is an output, i = τ_m / K, and the energy drawn from the supply is the thesis' ∫ I(t)·V dt with
+I the total absolute current and V = 13.1 V (eqs. 3.10, 4.43).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+Array = np.ndarray
+
+
+def motor_current(actuator_force: Array, motorconst: Array) -> Array:
+    """Current i = τ_m / K (A), shape of ``actuator_force`` (…, n_motors); ``motorconst`` (n_motors,)."""
+    return actuator_force / motorconst
+
+
+def terminal_voltage(current: Array, actuator_velocity: Array, motorconst: Array, resistance: Array) -> Array:
+    """Terminal voltage v = i·R + K·ω_m (V), shape (…, n_motors)."""
+    return current * resistance + motorconst * actuator_velocity
+
+
+def supply_power(current: Array, supply_voltage: float) -> Array:
+    """Power drawn from the supply, P = V · Σ_motors |i| (W), shape (…) from current (…, n_motors);
+    the integrand of the energy term of eqs. 3.10 and 4.43."""
+    return supply_voltage * np.abs(current).sum(axis=-1)
