@@ -128,12 +128,19 @@ def _noise_nodes(p: _Parts, n_nodes: int) -> tuple[Array, Array, Array, Array]:
 
 
 def _s2_coef(s2: Array, sigma: Array, rho: Array, weights: Array, f_g: Array, f_gg: Array) -> Array:
-    """∂/∂σ*² of Σ_i weights_i f(g_i), g_i = μ* + √2 σ* ρ_i, given f'(g_i), f''(g_i) of shape (M, n)."""
+    """∂/∂σ*² of Σ_i weights_i f(g_i), g_i = μ* + √2 σ* ρ_i, given f'(g_i), f''(g_i) of shape (M, n).
+
+    ``weights`` are (n,) or, for a tilted rule, (M, n).
+    """
     big = s2 > _S2_TINY
-    sig = np.where(big, sigma, 1.0)
-    moving = np.sum(f_g * rho * weights, axis=1) / (_SQRT2 * sig)
+    all_big = bool(np.all(big))
+    if all_big or np.any(big):
+        sig = sigma if all_big else np.where(big, sigma, 1.0)
+        moving = np.sum(f_g * weights * rho, axis=1) / (_SQRT2 * sig)
+        if all_big:
+            return moving
     heat = 0.5 * np.sum(f_gg * weights, axis=1)
-    return np.where(big, moving, heat)
+    return heat if not np.any(big) else np.where(big, moving, heat)
 
 
 def _given_g(kind: str, d: Array, V: Array) -> tuple[Array, Array, Array, Array]:
@@ -171,7 +178,8 @@ def _improvement(kind: str, p: _Parts, d: Array, dd: tuple[Array, Array, Array, 
                  noise: bool, n_nodes: int) -> Result:
     """∫ F(d, c*² + e^{g}) N(g | μ*, σ*²) dg by Gauss–Hermite, and its θ-gradient.
 
-    ``dd`` are the coefficients of ∂d/∂θ on (da, dc2, dmu, ds2) (d may depend on θ through s*).
+    ``dd`` are the coefficients of ∂d/∂θ on (da, dc2, dmu, ds2) (d may depend on θ through s*);
+    None means d = const − a*.
     """
     M = p.a.shape[0]
     if noise:
@@ -188,11 +196,13 @@ def _improvement(kind: str, p: _Parts, d: Array, dd: tuple[Array, Array, Array, 
     f_g = FV * ev
     cmu = f_g @ w
     cs2 = _s2_coef(p.s2, sigma, rho, w, f_g, FVV * ev * ev + f_g) if noise else np.zeros(M)
-    assert dd is not None
-    ca = Ed * dd[0]
-    cc2 = EV + Ed * dd[1]
-    cmu = cmu + Ed * dd[2]
-    cs2 = cs2 + Ed * dd[3]
+    if dd is None:
+        ca, cc2 = -Ed, EV
+    else:
+        ca = Ed * dd[0]
+        cc2 = EV + Ed * dd[1]
+        cmu = cmu + Ed * dd[2]
+        cs2 = cs2 + Ed * dd[3]
     return values, _chain(p, ca, cc2, cmu, cs2)
 
 
@@ -232,9 +242,7 @@ def expected_improvement(m: Moments, mu_best: float, xi: float = 0.0, *, n_nodes
     """
     p = _parts(m)
     d = float(mu_best) - p.a + float(xi)
-    dd = None if p.grads is None else (-np.ones_like(p.a), np.zeros_like(p.a), np.zeros_like(p.a),
-                                       np.zeros_like(p.a))
-    return _improvement("ei", p, d, dd, noise, n_nodes)
+    return _improvement("ei", p, d, None, noise, n_nodes)
 
 
 def probability_of_improvement(m: Moments, mu_best: float, xi: float = 0.0, *, n_nodes: int = 45,
@@ -248,9 +256,7 @@ def probability_of_improvement(m: Moments, mu_best: float, xi: float = 0.0, *, n
     """
     p = _parts(m)
     d = float(mu_best) - p.a + float(xi)
-    dd = None if p.grads is None else (-np.ones_like(p.a), np.zeros_like(p.a), np.zeros_like(p.a),
-                                       np.zeros_like(p.a))
-    return _improvement("pi", p, d, dd, noise, n_nodes)
+    return _improvement("pi", p, d, None, noise, n_nodes)
 
 
 def expected_risk_improvement(m: Moments, kappa: float, mu_best: float, s_best: float, xi: float = 0.0,
