@@ -145,10 +145,10 @@ def test_errors_in_the_objective_propagate():
 
 
 def test_x0_rows_are_projected_and_infeasible_ones_skipped():
-    x0 = np.array([[5.0, 5.0], [0.5, 0.5]])  # first: outside the disc after projection onto the box
+    x0 = np.array([[5.0, 5.0], [0.5, 0.5], [np.nan, 0.0]])  # first: outside the disc once projected
     r = optimize(quadratic([0.7, 0.0]), -np.ones(2), np.ones(2), constraints=unit_disc,
                  rng=np.random.default_rng(5), starts=2, x0=x0)
-    assert r.n_starts == 3  # the infeasible x0 row is dropped
+    assert r.n_starts == 3  # the infeasible and the NaN x0 rows are dropped
     np.testing.assert_allclose(r.x, [0.7, 0.0], atol=1e-6)
     with pytest.raises(ValueError, match="x0 must have shape"):
         optimize(quadratic([0.0, 0.0]), -np.ones(2), np.ones(2), rng=np.random.default_rng(0), x0=np.zeros((1, 3)))
@@ -182,3 +182,26 @@ def test_local_optimisation_with_constraints_and_the_box_option_of_optimize():
     box = optimize(quadratic([1.0, -1.0]), -np.ones(2), np.ones(2), center=np.zeros(2), radius=[0.2, 0.4],
                    rng=np.random.default_rng(9), starts=3)
     np.testing.assert_allclose(box.x, [0.2, -0.4], atol=1e-8)
+
+
+def test_maximises_expected_improvement_built_from_moments():
+    """End to end with a criterion: EI of a* = Σ(x − 0.3)², constant spread, peaks at x = 0.3."""
+    from varisk_cli.criteria import expected_improvement
+    from varisk_cli.models.base import Moments
+
+    def moments(X, grad):
+        X = np.atleast_2d(X)
+        M, D = X.shape
+        a, c2, mu, s2 = np.sum((X - 0.3) ** 2, axis=1), np.full(M, 0.2), np.full(M, -2.0), np.full(M, 0.5)
+        if not grad:
+            return Moments(a, c2, mu, s2)
+        z = np.zeros((M, D))
+        return Moments(a, c2, mu, s2, 2 * (X - 0.3), z, z, z)
+
+    def fun(x):
+        v, g = expected_improvement(moments(x, True), 0.1, 0.05)
+        return float(v[0]), g[0]
+
+    r = optimize(fun, np.zeros(3), np.ones(3), rng=np.random.default_rng(0), maximize=True,
+                 batch_fun=lambda X: expected_improvement(moments(X, False), 0.1, 0.05)[0])
+    np.testing.assert_allclose(r.x, [0.3] * 3, atol=1e-4)

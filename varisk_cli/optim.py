@@ -225,7 +225,7 @@ def _optimize(fun: Objective, lower: Array, upper: Array, *, constraints: Constr
         given = np.atleast_2d(np.asarray(x0, dtype=float))
         if given.ndim != 2 or given.shape[1] != D:
             raise ValueError(f"x0 must have shape (k, {D}), got {np.shape(x0)}")
-        given = np.clip(given, lower, upper)  # projected onto the box
+        given = np.clip(given[np.all(np.isfinite(given), axis=1)], lower, upper)  # projected onto the box
         if prob.constraints is not None:
             given = given[[prob.feasible(x) for x in given]]  # constraint-violating starts are skipped
 
@@ -271,7 +271,8 @@ def optimize(fun: Objective, lower: Array, upper: Array, *,
     """Multi-start local optimisation of ``fun`` over a box with inequality constraints c(x) <= 0.
 
     Start points: uniform in the box, rejection-sampled to satisfy the constraints, plus the rows
-    of ``x0`` (projected onto the box; rows violating the constraints are skipped).
+    of ``x0`` (projected onto the box; non-finite rows and rows violating the constraints are
+    skipped).
     * With ``batch_fun``: a pool of ``x0`` and ``n_candidates`` (default max(20·starts, 200))
       feasible random points is valued in one call; the best ⌈starts/2⌉ and ⌊starts/2⌋ others drawn
       at random from the rest (against all starts falling in one basin) start the local runs.
