@@ -24,7 +24,17 @@ def terminal_voltage(current: Array, actuator_velocity: Array, motorconst: Array
     return current * resistance + motorconst * actuator_velocity
 
 
+def ordered_sum(a: Array, axis: int) -> Array:
+    """Sum along ``axis`` in index order: bit-identical whatever the other dimensions (numpy's
+    vectorised reductions change their summation order with the array's shape)."""
+    a = np.moveaxis(a, axis, 0)
+    total = a[0].copy()
+    for part in a[1:]:
+        total += part
+    return total
+
+
 def supply_power(current: Array, supply_voltage: float) -> Array:
     """Power drawn from the supply, P = V · Σ_motors |i| (W), shape (…) from current (…, n_motors);
     the integrand of the energy term of eqs. 3.10 and 4.43."""
-    return supply_voltage * np.abs(current).sum(axis=-1)
+    return supply_voltage * ordered_sum(np.abs(current), axis=-1)

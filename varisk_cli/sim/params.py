@@ -83,7 +83,7 @@ class UbotParams:
     """Wheel motor terminal resistance (Ω); assumed."""
     wheel_no_load_speed: float = 25.0
     """Wheel speed at 13.1 V with no load (rad/s, 2.25 m/s at the rim); assumed."""
-    wheel_current_limit: float = 8.0
+    wheel_current_limit: float = 3.2
     """Wheel motor driver current limit (A); calibrated (bounds the LQR's wheel torque)."""
     joint_speed_limit: float = 5.0 * math.pi / 4.0
     """Arm joint no-load speed at 13.1 V (rad/s); thesis sec. 3.3.3. Sets the arm motor constant."""

@@ -1,0 +1,78 @@
+"""The arm-controller interface of the batched engine, and the two controllers the simulator owns.
+
+An `ArmController` is evaluated once per control tick for the whole batch. Policies (cubic-spline
+reference trajectories, sec. 3.3.3; exponential power profiles, sec. 4.4.3) implement it on top of
+this module; the engine holds the arms at `UbotParams.arm_initial` until it calls them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from varisk_cli.sim.model import ArmMode
+from varisk_cli.sim.params import UbotParams
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class ArmObs:
+    """What an arm controller sees at a control tick, for a batch of B episodes.
+
+    Attributes:
+        t: (B,) time since the episode started (s).
+        t_response: (B,) time since the arm response began (s): the impact detection time plus
+            `UbotParams.response_delay`; ``-inf`` until an impact is detected. Negative: hold.
+        q: (B, 8) arm joint angles in `ARM_JOINTS` order (rad).
+        qd: (B, 8) arm joint velocities (rad/s).
+    """
+
+    t: Array
+    t_response: Array
+    q: Array
+    qd: Array
+
+
+class ArmController(Protocol):
+    """Arm commands for a batch, one call per control tick.
+
+    ``mode == "pd"``: return (B, 2, 8): joint position references (rad) in ``[:, 0]`` and velocity
+    references (rad/s) in ``[:, 1]``, tracked by the fixed joint PD controllers in the motor drivers.
+    ``mode == "power"``: return (B, 8) commanded motor power as a signed fraction of the supply voltage
+    in [-1, 1] (clipped), applied as terminal voltage (sec. 4.4.3).
+    """
+
+    mode: ArmMode
+
+    def __call__(self, obs: ArmObs) -> Array: ...
+
+
+class HoldArms:
+    """The fixed-arm policy: PD references at `UbotParams.arm_initial`, zero velocity."""
+
+    mode: ArmMode = "pd"
+
+    def __init__(self, params: UbotParams) -> None:
+        self.params = params
+
+    def __call__(self, obs: ArmObs) -> Array:
+        ref = np.zeros((obs.q.shape[0], 2, 8))
+        ref[:, 0] = np.asarray(self.params.arm_initial)
+        return ref
+
+
+def retraction_power(q: Array, qd: Array, q_nominal: Array, params: UbotParams) -> Array:
+    """The fixed low-gain linear position controller that retracts the arms in power mode (sec. 4.4.3),
+    as power-mode commands (B, 8) in [-1, 1].
+
+    Joint torque τ = k_p (q_nominal − q) − k_d q̇ (`retract_kp`, `retract_kd`) is produced by the terminal
+    voltage v = R·τ/(K·G) + K·G·q̇ (current τ/(K·G) plus back-EMF), divided by the supply voltage.
+    Shapes: q, qd (B, 8); q_nominal (8,) or (B, 8).
+    """
+    kg = params.arm_motorconst * params.arm_gear
+    tau = params.retract_kp * (q_nominal - q) - params.retract_kd * qd
+    volts = params.arm_motor_resistance * tau / kg + kg * qd
+    return np.clip(volts / params.supply_voltage, -1.0, 1.0)

@@ -1,0 +1,367 @@
+"""Batched closed-loop impact rollouts of the uBot-5: a fast engine and its per-step reference.
+
+An episode: the robot balances upright (fixed LQR, `varisk_cli.sim.lqr`) with a persistent sway; at
+t = 0 the pendulum bob is released from the angle that gives the drawn momentum and strikes the
+torso's back ~0.5 s later; the IMU detects the impact and, `response_delay` later, the arm controller
+takes over the arms (sec. 3.3.2). A failure detector (|pitch| > `fail_pitch`, latched) stands in for
+the safety rig; the bob is caught `catch_delay` after the impact so it does not strike twice.
+
+`simulate_batch` steps all episodes together in C (``mujoco.rollout`` with a persistent thread pool,
+`control_substeps` physics steps per control tick) and evaluates the sensors, the LQR, the failure
+and impact detectors and the arm controller for the whole batch as a fixed number of numpy
+operations per tick. `simulate_reference` runs one episode at a time with ``mj_step`` in a plain
+Python loop and gives bit-identical results (tested).
+
+Randomness: each episode draws everything from its own ``np.random.Generator`` at the start, in a
+fixed order (momentum, sway phase, sensor noise for every tick), so an episode's trajectory does not
+depend on the other episodes in its batch.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from varisk_cli.sim.arms import ArmController, ArmObs
+from varisk_cli.sim.lqr import BalanceLqr, design_lqr
+from varisk_cli.sim.model import UbotIndex, build_model, initial_state, model_index, release_angle
+from varisk_cli.sim.motors import motor_current, ordered_sum, supply_power, terminal_voltage
+from varisk_cli.sim.params import UbotParams
+
+Array = np.ndarray
+_FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_N_NOISE = 3  # pitch, pitch rate, forward acceleration
+
+
+@dataclass
+class BatchResult:
+    """Outcome of B episodes, recorded at ``record_hz`` (T samples, t = 0, 1/record_hz, …).
+
+    Time series are ``(B, T, …)``: episode i's series is ``result.<name>[i]``. After an episode
+    diverges its samples are NaN.
+
+    Attributes:
+        t: (T,) sample times (s).
+        pitch: (B, T) torso pitch (rad, positive forward), true value.
+        pitch_rate: (B, T) torso pitch rate (rad/s), true value.
+        wheel_x: (B, T) wheel position r·(φ + θ) (m), true value.
+        wheel_v: (B, T) wheel velocity (m/s), true value.
+        arm_q, arm_qd: (B, T, 8) arm joint angles (rad) and velocities (rad/s), `ARM_JOINTS` order.
+        current: (B, T, 11) motor currents (A), `MOTORS` order.
+        voltage: (B, T, 11) motor terminal voltages (V).
+        power: (B, T) supply power V·Σ|I| (W), the integrand of eqs. 3.10 and 4.43.
+        energy: (B,) ∫ V·Σ|I| dt over the episode (J), integrated at the physics rate.
+        motor_energy: (B, 11) the same per motor (J).
+        energy_after_failure: (B,) the part of ``energy`` drawn after the failure (J), for g(x) in 3.10.
+        failed: (B,) the failure detector latched.
+        fail_time: (B,) when it latched (s), NaN if never.
+        impact_time: (B,) when the IMU detected the impact (s), NaN if never.
+        momentum: (B,) bob momentum drawn for the episode (Ns).
+        sway_phase: (B,) phase of the balancing sway at t = 0 (rad).
+        diverged: (B,) the simulation became numerically unstable (flagged, not raised).
+        warning: B strings, why an episode diverged ("" otherwise).
+    """
+
+    t: Array
+    pitch: Array
+    pitch_rate: Array
+    wheel_x: Array
+    wheel_v: Array
+    arm_q: Array
+    arm_qd: Array
+    current: Array
+    voltage: Array
+    power: Array
+    energy: Array
+    motor_energy: Array
+    energy_after_failure: Array
+    failed: Array
+    fail_time: Array
+    impact_time: Array
+    momentum: Array
+    sway_phase: Array
+    diverged: Array
+    warning: list[str]
+
+
+def _check_args(params: UbotParams, horizon: float, record_hz: float) -> tuple[int, int]:
+    if not horizon > 0:
+        raise ValueError(f"horizon must be > 0 s, got {horizon}")
+    ticks_per_record = round(1.0 / (record_hz * params.control_dt))
+    if ticks_per_record < 1 or abs(ticks_per_record * record_hz * params.control_dt - 1.0) > 1e-9:
+        raise ValueError(f"record_hz={record_hz} must divide the control rate {1.0 / params.control_dt:g} Hz")
+    return math.ceil(round(horizon / params.control_dt, 9)), ticks_per_record
+
+
+class _Loop:
+    """Sensors, detectors, LQR and controls of B episodes at the control rate; shared by both engines."""
+
+    def __init__(self, params: UbotParams, lqr: BalanceLqr, ix: UbotIndex, controller: ArmController,
+                 momentum_target: Array, rngs: Sequence[np.random.Generator], n_ticks: int,
+                 ticks_per_record: int) -> None:
+        p = params
+        b = len(rngs)
+        self.p, self.lqr, self.ix, self.controller = p, lqr, ix, controller
+        self.momentum = np.empty(b)
+        self.sway_phase = np.empty(b)
+        self.noise = np.empty((b, n_ticks, _N_NOISE))
+        for i, rng in enumerate(rngs):
+            target = float(momentum_target[i])
+            offset = rng.uniform(-p.momentum_spread, p.momentum_spread)
+            self.momentum[i] = max(target + offset, 0.0) if target > 0.0 else 0.0
+            self.sway_phase[i] = rng.uniform(0.0, 2.0 * math.pi)
+            self.noise[i] = rng.standard_normal((n_ticks, _N_NOISE))
+        self.bob_angle = np.array([release_angle(p, mom) for mom in self.momentum])
+        self.detect_time = np.full(b, np.inf)
+        self.failed = np.zeros(b, dtype=bool)
+        self.fail_time = np.full(b, np.nan)
+        self.diverged = np.zeros(b, dtype=bool)
+        self.warning = [""] * b
+        self.prev_x = np.zeros(b)
+        self.energy = np.zeros(b)
+        self.motor_energy = np.zeros((b, len(ix.frc_sensor)))
+        self.energy_after_failure = np.zeros(b)
+        n_rec = (n_ticks - 1) // ticks_per_record + 1
+        self.ticks_per_record = ticks_per_record
+        self.rec = {name: np.full((b, n_rec, *shape), np.nan) for name, shape in (
+            ("pitch", ()), ("pitch_rate", ()), ("wheel_x", ()), ("wheel_v", ()), ("arm_q", (8,)),
+            ("arm_qd", (8,)), ("current", (11,)), ("voltage", (11,)), ("power", ()))}
+        self.t_rec = np.arange(n_rec) * ticks_per_record * p.control_dt
+
+    def controls(self, tick: int, state: Array, sens: Array) -> Array:
+        """Controls (B, nu) for the coming control period from the state (B, nstate) reached and the
+        sensor values (B, nsensordata) of the last physics step."""
+        p, ix, lq = self.p, self.ix, self.lqr
+        t = tick * p.control_dt
+        quat = sens[:, ix.quat_sensor:ix.quat_sensor + 4]
+        w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
+        pitch = np.arctan2(2.0 * (w * y - x * z), 1.0 - 2.0 * (x * x + y * y))
+        gyro = sens[:, ix.gyro_sensor:ix.gyro_sensor + 3]
+        acc_x = sens[:, ix.acc_sensor]
+        noise = self.noise[:, tick]
+
+        newly_failed = ~self.failed & (np.abs(pitch) > p.fail_pitch)
+        self.fail_time[newly_failed] = t
+        self.failed |= newly_failed
+        hit = ~np.isfinite(self.detect_time) & (acc_x + p.accel_noise * noise[:, 2] > p.impact_accel_threshold)
+        self.detect_time[hit] = t
+
+        sway = p.sway_amplitude * np.sin(2.0 * math.pi * p.sway_frequency * t + self.sway_phase)
+        pitch_m = pitch + p.pitch_noise * noise[:, 0] + sway
+        rate_m = gyro[:, 1] + p.gyro_noise * noise[:, 1]
+        enc = np.round(state[:, ix.wheel_q] / p.encoder_resolution) * p.encoder_resolution
+        x_m = p.wheel_radius * (0.5 * (enc[:, 0] + enc[:, 1]) + pitch_m)
+        v_m = (x_m - self.prev_x) / p.control_dt if tick > 0 else np.zeros_like(x_m)
+        self.prev_x = x_m
+        k = lq.K
+        u = -(k[0] * pitch_m + k[1] * rate_m + k[2] * x_m + k[3] * v_m)
+        turn = p.yaw_damping * gyro[:, 2]
+
+        ctrl = np.zeros((state.shape[0], ix.nu))
+        ctrl[:, ix.wheel_ctrl[0]] = u + turn
+        ctrl[:, ix.wheel_ctrl[1]] = u - turn
+        q = state[:, ix.arm_q]
+        qd = state[:, ix.arm_v]
+        t_resp = t - (self.detect_time + p.response_delay)
+        cmd = np.asarray(self.controller(ArmObs(t=np.full(q.shape[0], t), t_response=t_resp, q=q, qd=qd)))
+        if self.controller.mode == "pd":
+            ctrl[:, ix.arm_ctrl[:, 0]] = cmd[:, 0] * p.arm_gear
+            ctrl[:, ix.arm_ctrl[:, 1]] = cmd[:, 1] * p.arm_gear
+        else:
+            ctrl[:, ix.arm_ctrl[:, 0]] = np.clip(cmd, -1.0, 1.0) * p.supply_voltage
+        caught = t >= self.detect_time + p.catch_delay
+        ctrl[:, ix.bob_ctrl] = np.where(caught, -p.catch_damping * state[:, ix.bob_v], 0.0)
+
+        bad = ~np.all(np.isfinite(ctrl), axis=1) & ~self.diverged
+        for i in np.flatnonzero(bad):
+            self.warning[i] = f"non-finite control at t={t:.3f} s (arm controller output or sensor)"
+        self.diverged |= bad
+        ctrl[self.diverged] = 0.0
+
+        if tick % self.ticks_per_record == 0:
+            self._record(tick // self.ticks_per_record, state, sens, pitch, gyro[:, 1])
+        return ctrl
+
+    def _record(self, j: int, state: Array, sens: Array, pitch: Array, rate: Array) -> None:
+        p, ix, rec = self.p, self.ix, self.rec
+        ok = ~self.diverged
+        wq, wv = state[:, ix.wheel_q], state[:, ix.wheel_v]
+        cur = motor_current(sens[:, ix.frc_sensor], ix.motorconst)
+        values = {
+            "pitch": pitch,
+            "pitch_rate": rate,
+            "wheel_x": p.wheel_radius * (0.5 * (wq[:, 0] + wq[:, 1]) + pitch),
+            "wheel_v": p.wheel_radius * (0.5 * (wv[:, 0] + wv[:, 1]) + rate),
+            "arm_q": state[:, ix.arm_q],
+            "arm_qd": state[:, ix.arm_v],
+            "current": cur,
+            "voltage": terminal_voltage(cur, sens[:, ix.vel_sensor], ix.motorconst, ix.resistance),
+            "power": supply_power(cur, p.supply_voltage),
+        }
+        for name, v in values.items():
+            rec[name][ok, j] = v[ok]
+
+    def advance(self, tick: int, states: Array, sens: Array) -> None:
+        """Account for the physics steps of one control period: states (B, k, nstate) and sensor
+        values (B, k, nsensordata) of each of the k steps. Flags divergence, integrates energy."""
+        p, ix = self.p, self.ix
+        t_end = (tick + 1) * p.control_dt
+        finite = np.all(np.isfinite(states), axis=(1, 2)) & np.all(np.isfinite(sens), axis=(1, 2))
+        reset = np.abs(states[:, -1, 0] - t_end) > 1e-6
+        bad = (~finite | reset) & ~self.diverged
+        for i in np.flatnonzero(bad):
+            self.warning[i] = (f"MuJoCo warning near t={t_end:.3f} s: unstable simulation (NaN, Inf or huge "
+                               f"ctrl, qpos, qvel or qacc); episode stopped"
+                               if finite[i] else f"non-finite state near t={t_end:.3f} s")
+        self.diverged |= bad
+        current = motor_current(sens[:, :, ix.frc_sensor], ix.motorconst)
+        per_motor = p.supply_voltage * ordered_sum(np.abs(current), axis=1) * p.timestep
+        per_motor[self.diverged] = np.nan
+        self.motor_energy += per_motor
+        step_energy = ordered_sum(per_motor, axis=1)
+        self.energy += step_energy
+        self.energy_after_failure += np.where(self.failed, step_energy, 0.0)
+
+    def result(self) -> BatchResult:
+        rec = self.rec
+        detect = np.where(np.isfinite(self.detect_time), self.detect_time, np.nan)
+        return BatchResult(
+            t=self.t_rec, pitch=rec["pitch"], pitch_rate=rec["pitch_rate"], wheel_x=rec["wheel_x"],
+            wheel_v=rec["wheel_v"], arm_q=rec["arm_q"], arm_qd=rec["arm_qd"], current=rec["current"],
+            voltage=rec["voltage"], power=rec["power"], energy=self.energy, motor_energy=self.motor_energy,
+            energy_after_failure=self.energy_after_failure, failed=self.failed.copy(),
+            fail_time=self.fail_time, impact_time=detect, momentum=self.momentum,
+            sway_phase=self.sway_phase, diverged=self.diverged.copy(), warning=list(self.warning),
+        )
+
+
+def _setup(params: UbotParams, controller: ArmController, impact_momentum: float | Sequence[float],
+           rngs: Sequence[np.random.Generator], horizon: float, record_hz: float
+           ) -> tuple[mujoco.MjModel, UbotIndex, _Loop, Array, int]:
+    n = len(rngs)
+    target = np.asarray(impact_momentum, dtype=float)
+    if target.ndim > 1 or target.size not in (1, n):
+        raise ValueError(f"impact_momentum: need a scalar or one value per rngs entry ({n}), got shape "
+                         f"{target.shape}")
+    target = np.broadcast_to(target, (n,))
+    n_ticks, per_record = _check_args(params, horizon, record_hz)
+    m = build_model(params, controller.mode)
+    ix = model_index(m)
+    loop = _Loop(params, design_lqr(params), ix, controller, target, rngs, n_ticks, per_record)
+    state0 = np.stack([initial_state(m, params, a) for a in loop.bob_angle]) if n else np.empty((0, ix.nstate))
+    return m, ix, loop, state0, n_ticks
+
+
+def _initial_sensors(m: mujoco.MjModel, state: Array) -> Array:
+    """Sensor values (nsensordata,) at a state, as the control of tick 0 sees them."""
+    d = mujoco.MjData(m)
+    mujoco.mj_setState(m, d, state, _FULL)
+    mujoco.mj_forward(m, d)
+    return d.sensordata.copy()
+
+
+def simulate_batch(params: UbotParams, controller: ArmController, impact_momentum: float | Sequence[float],
+                   rngs: Sequence[np.random.Generator], horizon: float, *, record_hz: float = 100.0,
+                   nthread: int | None = None) -> BatchResult:
+    """Run B = len(rngs) impact episodes together.
+
+    Args:
+        params: simulation parameters.
+        controller: arm controller evaluated for the whole batch each control tick; its ``mode``
+            ("pd" or "power") selects the arm actuation.
+        impact_momentum: target bob momentum (Ns), scalar or (B,); the drawn momentum is uniform within
+            ± `momentum_spread`. 0 means no impact (the bob hangs at rest).
+        rngs: one Generator per episode; its only source of randomness.
+        horizon: episode length from the bob's release (s).
+        record_hz: sampling rate of the returned series (must divide the control rate).
+        nthread: rollout threads (default: min(CPU count, B)).
+
+    Returns:
+        `BatchResult`; numerically diverged episodes are flagged with a warning, never raised.
+    """
+    m, ix, loop, state, n_ticks = _setup(params, controller, impact_momentum, rngs, horizon, record_hz)
+    b, k = state.shape[0], params.control_substeps
+    if b == 0:
+        return loop.result()
+    nthread = min(os.cpu_count() or 1, b) if nthread is None else nthread
+    models = [m] * b
+    datas = [mujoco.MjData(m) for _ in range(max(nthread, 1))]
+    sens = np.tile(_initial_sensors(m, state[0]), (b, 1))
+    for i in range(1, b):
+        if loop.bob_angle[i] != loop.bob_angle[0]:
+            sens[i] = _initial_sensors(m, state[i])
+    states = np.empty((b, k, ix.nstate))
+    sensors = np.empty((b, k, m.nsensordata))
+    control = np.empty((b, k, ix.nu))
+    state0 = state.copy()
+    with mujoco.rollout.Rollout(nthread=nthread) as pool:
+        for tick in range(n_ticks):
+            control[:] = loop.controls(tick, state, sens)[:, None, :]
+            pool.rollout(models, datas, state, control, nstep=k, state=states, sensordata=sensors,
+                         skip_checks=True, control_spec=mujoco.mjtState.mjSTATE_CTRL.value,
+                         initial_warmstart=None, chunk_size=None)
+            loop.advance(tick, states, sensors)
+            state = np.where(loop.diverged[:, None], state0, states[:, -1])
+            sens = np.where(loop.diverged[:, None], 0.0, sensors[:, -1])
+    return loop.result()
+
+
+def simulate_reference(params: UbotParams, controller: ArmController,
+                       impact_momentum: float | Sequence[float], rngs: Sequence[np.random.Generator],
+                       horizon: float, *, record_hz: float = 100.0) -> BatchResult:
+    """The slow reference for `simulate_batch`: each episode alone, one ``mj_step`` per Python
+    iteration. Same arguments and result."""
+    n = len(rngs)
+    target = np.broadcast_to(np.asarray(impact_momentum, dtype=float), (n,))
+    parts = []
+    n_warn = len(mujoco.mjtWarning.__members__) - 1
+    for i in range(n):
+        m, ix, loop, state, n_ticks = _setup(params, controller, [float(target[i])], rngs[i:i + 1], horizon,
+                                             record_hz)
+        k = params.control_substeps
+        d = mujoco.MjData(m)
+        mujoco.mj_setState(m, d, state[0], _FULL)
+        sens = _initial_sensors(m, state[0])[None]
+        state0 = state.copy()
+        states = np.empty((1, k, ix.nstate))
+        sensors = np.empty((1, k, m.nsensordata))
+        for tick in range(n_ticks):
+            ctrl = loop.controls(tick, state, sens)
+            for j in range(k):
+                warned = sum(d.warning[w].number for w in range(n_warn))
+                d.ctrl[:] = ctrl[0]
+                mujoco.mj_step(m, d)
+                mujoco.mj_getState(m, d, states[0, j], _FULL)
+                sensors[0, j] = d.sensordata
+                if sum(d.warning[w].number for w in range(n_warn)) > warned:
+                    # as mujoco.rollout does: a warning stops the episode, its last state is repeated
+                    states[0, j + 1:] = states[0, j]
+                    sensors[0, j + 1:] = sensors[0, j]
+                    break
+            loop.advance(tick, states, sensors)
+            if loop.diverged[0]:
+                mujoco.mj_setState(m, d, state0[0], _FULL)
+                state, sens = state0.copy(), np.zeros_like(sens)
+            else:
+                state, sens = states[:, -1].copy(), sensors[:, -1].copy()
+        parts.append(loop.result())
+    return _concat(parts)
+
+
+def _concat(parts: list[BatchResult]) -> BatchResult:
+    fields = {}
+    for name in BatchResult.__dataclass_fields__:
+        vals = [getattr(r, name) for r in parts]
+        if name == "t":
+            fields[name] = vals[0]
+        elif name == "warning":
+            fields[name] = [w for v in vals for w in v]
+        else:
+            fields[name] = np.concatenate(vals, axis=0)
+    return BatchResult(**fields)
