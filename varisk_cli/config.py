@@ -19,6 +19,7 @@ import hashlib
 import json
 import math
 import re
+import typing
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -346,6 +347,7 @@ def _check_like(value: Any, default: Any) -> tuple[Any, str]:
 
 def _task_params(cfg: ExperimentConfig, task_cls: Any, problems: list[UserError]) -> dict[str, Any]:
     fields = task_cls.param_fields()
+    hints = typing.get_type_hints(task_cls.Params)
     params: dict[str, Any] = {}
     for key, value in cfg.task.params.items():
         if key not in fields:
@@ -353,7 +355,7 @@ def _task_params(cfg: ExperimentConfig, task_cls: Any, problems: list[UserError]
             problems.append(UserError(f"task.params.{key}", f"unknown parameter of task {cfg.task.name!r}", f"known parameters: {known}"))
             continue
         try:
-            checked = TypeAdapter(fields[key].type if not isinstance(fields[key].type, str) else Any).validate_python(value)
+            checked = TypeAdapter(hints.get(key, Any)).validate_python(value, strict=isinstance(value, str) and hints.get(key) in (float, int))
         except ValidationError as err:
             problems.append(UserError(f"task.params.{key}", err.errors()[0]["msg"], "correct the value", value))
             continue

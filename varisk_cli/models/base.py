@@ -17,7 +17,7 @@ Array = np.ndarray
 
 @dataclass
 class Moments:
-    """Predictive moments at M query points, in the model's (standardised) output units.
+    """Predictive moments at M query points, in cost units (the model undoes its standardisation).
 
     Attributes:
         a: latent cost mean a*, shape (M,).

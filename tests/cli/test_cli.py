@@ -1,0 +1,125 @@
+"""The CLI through typer's CliRunner: every command, JSON output, exit codes for bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from varisk_cli.cli.app import app
+from conftest import write_config
+
+runner = CliRunner()
+
+
+def _run(*args: str) -> tuple[int, str]:
+    res = runner.invoke(app, list(args))
+    return res.exit_code, res.output
+
+
+@pytest.fixture
+def run_dir(tmp_path: Path) -> Path:
+    cfg = write_config(tmp_path, evaluation={"kappas": [-1.0, 1.0], "repeats": 0},
+                       algorithm={"name": "random", "phases": [{"criterion": "random", "trials": 12}]})
+    code, out = _run("run", str(cfg), "-q")
+    assert code == 0, out
+    return tmp_path / "results" / "t"
+
+
+def test_help_lists_commands() -> None:
+    code, out = _run("--help")
+    assert code == 0
+    for cmd in ("run", "reselect", "evaluate", "report", "validate", "ls", "show", "tasks"):
+        assert cmd in out
+
+
+def test_validate_prints_resolved_config(cfg_path: Path) -> None:
+    code, out = _run("validate", str(cfg_path), "--json")
+    assert code == 0
+    assert json.loads(out)["cost"]["weights"] == {"cost": 1.0}
+
+
+def test_validate_bad_config_exits_2_without_traceback(tmp_path: Path) -> None:
+    code, out = _run("validate", str(write_config(tmp_path, task={"name": "nosuch"})))
+    assert code == 2 and "known tasks" in out and "Traceback" not in out
+
+
+def test_run_show_ls_report_json(run_dir: Path, tmp_path: Path) -> None:
+    code, out = _run("show", str(run_dir), "--json")
+    assert code == 0 and json.loads(out)["n_trials"] == 12
+    code, out = _run("show", str(run_dir), "--trial", "2", "--json")
+    assert code == 0 and json.loads(out)["trial"] == 2
+    code, out = _run("show", str(run_dir), "--config")
+    assert code == 0 and "synthetic_two_minima" in out
+    code, out = _run("ls", str(run_dir.parent), "--json")
+    assert code == 0 and json.loads(out)["runs"][0]["name"] == "t"
+    code, out = _run("report", str(run_dir), "--json", "--out", str(tmp_path / "rep"))
+    assert code == 0, out
+    rep = json.loads(out)
+    assert Path(rep["html"]).is_file() and all(Path(p).is_file() for p in rep["runs"][0]["figures"])
+    html = Path(rep["html"]).read_text()
+    assert "data:image/png;base64" in html and "selected policies" in html
+
+
+def test_run_refuses_existing_and_resumes(run_dir: Path, tmp_path: Path) -> None:
+    cfg = tmp_path / "t.yaml"
+    code, out = _run("run", str(cfg), "-q")
+    assert code == 2 and "--resume" in out
+    code, out = _run("run", str(cfg), "-q", "--resume")
+    assert code == 0, out
+    code, out = _run("run", str(cfg), "-q", "--resume", "seed=9")
+    assert code == 2 and "differs from the one stored" in out
+
+
+def test_show_and_report_on_something_that_is_not_a_run(tmp_path: Path) -> None:
+    for cmd in ("show", "report"):
+        code, out = _run(cmd, str(tmp_path))
+        assert code == 2 and "not a readable varisk run" in out
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "run.h5").write_bytes(b"\x89HDF\r\n\x1a\n" + b"\x00" * 50)
+    code, out = _run("show", str(bad))
+    assert code == 2 and "truncated" in out
+
+
+def test_reselect_and_evaluate(run_dir: Path) -> None:
+    code, out = _run("reselect", str(run_dir), "--kappa", "-1:1:3", "--json")
+    assert code == 0, out
+    sel = json.loads(out)
+    assert [r["kappa"] for r in sel["rows"]] == [-1.0, 0.0, 1.0]
+    code, out = _run("evaluate", str(run_dir), "--selection", str(sel["selection"]), "--repeats", "3", "--json")
+    assert code == 0, out
+    ev = json.loads(out)
+    assert len(ev["policies"]) == 3 and len(ev["tests"]) == 3
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--kappa", "abc"], "κ must be a number"),
+    (["--kappa", "nan"], "finite"),
+    (["--kappa", "1", "--criterion", "nosuch"], "cannot select policies by"),
+    (["--kappa", "1", "--weight", "nosuch=2"], "no cost term 'nosuch'"),
+    (["--kappa", "1", "--weight", "cost"], "term=number"),
+    (["--kappa", "1", "--local"], "positive neighbourhood radius"),
+    (["--kappa", "1", "--radius", "0.1"], "only applies with --local"),
+])
+def test_reselect_bad_input_changes_nothing(run_dir: Path, args: list[str], needle: str) -> None:
+    before = (run_dir / "run.h5").read_bytes()
+    code, out = _run("reselect", str(run_dir), *args)
+    assert code == 2 and needle in out, out
+    assert (run_dir / "run.h5").read_bytes() == before
+
+
+def test_evaluate_bad_input(run_dir: Path) -> None:
+    code, out = _run("evaluate", str(run_dir), "--selection", "99")
+    assert code == 2 and "no selection 99" in out
+    code, out = _run("evaluate", str(run_dir), "--theta", "2.0")
+    assert code == 2 and "outside its bounds" in out
+    code, out = _run("evaluate", str(run_dir))
+    assert code == 2
+
+
+def test_tasks_json() -> None:
+    code, out = _run("tasks", "--json")
+    assert code == 0 and {"synthetic_two_minima", "python"} <= {t["name"] for t in json.loads(out)}

@@ -1,0 +1,165 @@
+"""The runner end to end on tiny budgets: storage, resume, refusals, user-task failures, executors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from varisk_cli.config import load_config
+from varisk_cli.errors import UserError
+from varisk_cli.executors import ProcessExecutor, SerialExecutor
+from varisk_cli.runner import execute, run_dir_for
+from varisk_cli.seeding import rng_from_seed
+from varisk_cli.store.run import RunStore
+from conftest import write_config
+
+
+def _table(run: Path) -> dict[str, np.ndarray]:
+    t = RunStore.open(run).trials()
+    return {k: v for k, v in t.items() if k not in ("wall_time", "shard")}
+
+
+def _same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
+    assert a.keys() == b.keys()
+    for k in a:
+        if a[k].dtype == object:
+            assert list(a[k]) == list(b[k]), k
+        else:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_run_stores_every_rollout_readable_with_plain_h5py(tmp_path: Path) -> None:
+    cfg = load_config(write_config(tmp_path))
+    res = execute(cfg, run_dir_for(cfg))
+    assert res.n_trials == 6
+    with h5py.File(res.run_dir / "run.h5", "r") as f:
+        assert f.attrs["schema"] == "varisk-run" and f.attrs["schema_version"] == 1
+        assert f.attrs["status"] == "complete" and "git_commit" in json.loads(f.attrs["provenance"])
+        assert f["trials/theta"].shape == (6, 1) and list(f["trials/terms"].attrs["names"]) == ["cost"]
+        assert sorted(f["rollouts"], key=int) == [str(i) for i in range(6)]
+        eps = f["rollouts/3/noise"][()]
+        seed = int(f["trials/seed"][3])
+        x = float(f["trials/theta"][3, 0])
+        cost = float(f["trials/cost"][3])
+    # the stored seed replays the rollout exactly
+    assert eps[0] == rng_from_seed(seed).standard_normal()
+    from varisk_cli.tasks.synthetic import SyntheticTwoMinima
+    m, s = SyntheticTwoMinima.mean_fn(np.array([x]))[0], SyntheticTwoMinima.sd_fn(np.array([x]))[0]
+    assert cost == pytest.approx(m + s * eps[0])
+
+
+def test_same_seed_same_table_and_different_seed_differs(tmp_path: Path) -> None:
+    a = load_config(write_config(tmp_path, name="a"))
+    b = load_config(write_config(tmp_path, name="b"))
+    c = load_config(write_config(tmp_path, name="c", seed=2))
+    ra, rb, rc = (execute(x, run_dir_for(x)).run_dir for x in (a, b, c))
+    _same(_table(ra), _table(rb))
+    assert not np.array_equal(_table(ra)["theta"], _table(rc)["theta"])
+
+
+def test_existing_run_is_never_overwritten_without_force(tmp_path: Path) -> None:
+    cfg = load_config(write_config(tmp_path))
+    run = execute(cfg, run_dir_for(cfg)).run_dir
+    before = (run / "run.h5").read_bytes()
+    with pytest.raises(UserError, match="--resume to continue it, --force to replace it"):
+        execute(cfg, run)
+    assert (run / "run.h5").read_bytes() == before
+    execute(cfg, run, force=True)
+    assert RunStore.open(run).n_trials == 6
+
+
+def test_force_refuses_a_folder_that_is_not_a_run(tmp_path: Path) -> None:
+    cfg = load_config(write_config(tmp_path))
+    target = tmp_path / "precious"
+    target.mkdir()
+    (target / "thesis.tex").write_text("keep me")
+    with pytest.raises(UserError, match="not a varisk run"):
+        execute(cfg, target, force=True)
+    assert (target / "thesis.tex").read_text() == "keep me"
+
+
+def test_resume_with_a_different_config_is_refused(tmp_path: Path) -> None:
+    cfg = load_config(write_config(tmp_path))
+    run = execute(cfg, run_dir_for(cfg)).run_dir
+    other = load_config(write_config(tmp_path), ["seed=5"])
+    with pytest.raises(UserError, match="first difference: seed"):
+        execute(other, run, resume=True)
+
+
+def test_resume_of_a_complete_run_changes_nothing(tmp_path: Path) -> None:
+    cfg = load_config(write_config(tmp_path))
+    run = execute(cfg, run_dir_for(cfg)).run_dir
+    before = _table(run)
+    execute(cfg, run, resume=True)
+    _same(before, _table(run))
+
+
+def test_resume_after_losing_the_last_shards_gives_the_same_table(tmp_path: Path) -> None:
+    phases = [{"criterion": "random", "trials": 7}, {"criterion": "random", "trials": 5}]
+    cfg = load_config(write_config(tmp_path, algorithm={"name": "random", "phases": phases},
+                                   output={"dir": str(tmp_path / "results"), "shard_size": 2}))
+    run = execute(cfg, run_dir_for(cfg)).run_dir
+    full = _table(run)
+    shards = sorted((run / "shards").glob("shard_*.h5"))
+    for p in shards[3:]:  # a crash in the middle of the first phase's batch
+        p.unlink()
+    (run / "shards" / "shard_000009.h5.tmp").write_bytes(b"half-written")
+    assert RunStore.open(run).rebuild_index() == 6
+    execute(cfg, run, resume=True)
+    _same(full, _table(run))
+    assert not list((run / "shards").glob("*.tmp"))
+
+
+def test_python_task_failures_are_stored_and_the_run_goes_on(tmp_path: Path) -> None:
+    cfg = load_config(write_config(
+        tmp_path, task={"name": "python", "params": {"function": "userfuncs:flaky"}},
+        algorithm={"name": "grid", "phases": [{"criterion": "grid", "trials": 10, "points": 10, "repeats": 1}]}))
+    run = execute(cfg, run_dir_for(cfg)).run_dir
+    t = RunStore.open(run).trials()
+    x = t["theta"][:, 0]
+    raised = x > 0.7
+    nan = x < 0.2
+    assert t["failed"][raised | nan].all() and not t["failed"][~(raised | nan)].any()
+    assert all("the rig tipped over" in e for e in t["error"][raised])
+    assert all("NaN" in e for e in t["error"][nan])
+    assert np.isnan(t["cost"][raised]).all()
+
+
+def test_python_task_with_several_terms_and_weights(tmp_path: Path) -> None:
+    cfg = load_config(write_config(
+        tmp_path, task={"name": "python", "params": {"function": "userfuncs:quadratic", "terms": ["cost", "energy"]}},
+        cost={"weights": {"cost": 1.0, "energy": 0.5}}))
+    store = RunStore.open(execute(cfg, run_dir_for(cfg)).run_dir)
+    h = store.history()
+    np.testing.assert_allclose(h.cost, h.terms @ np.array([1.0, 0.5]))
+    np.testing.assert_allclose(store.history(weights={"cost": 1.0, "energy": 0.0}).cost, h.terms[:, 0])
+
+
+def test_unknown_user_function_is_a_user_error(tmp_path: Path) -> None:
+    cfg = load_config(write_config(tmp_path, task={"name": "python", "params": {"function": "userfuncs:nosuch"}}))
+    with pytest.raises(UserError, match="no callable 'nosuch'"):
+        execute(cfg, run_dir_for(cfg))
+
+
+@pytest.mark.slow
+def test_serial_process_and_dask_give_identical_tables(tmp_path: Path) -> None:
+    base = load_config(write_config(tmp_path, name="s"), ["algorithm.phases.0.trials=9"])
+    r_serial = execute(base, tmp_path / "serial", executor=SerialExecutor()).run_dir
+    pool = ProcessExecutor(2)
+    try:
+        r_pool = execute(base, tmp_path / "pool", executor=pool).run_dir
+    finally:
+        pool.close()
+    from varisk_cli.executors import DaskExecutor
+
+    dask = DaskExecutor(2)
+    try:
+        r_dask = execute(base, tmp_path / "dask", executor=dask).run_dir
+    finally:
+        dask.close()
+    _same(_table(r_serial), _table(r_pool))
+    _same(_table(r_serial), _table(r_dask))
