@@ -30,7 +30,8 @@ def test_log_posterior_gradient_matches_finite_differences():
     h = 1e-5
     fd = np.array(
         [
-            (gp_log_posterior(p + h * e, X, z, priors)[0] - gp_log_posterior(p - h * e, X, z, priors)[0]) / (2 * h)
+            (gp_log_posterior(p + h * e, X, z, priors)[0] - gp_log_posterior(p - h * e, X, z, priors)[0])
+            / (2 * h)
             for e in np.eye(p.size)
         ]
     )
@@ -99,9 +100,7 @@ def test_warm_start_only_runs_one_solve_and_is_deterministic():
     assert again.log_posterior_ == same.log_posterior_
 
 
-@pytest.mark.parametrize(
-    "case", ["N1", "N2", "N3", "duplicates", "constant", "tiny", "huge", "D10"]
-)
+@pytest.mark.parametrize("case", ["N1", "N2", "N3", "duplicates", "constant", "tiny", "huge", "D10"])
 def test_robust_fits_give_finite_predictions(case):
     rng = np.random.default_rng(0)
     X, y = _data(N=12)

@@ -65,8 +65,9 @@ def minimize_bounded(
         max_evals: evaluation cap; ftol_rel: relative objective tolerance.
 
     Returns:
-        (best x seen (n,), its f, evaluations used). nlopt's round-off stops keep the best point seen,
-        as does a failing evaluation (e.g. a non-positive-definite matrix far from the optimum).
+        (best x seen (n,), its f, evaluations used). nlopt round-off stops, nlopt's generic
+        failures and a failing evaluation (a matrix that is not positive definite far from the
+        optimum) all end the solve keeping the best point seen.
     """
     codes = {"mma": nlopt.LD_MMA, "slsqp": nlopt.LD_SLSQP, "lbfgs": nlopt.LD_LBFGS}
     if algorithm not in codes:
@@ -99,7 +100,7 @@ def minimize_bounded(
         opt.set_vector_storage(min(n, 20))
     try:
         opt.optimize(np.clip(x0, lower, upper))
-    except (nlopt.RoundoffLimited, nlopt.ForcedStop, RuntimeError):
+    except (nlopt.RoundoffLimited, nlopt.ForcedStop, nlopt.runtime_error, RuntimeError):
         pass
     return best_x, best_f, n_evals
 

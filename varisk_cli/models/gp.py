@@ -185,7 +185,13 @@ class GP:
         best_p, best_f = starts[0], np.inf
         for p0 in starts:
             p, f, _ = minimize_bounded(
-                negative, p0, lo, hi, algorithm=self.algorithm, max_evals=self.max_evals, ftol_rel=self.ftol_rel
+                negative,
+                p0,
+                lo,
+                hi,
+                algorithm=self.algorithm,
+                max_evals=self.max_evals,
+                ftol_rel=self.ftol_rel,
             )
             if f < best_f:
                 best_p, best_f = p, f
@@ -305,7 +311,9 @@ class GP:
         params = np.concatenate(
             [[float(state["log_sf"])], np.atleast_1d(state["log_lengthscales"]), [float(state["log_sn"])]]
         )
-        _, _, fac = gp_log_posterior(params, X, std.transform(y), model._priors(), jitter=float(state["jitter"]))
+        _, _, fac = gp_log_posterior(
+            params, X, std.transform(y), model._priors(), jitter=float(state["jitter"])
+        )
         fac["mean"] = float(state["mean_std"])
         model._set_fitted(X, y, std, params, fac, float(state["log_posterior"]), int(state["n_restarts_run"]))
         return model

@@ -36,7 +36,9 @@ class LogNormalPrior:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.mean) and math.isfinite(self.sd) and self.sd > 0):
-            raise ValueError(f"a log-normal prior needs a finite mean and sd > 0, got ({self.mean}, {self.sd})")
+            raise ValueError(
+                f"a log-normal prior needs a finite mean and sd > 0, got ({self.mean}, {self.sd})"
+            )
 
     @classmethod
     def coerce(cls, spec: LogNormalPrior | tuple[float, float] | None) -> LogNormalPrior | None:

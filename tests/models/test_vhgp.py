@@ -1,0 +1,183 @@
+"""VHGP (eqs. 4.5-4.10, 4.40): exact gradients, agreement with the GP, heteroscedastic recovery,
+robustness, warm starts and the state round trip."""
+
+import math
+
+import numpy as np
+import pytest
+
+from varisk_cli.errors import ModelError
+from varisk_cli.models.gp import GP
+from varisk_cli.models.vhgp import VHGP, vhgp_bound
+
+
+def _rel_err(a, b):
+    return np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-3 * np.max(np.abs(b)) + 1e-12))
+
+
+def _two_minima(N=80, seed=3):
+    """cos(4πx): equal-mean minima at x = 0.25 (noise sd 0.05) and x = 0.75 (noise sd 0.6)."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(size=N)
+    log_sd = math.log(0.05) + math.log(0.6 / 0.05) / (1.0 + np.exp(-(x - 0.5) / 0.03))
+    return x[:, None], np.cos(4 * np.pi * x) + np.exp(log_sd) * rng.normal(size=N)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_bound_gradient_matches_finite_differences(seed):
+    rng = np.random.default_rng(seed)
+    N, D = 12, 2
+    X = rng.uniform(size=(N, D))
+    z = rng.normal(size=N)
+    priors = VHGP()._priors()
+    p = np.concatenate(
+        [rng.normal(-0.5, 0.7, N), [0.1], np.log([0.3, 0.5]), [-0.2], np.log([0.4, 0.6]), [-1.0]]
+    )
+    _, g, _ = vhgp_bound(p, X, z, priors)
+    h = 1e-5
+    fd = np.array(
+        [
+            (vhgp_bound(p + h * e, X, z, priors, 0.0)[0] - vhgp_bound(p - h * e, X, z, priors, 0.0)[0])
+            / (2 * h)
+            for e in np.eye(p.size)
+        ]
+    )
+    assert _rel_err(g, fd) < 1e-5
+
+
+def test_bound_matches_its_definition_with_explicit_inverses():
+    """F of eq. 4.5 written with μ, Σ of eqs. 4.6-4.7 and the Gaussian KL, against the fast form."""
+    rng = np.random.default_rng(2)
+    N = 8
+    X = rng.uniform(size=(N, 1))
+    z = rng.normal(size=N)
+    lam = np.exp(rng.normal(-0.5, 0.5, N))
+    p = np.concatenate([np.log(lam), [0.0], [math.log(0.4)], [math.log(0.7)], [math.log(0.5)], [-1.5]])
+    F = vhgp_bound(p, X, z, (None,) * 5, 0.0)[2]["F"]
+    from varisk_cli.models.kernels import se
+
+    Kf = se(X, None, 0.0, np.array([math.log(0.4)]))
+    Kg = se(X, None, math.log(0.7), np.array([math.log(0.5)])) + 1e-12 * np.eye(N)
+    mu = Kg @ (lam - 0.5) + -1.5
+    Sigma = np.linalg.inv(np.linalg.inv(Kg) + np.diag(lam))
+    A = Kf + np.diag(np.exp(mu - np.diag(Sigma) / 2))
+    loglik = -0.5 * z @ np.linalg.solve(A, z) - 0.5 * np.linalg.slogdet(A)[1] - N / 2 * math.log(2 * math.pi)
+    d = mu + 1.5
+    Kinv = np.linalg.inv(Kg)
+    kl = 0.5 * (
+        np.trace(Kinv @ Sigma) + d @ Kinv @ d - N + np.linalg.slogdet(Kg)[1] - np.linalg.slogdet(Sigma)[1]
+    )
+    assert np.isclose(F, loglik - 0.25 * np.trace(Sigma) - kl, rtol=1e-6)
+
+
+def test_moments_input_gradients_match_finite_differences():
+    X, y = _two_minima(N=40)
+    m = VHGP(restarts=1, random_state=0).fit(X, 10 * y + 3)
+    Xs = np.array([[0.13], [0.31], [0.62], [0.9]])
+    mo = m.moments(Xs, grad=True)
+    h = 1e-6
+    up, dn = m.moments(Xs + h), m.moments(Xs - h)
+    for name in ("a", "c2", "mu", "s2"):
+        fd = (getattr(up, name) - getattr(dn, name)) / (2 * h)
+        assert _rel_err(getattr(mo, "d" + name)[:, 0], fd) < 1e-5, name
+
+
+def test_small_constant_noise_predicts_as_the_gp():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(size=(40, 2))
+    y = np.sin(5 * X[:, 0]) + np.cos(3 * X[:, 1]) + 0.05 * rng.normal(size=40)
+    gp = GP(restarts=3, random_state=0).fit(X, y)
+    vh = VHGP(restarts=3, random_state=0).fit(X, y)
+    Xs = rng.uniform(size=(30, 2))
+    gm, gv = gp.predict(Xs)
+    vm, vv = vh.predict(Xs)
+    assert np.max(np.abs(gm - vm)) < 0.1 * np.std(y)
+    assert np.allclose(np.sqrt(vv), np.sqrt(gv), rtol=0.3)
+    assert np.allclose(np.sqrt(vh.moments(Xs).noise_var), gp.noise_sd_, rtol=0.3)
+
+
+def test_recovers_low_and_high_noise_at_equal_mean_minima():
+    X, y = _two_minima()
+    vh = VHGP(restarts=2, random_state=0).fit(X, y)
+    noise_sd = np.sqrt(vh.moments(np.array([[0.25], [0.75]])).noise_var)
+    assert abs(noise_sd[0] - 0.05) < 0.3 * 0.05
+    assert abs(noise_sd[1] - 0.6) < 0.3 * 0.6
+    gp = GP(restarts=2, random_state=0).fit(X, y)
+    gp_noise = np.sqrt(gp.moments(np.array([[0.25], [0.75]])).noise_var)
+    assert gp_noise[0] == gp_noise[1]
+
+
+def test_state_round_trip_gives_identical_moments():
+    X, y = _two_minima(N=30)
+    m = VHGP(restarts=1, random_state=0).fit(X, y)
+    st = m.state()
+    assert all(isinstance(v, (np.ndarray, float, int, str)) for v in st.values())
+    m2 = VHGP.from_state(st)
+    Xs = np.linspace(0, 1, 11)[:, None]
+    a, b = m.moments(Xs, grad=True), m2.moments(Xs, grad=True)
+    for f in ("a", "c2", "mu", "s2", "da", "dc2", "dmu", "ds2"):
+        assert np.allclose(getattr(a, f), getattr(b, f), rtol=1e-12, atol=1e-12), f
+    assert m2.bound_ == m.bound_
+
+
+def test_warm_start_reuses_lambda_and_runs_alone_with_zero_restarts():
+    X, y = _two_minima(N=50)
+    first = VHGP(restarts=1, random_state=0).fit(X[:40], y[:40])
+    x0 = VHGP._warm_params(first.state(), X, first.std_)
+    assert np.array_equal(x0[:40], first.log_lambda_)
+    assert np.allclose(x0[40:50], math.log(0.5))
+    warm = VHGP(restarts=0).fit(X, y, warm_start=first.state())
+    assert warm.n_restarts_run_ == 1
+    assert warm.objective_ >= VHGP(restarts=0).fit(X, y).objective_ - 1.0
+
+
+def test_restarts_on_subsets_for_large_data():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(size=(60, 1))
+    y = np.sin(6 * X[:, 0]) + 0.1 * rng.normal(size=60)
+    m = VHGP(restarts=2, restart_subset=20, random_state=0).fit(X, y)
+    assert m.n_restarts_run_ == 3
+    assert np.all(np.isfinite(m.predict(X)[1]))
+
+
+@pytest.mark.parametrize("case", ["N1", "N2", "N3", "duplicates", "constant", "tiny", "huge", "D10"])
+def test_robust_fits_give_finite_predictions(case):
+    rng = np.random.default_rng(0)
+    X = rng.uniform(size=(12, 2))
+    y = np.sin(6 * X[:, 0]) + X[:, 1] + 0.1 * rng.normal(size=12)
+    if case in ("N1", "N2", "N3"):
+        n = int(case[1])
+        X, y = X[:n], y[:n]
+    elif case == "duplicates":
+        X = np.vstack([X, X[:4], X[:4]])
+        y = np.concatenate([y, y[:4] + 0.01, y[:4] - 0.01])
+    elif case == "constant":
+        y = np.full_like(y, 3.0)
+    elif case == "tiny":
+        y = 1e-6 * y
+    elif case == "huge":
+        y = 1e8 * y
+    elif case == "D10":
+        X = rng.uniform(size=(20, 10))
+        y = X.sum(axis=1) + 0.1 * rng.normal(size=20)
+    m = VHGP(restarts=1, random_state=0).fit(X, y)
+    Xs = rng.uniform(size=(5, X.shape[1]))
+    mo = m.moments(Xs, grad=True)
+    for name in ("a", "c2", "mu", "s2", "da", "dc2", "dmu", "ds2"):
+        assert np.all(np.isfinite(getattr(mo, name))), name
+    assert np.all(mo.var > 0)
+    if case == "constant":
+        assert np.allclose(mo.a, 3.0)
+    if case in ("tiny", "huge"):
+        scale = 1e-6 if case == "tiny" else 1e8
+        ref = VHGP(restarts=1, random_state=0).fit(X, y / scale).moments(Xs)
+        assert np.allclose(mo.a / scale, ref.a, rtol=1e-4)
+        assert np.allclose(mo.var / scale**2, ref.var, rtol=1e-3)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_costs_raise_model_error(bad):
+    X, y = _two_minima(N=6)
+    y[1] = bad
+    with pytest.raises(ModelError, match="NaN or inf"):
+        VHGP(restarts=1).fit(X, y)

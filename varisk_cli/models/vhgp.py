@@ -1,0 +1,508 @@
+r"""Variational heteroscedastic GP (VHGP) cost model (section 4.2.1, eqs. 4.5-4.10, priors 4.40).
+
+Model (Lázaro-Gredilla & Titsias 2011), in standardised costs z and unit-scaled θ:
+
+    z_i = f(θ_i) + ε_i,   ε_i ~ N(0, e^{g(θ_i)}),   f ~ GP(0, k_f),   g ~ GP(μ0, k_g),  (4.1-4.3)
+
+with SE kernels (2.11) k_f (σ_f, ℓ_f) and k_g (σ_g, ℓ_g). The variational density q(g) = N(μ, Σ) is
+parameterised by N positive numbers Λ = diag(λ) (eqs. 4.6-4.7):
+
+    μ = K_g b + μ0 1,   b = (Λ - ½I) 1,        Σ = (K_g⁻¹ + Λ)⁻¹ = K_g - K_g P K_g,
+    P = Λ^½ B⁻¹ Λ^½ = (K_g + Λ⁻¹)⁻¹,            B = I + Λ^½ K_g Λ^½  (B ⪰ I: always factorisable).
+
+The marginal variational bound (eq. 4.5), with R = diag(r), r_i = exp(μ_i - Σ_ii/2), A = K_f + R:
+
+    F = log N(z | 0, A) - ¼ tr Σ - KL(N(μ, Σ) ‖ N(μ0 1, K_g)),
+    KL = ½ [tr(K_g⁻¹Σ) + (μ - μ0 1)ᵀK_g⁻¹(μ - μ0 1) - N + log|K_g| - log|Σ|]
+       = ½ [tr B⁻¹ + bᵀK_g b - N + log|B|]        (using K_g⁻¹Σ = (I + ΛK_g)⁻¹, K_g Σ⁻¹ = I + K_gΛ),
+
+so F needs no inverse of K_g. The objective is F̂ = F + Σ_k log N(log ψ_k | m_k, s_k²) (eq. 4.40)
+over x = (log λ (N), log σ_f, log ℓ_f (D), log σ_g, log ℓ_g (D), μ0); μ0 is itself a log
+variance, so its normal prior is the log-normal prior on the mean noise variance e^{μ0}.
+
+Gradient (derived here, following the supplement of Lázaro-Gredilla & Titsias; O(N³)). Treat F as a
+function of (μ, Σ) and of the prior parameters (K_g, μ0) that the KL holds explicitly. With
+α = A⁻¹z, W = ααᵀ - A⁻¹, w_i r_i = W_ii r_i, and ∂ log N(z|0,A)/∂A = ½W:
+
+    ∂F/∂μ = ½ w∘r - K_g⁻¹(μ - μ0 1) = ½(1 + w∘r) - λ = -2s,
+    ∂F/∂Σ = diag(-¼ w∘r - ¼) - ½K_g⁻¹ + ½Σ⁻¹ = diag(s),      s = ½λ - ¼(1 + w∘r),
+
+(∂F/∂Σ is diagonal because Σ⁻¹ - K_g⁻¹ = Λ; s = 0 is the fixed point λ = ½(1 + w∘r) of the paper).
+Chain rule through μ = K_g b + μ0 1 and Σ = (K_g⁻¹ + Λ)⁻¹ (dΣ = -Σ dΛ Σ, dΣ = C dK_g Cᵀ with
+C = ΣK_g⁻¹ = I - K_g P):
+
+    ∂F/∂λ    = -2 K_g s - (Σ∘Σ) s                       (diag(Σ diag(s) Σ) = (Σ∘Σ)s),
+    ∂F/∂μ0   = -2·1ᵀs + 1ᵀb = ½ Σ_i w_i r_i,
+    ∂F/∂K_f  = ½ W,
+    ∂F/∂K_g  = G = Cᵀ diag(s) C - (b sᵀ + s bᵀ) + ½ b bᵀ - ½ P,
+
+where the last two terms of G are the explicit KL partial ½[K_g⁻¹ΣK_g⁻¹ + K_g⁻¹(μ-μ0)(μ-μ0)ᵀK_g⁻¹
+- K_g⁻¹] = ½[b bᵀ - P] (again free of K_g⁻¹). Kernel hyperparameter gradients are then
+tr(½W ∂K_f/∂ψ) and tr(G ∂K_g/∂ψ) (`kernels.se_trace_grad`), and ∂/∂log λ = λ ∘ ∂F/∂λ. The cost per
+evaluation is two Cholesky factorisations, two inverses from them and three N×N products.
+
+Prediction at θ* (section 4.2.1):
+
+    a* = k_f*ᵀ A⁻¹ z,   c*² = k_f** - k_f*ᵀ A⁻¹ k_f*,   μ* = k_g*ᵀ b + μ0,   σ*² = k_g** - k_g*ᵀ P k_g*,
+    E[Ĵ*] = a* (4.9),   V[Ĵ*] = c*² + exp(μ* + σ*²/2) (4.10).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from scipy.linalg import cho_solve, solve_triangular
+
+from varisk_cli.errors import ModelError
+from varisk_cli.models._numerics import (
+    as_query,
+    cho_inverse,
+    cholesky_jitter,
+    make_rng,
+    minimize_bounded,
+    validate_xy,
+)
+from varisk_cli.models.base import Moments
+from varisk_cli.models.kernels import se, se_input_grad, se_trace_grad
+from varisk_cli.models.priors import LogNormalPrior, log_prior, prior_from_array, prior_to_array
+from varisk_cli.scaling import Standardizer
+
+Array = np.ndarray
+Prior = LogNormalPrior | tuple[float, float] | None
+Priors = tuple[LogNormalPrior | None, ...]
+
+#: Boxes for the optimised variables (standardised units).
+LOG_LAMBDA_BOUNDS = (-10.0, 8.0)
+LOG_SF_BOUNDS = (math.log(1e-2), math.log(1e2))
+LOG_LS_BOUNDS = (math.log(1e-3), math.log(1e3))
+LOG_SG_BOUNDS = (math.log(1e-3), math.log(1e2))
+MU0_BOUNDS = (-20.0, 5.0)
+#: r_i = exp(log r_i) with log r_i clipped here so that a wild trial step of the optimiser gives a
+#: finite (and very poor) bound instead of an overflow; optima lie far inside.
+LOG_R_CLIP = 60.0
+
+
+def _slices(N: int, D: int) -> dict[str, slice]:
+    """Positions of the blocks of x = (log λ, log σ_f, log ℓ_f, log σ_g, log ℓ_g, μ0)."""
+    return {
+        "log_lambda": slice(0, N),
+        "log_sf": slice(N, N + 1),
+        "log_ls_f": slice(N + 1, N + 1 + D),
+        "log_sg": slice(N + 1 + D, N + 2 + D),
+        "log_ls_g": slice(N + 2 + D, N + 2 + 2 * D),
+        "mu0": slice(N + 2 + 2 * D, N + 3 + 2 * D),
+    }
+
+
+def vhgp_bound(
+    params: Array, X: Array, z: Array, priors: Priors, jitter: float | None = None
+) -> tuple[float, Array, dict[str, Any]]:
+    """F̂ = F + log priors (eqs. 4.5, 4.40) and its analytic gradient (module docstring).
+
+    Args:
+        params: x = (log λ (N), log σ_f, log ℓ_f (D), log σ_g, log ℓ_g (D), μ0), shape (N + 2D + 3,).
+        X: unit-scaled inputs, shape (N, D).
+        z: standardised costs, shape (N,).
+        priors: priors on (log σ_f, log ℓ_f, log σ_g, log ℓ_g, μ0); None entries are flat.
+        jitter: fixed jitter on A = K_f + R, or None to add one only if its Cholesky fails.
+
+    Returns:
+        (F̂, dF̂/dx (N + 2D + 3,), factors {"F", "LA", "alpha", "LB", "sqrt_lam", "b", "jitter"}).
+    """
+    N, D = X.shape
+    sl = _slices(N, D)
+    lam = np.exp(params[sl["log_lambda"]])
+    log_sf, log_ls_f = float(params[sl["log_sf"]][0]), params[sl["log_ls_f"]]
+    log_sg, log_ls_g = float(params[sl["log_sg"]][0]), params[sl["log_ls_g"]]
+    mu0 = float(params[sl["mu0"]][0])
+    sqrt_lam = np.sqrt(lam)
+    b = lam - 0.5
+    Kf = se(X, None, log_sf, log_ls_f)
+    Kg = se(X, None, log_sg, log_ls_g)
+
+    outer_sl = np.outer(sqrt_lam, sqrt_lam)
+    B = Kg * outer_sl
+    B[np.diag_indices(N)] += 1.0
+    LB, _ = cholesky_jitter(B, 0.0)
+    Binv = cho_inverse(LB)
+    P = Binv * outer_sl
+    Q = Kg @ P
+    Sigma = Kg - Q @ Kg
+    Kg_b = Kg @ b
+    log_r = np.clip(Kg_b + mu0 - 0.5 * np.diag(Sigma), -LOG_R_CLIP, LOG_R_CLIP)
+    r = np.exp(log_r)
+    A = Kf.copy()
+    A[np.diag_indices(N)] += r
+    LA, jit = cholesky_jitter(A, jitter)
+    Ainv = cho_inverse(LA)
+    alpha = Ainv @ z
+
+    kl = 0.5 * (float(np.trace(Binv)) + float(b @ Kg_b) - N + 2.0 * float(np.sum(np.log(np.diag(LB)))))
+    F = (
+        -0.5 * float(z @ alpha)
+        - float(np.sum(np.log(np.diag(LA))))
+        - 0.5 * N * math.log(2.0 * math.pi)
+        - 0.25 * float(np.trace(Sigma))
+        - kl
+    )
+
+    wr = (alpha * alpha - np.diag(Ainv)) * r
+    s = 0.5 * lam - 0.25 * (1.0 + wr)
+    grad = np.empty_like(params, dtype=float)
+    grad[sl["log_lambda"]] = lam * (-2.0 * (Kg @ s) - (Sigma * Sigma) @ s)
+    grad[sl["mu0"]] = 0.5 * float(np.sum(wr))
+    W = np.outer(alpha, alpha)
+    W -= Ainv
+    W *= 0.5
+    g_sf, g_ls_f = se_trace_grad(X, Kf, W, log_ls_f)
+    C = -Q
+    C[np.diag_indices(N)] += 1.0
+    G = C.T @ (s[:, None] * C)
+    t = s - 0.25 * b
+    G -= np.outer(b, t)
+    G -= np.outer(t, b)
+    G -= 0.5 * P
+    g_sg, g_ls_g = se_trace_grad(X, Kg, G, log_ls_g)
+    grad[sl["log_sf"]] = g_sf
+    grad[sl["log_ls_f"]] = g_ls_f
+    grad[sl["log_sg"]] = g_sg
+    grad[sl["log_ls_g"]] = g_ls_g
+
+    value = F
+    for prior, key in zip(priors, ("log_sf", "log_ls_f", "log_sg", "log_ls_g", "mu0"), strict=True):
+        pv, pg = log_prior(prior, params[sl[key]])
+        value += pv
+        grad[sl[key]] += pg
+    factors = {"F": F, "LA": LA, "alpha": alpha, "LB": LB, "sqrt_lam": sqrt_lam, "b": b, "jitter": jit}
+    return value, grad, factors
+
+
+class VHGP:
+    """Heteroscedastic GP regression of cost on unit-scaled θ (eqs. 4.5-4.10, priors 4.40).
+
+    Args:
+        restarts: random restarts of the joint optimisation of (Λ, Ψ_f, Ψ_g), default 10. When N
+            exceeds ``restart_subset``, each restart runs on a random subset of that many points and
+            only the best subset optimum is then refined on all the data (one full solve), which keeps
+            restarts affordable at O(N³) per evaluation.
+        log_ls_prior: (mean, sd) of log ℓ_f (length-scales of the cost) in unit-scaled θ.
+        log_ls_g_prior: (mean, sd) of log ℓ_g (length-scales of the log noise variance).
+        log_sf_prior: (mean, sd) of log σ_f, standardised cost units.
+        log_sg_prior: (mean, sd) of log σ_g (g is a log variance: unit-free).
+        mu0_prior: (mean, sd) of μ0 = mean log noise variance, standardised cost units; default
+            (-4, 6) matches the GP's log σ_n ~ N(-2, 3²).
+        random_state: seed or Generator for restarts and subsets (never global state).
+        max_evals: evaluation cap of each local solve.
+        ftol_rel: relative tolerance on F̂ of each local solve.
+        algorithm: nlopt local algorithm: "lbfgs" (default; N + 2D + 3 variables make SLSQP's dense
+            quasi-Newton O(N³) per step), "mma" or "slsqp".
+        restart_subset: subset size for restarts on large data sets (see ``restarts``).
+
+    Fitted attributes: X_, y_, Lambda_ (N,), lengthscales_ (D,), lengthscales_g_ (D,), signal_sd_
+    (cost units), signal_sd_g_, mu0_ (cost units, log variance), bound_ (F of eq. 4.5 in cost units),
+    objective_ (F̂ of eq. 4.40, cost units), jitter_, n_restarts_run_.
+    """
+
+    kind = "vhgp"
+
+    def __init__(
+        self,
+        *,
+        restarts: int = 10,
+        log_ls_prior: Prior = (0.0, 3.0),
+        log_ls_g_prior: Prior = (0.0, 3.0),
+        log_sf_prior: Prior = (0.0, 3.0),
+        log_sg_prior: Prior = (0.0, 3.0),
+        mu0_prior: Prior = (-4.0, 6.0),
+        random_state: int | np.random.Generator | None = None,
+        max_evals: int = 300,
+        ftol_rel: float = 1e-6,
+        algorithm: str = "lbfgs",
+        restart_subset: int = 100,
+    ) -> None:
+        self.restarts = restarts
+        self.log_ls_prior = log_ls_prior
+        self.log_ls_g_prior = log_ls_g_prior
+        self.log_sf_prior = log_sf_prior
+        self.log_sg_prior = log_sg_prior
+        self.mu0_prior = mu0_prior
+        self.random_state = random_state
+        self.max_evals = max_evals
+        self.ftol_rel = ftol_rel
+        self.algorithm = algorithm
+        self.restart_subset = restart_subset
+
+    _PRIOR_NAMES = ("log_sf_prior", "log_ls_prior", "log_sg_prior", "log_ls_g_prior", "mu0_prior")
+
+    def _priors(self) -> Priors:
+        return tuple(LogNormalPrior.coerce(getattr(self, name)) for name in self._PRIOR_NAMES)
+
+    @staticmethod
+    def _bounds(N: int, D: int) -> tuple[Array, Array]:
+        sl = _slices(N, D)
+        lo, hi = np.empty(N + 2 * D + 3), np.empty(N + 2 * D + 3)
+        for key, (a, b) in (
+            ("log_lambda", LOG_LAMBDA_BOUNDS),
+            ("log_sf", LOG_SF_BOUNDS),
+            ("log_ls_f", LOG_LS_BOUNDS),
+            ("log_sg", LOG_SG_BOUNDS),
+            ("log_ls_g", LOG_LS_BOUNDS),
+            ("mu0", MU0_BOUNDS),
+        ):
+            lo[sl[key]], hi[sl[key]] = a, b
+        return lo, hi
+
+    @staticmethod
+    def _pack(
+        log_lambda: Array, log_sf: float, log_ls_f: Array, log_sg: float, log_ls_g: Array, mu0: float
+    ) -> Array:
+        return np.concatenate([log_lambda, [log_sf], log_ls_f, [log_sg], log_ls_g, [mu0]])
+
+    def _random_start(self, rng: np.random.Generator, N: int, D: int) -> Array:
+        """λ = ½ (so μ = μ0 1), σ_f ∈ [0.3, 3], ℓ_f ∈ [0.05, 2], σ_g ∈ [0.1, 1.5], ℓ_g ∈ [0.1, 2]
+        log-uniformly, μ0 ∈ [log 0.01², 0] uniformly (standardised units)."""
+        return self._pack(
+            np.full(N, math.log(0.5)),
+            rng.uniform(math.log(0.3), math.log(3.0)),
+            rng.uniform(math.log(0.05), math.log(2.0), D),
+            rng.uniform(math.log(0.1), math.log(1.5)),
+            rng.uniform(math.log(0.1), math.log(2.0), D),
+            rng.uniform(2.0 * math.log(0.01), 0.0),
+        )
+
+    def _default_start(self, N: int, D: int) -> Array:
+        """λ = ½, σ_f = 1, ℓ_f = 0.3, σ_g = 0.5, ℓ_g = 0.5, μ0 = log 0.1² (standardised units)."""
+        return self._pack(
+            np.full(N, math.log(0.5)),
+            0.0,
+            np.full(D, math.log(0.3)),
+            math.log(0.5),
+            np.full(D, math.log(0.5)),
+            2.0 * math.log(0.1),
+        )
+
+    def _solve(self, x0: Array, X: Array, z: Array) -> tuple[Array, float]:
+        priors = self._priors()
+        lo, hi = self._bounds(*X.shape)
+
+        def negative(x: Array) -> tuple[float, Array]:
+            v, g, _ = vhgp_bound(x, X, z, priors)
+            return -v, -g
+
+        x, f, _ = minimize_bounded(
+            negative, x0, lo, hi, algorithm=self.algorithm, max_evals=self.max_evals, ftol_rel=self.ftol_rel
+        )
+        return x, f
+
+    def fit(self, X: Array, y: Array, *, warm_start: Mapping[str, Any] | None = None) -> VHGP:
+        """Maximise F̂ jointly over (Λ, Ψ_f, Ψ_g, μ0) on X (N, D) in [0, 1]^D and y (N,). Returns self.
+
+        Local solves start from ``warm_start`` (a previous `state()`: its hyperparameters, and Λ of
+        the points it shares with X; new points get λ = ½, i.e. b_i = 0, so μ there is interpolated
+        from their neighbours) and from ``restarts`` random starts; with neither, from the default
+        start. The solve with the largest F̂ wins.
+        """
+        X, y = validate_xy(X, y)
+        N, D = X.shape
+        std = Standardizer().fit(y)
+        z = std.transform(y)
+        rng = make_rng(self.random_state)
+        sl = _slices(N, D)
+        candidates: list[tuple[float, Array]] = []
+        n_solves = 0
+        if warm_start is not None:
+            x, f = self._solve(self._warm_params(warm_start, X, std), X, z)
+            candidates.append((f, x))
+            n_solves += 1
+        n_random = int(self.restarts)
+        if n_random > 0 and N > self.restart_subset:
+            best_sub: tuple[float, Array, Array] | None = None
+            for _ in range(n_random):
+                idx = np.sort(rng.choice(N, size=self.restart_subset, replace=False))
+                x, f = self._solve(self._random_start(rng, idx.size, D), X[idx], z[idx])
+                if best_sub is None or f < best_sub[0]:
+                    best_sub = (f, x, idx)
+            assert best_sub is not None
+            _, x_sub, idx = best_sub
+            sub = _slices(idx.size, D)
+            x0 = np.empty(N + 2 * D + 3)
+            x0[sl["log_lambda"]] = math.log(0.5)
+            x0[idx] = x_sub[sub["log_lambda"]]
+            x0[N:] = x_sub[idx.size :]
+            x, f = self._solve(x0, X, z)
+            candidates.append((f, x))
+            n_solves += n_random + 1
+        else:
+            for _ in range(n_random):
+                x, f = self._solve(self._random_start(rng, N, D), X, z)
+                candidates.append((f, x))
+                n_solves += 1
+        if not candidates:
+            x, f = self._solve(self._default_start(N, D), X, z)
+            candidates.append((f, x))
+            n_solves += 1
+        best = min(candidates, key=lambda c: c[0])[1]
+        lo, hi = self._bounds(N, D)
+        best = np.clip(best, lo, hi)
+        value, _, fac = vhgp_bound(best, X, z, self._priors())
+        self._set_fitted(X, y, std, best, fac, value, n_solves)
+        return self
+
+    @staticmethod
+    def _warm_params(state: Mapping[str, Any], X: Array, std: Standardizer) -> Array:
+        """x of a previous fit in the new standardisation; Λ matched row by row on identical θ."""
+        N, D = X.shape
+        log_ls_f = np.atleast_1d(np.asarray(state["log_lengthscales"], dtype=float))
+        if log_ls_f.shape != (D,):
+            raise ModelError(f"warm start has {log_ls_f.size} length-scales but the data have D={D}")
+        old_X = np.asarray(state["X"], dtype=float).reshape(-1, D)
+        old_log_lambda = np.asarray(state["log_lambda"], dtype=float)
+        pool: dict[bytes, list[float]] = {}
+        for row, ll in zip(old_X, old_log_lambda, strict=True):
+            pool.setdefault(row.tobytes(), []).append(float(ll))
+        log_lambda = np.full(N, math.log(0.5))
+        for i, row in enumerate(X):
+            matches = pool.get(row.tobytes())
+            if matches:
+                log_lambda[i] = matches.pop(0)
+        return VHGP._pack(
+            log_lambda,
+            math.log(float(state["signal_sd"]) / std.sd_),
+            log_ls_f,
+            float(state["log_sg"]),
+            np.atleast_1d(np.asarray(state["log_lengthscales_g"], dtype=float)),
+            float(state["mu0_cost"]) - 2.0 * math.log(std.sd_),
+        )
+
+    def _set_fitted(
+        self,
+        X: Array,
+        y: Array,
+        std: Standardizer,
+        params: Array,
+        fac: dict[str, Any],
+        value: float,
+        n_solves: int,
+    ) -> None:
+        N, D = X.shape
+        sl = _slices(N, D)
+        self.X_, self.y_, self.std_, self.params_ = X, y, std, params
+        self.log_lambda_ = params[sl["log_lambda"]]
+        self.log_sf_ = float(params[sl["log_sf"]][0])
+        self.log_ls_f_ = params[sl["log_ls_f"]]
+        self.log_sg_ = float(params[sl["log_sg"]][0])
+        self.log_ls_g_ = params[sl["log_ls_g"]]
+        self.mu0_s_ = float(params[sl["mu0"]][0])
+        self.LA_, self.alpha_, self.LB_ = fac["LA"], fac["alpha"], fac["LB"]
+        self.sqrt_lam_, self.b_, self.jitter_ = fac["sqrt_lam"], fac["b"], fac["jitter"]
+        log_sd = math.log(std.sd_)
+        self.Lambda_ = np.exp(self.log_lambda_)
+        self.lengthscales_ = np.exp(self.log_ls_f_)
+        self.lengthscales_g_ = np.exp(self.log_ls_g_)
+        self.signal_sd_ = math.exp(self.log_sf_) * std.sd_
+        self.signal_sd_g_ = math.exp(self.log_sg_)
+        self.mu0_ = self.mu0_s_ + 2.0 * log_sd
+        # Densities of y in cost units: the standardisation z = (y - m)/sd has Jacobian sd^{-N}.
+        self.bound_ = float(fac["F"]) - N * log_sd
+        self.objective_ = float(value) - N * log_sd
+        self.n_restarts_run_ = int(n_solves)
+
+    def moments(self, X: Array, grad: bool = False) -> Moments:
+        """Predictive moments at X (M, D) in cost units (section 4.2.1).
+
+        a = sd·a*_s + mean, c2 = sd²·c*²_s, mu = μ*_s + 2 log sd, s2 = σ*²; with ``grad``:
+        da = sd·Σ α_i ∂k_f,i, dc2 = -2 sd²·Σ (A⁻¹k_f*)_i ∂k_f,i, dmu = Σ b_i ∂k_g,i (4.25),
+        ds2 = -2 Σ (P k_g*)_i ∂k_g,i (cf. 4.24), each (M, D) w.r.t. unit-scaled x*.
+        """
+        X = as_query(X, self.X_.shape[1])
+        sd = self.std_.sd_
+        Kfs = se(X, self.X_, self.log_sf_, self.log_ls_f_)
+        Kgs = se(X, self.X_, self.log_sg_, self.log_ls_g_)
+        V = solve_triangular(self.LA_, Kfs.T, lower=True, check_finite=False)
+        U = solve_triangular(self.LB_, self.sqrt_lam_[:, None] * Kgs.T, lower=True, check_finite=False)
+        a = (Kfs @ self.alpha_) * sd + self.std_.mean_
+        c2 = np.maximum(math.exp(2.0 * self.log_sf_) - np.sum(V * V, axis=0), 0.0) * sd**2
+        mu = Kgs @ self.b_ + self.mu0_s_ + 2.0 * math.log(sd)
+        s2 = np.maximum(math.exp(2.0 * self.log_sg_) - np.sum(U * U, axis=0), 0.0)
+        if not grad:
+            return Moments(a, c2, mu, s2)
+        beta_f = cho_solve((self.LA_, True), Kfs.T, check_finite=False).T
+        beta_g = (self.sqrt_lam_[:, None] * cho_solve((self.LB_, True), self.sqrt_lam_[:, None] * Kgs.T)).T
+        da = se_input_grad(X, self.X_, Kfs, self.alpha_, self.log_ls_f_) * sd
+        dc2 = -2.0 * se_input_grad(X, self.X_, Kfs, beta_f, self.log_ls_f_) * sd**2
+        dmu = se_input_grad(X, self.X_, Kgs, self.b_, self.log_ls_g_)
+        ds2 = -2.0 * se_input_grad(X, self.X_, Kgs, beta_g, self.log_ls_g_)
+        return Moments(a, c2, mu, s2, da, dc2, dmu, ds2)
+
+    def predict(self, X: Array) -> tuple[Array, Array]:
+        """(mean (M,), variance (M,)) of the cost at X (M, D): eqs. 4.9 and 4.10, cost units."""
+        m = self.moments(X)
+        return m.mean, m.var
+
+    def state(self) -> dict[str, Any]:
+        """Flat dict (arrays, floats, ints, strings) that rebuilds this fit without refitting."""
+        st: dict[str, Any] = {
+            "kind": self.kind,
+            "X": self.X_.copy(),
+            "y": self.y_.copy(),
+            "y_mean": self.std_.mean_,
+            "y_sd": self.std_.sd_,
+            "log_lambda": self.log_lambda_.copy(),
+            "log_sf": self.log_sf_,
+            "log_lengthscales": self.log_ls_f_.copy(),
+            "log_sg": self.log_sg_,
+            "log_lengthscales_g": self.log_ls_g_.copy(),
+            "mu0": self.mu0_s_,
+            "mu0_cost": self.mu0_,
+            "signal_sd": self.signal_sd_,
+            "jitter": self.jitter_,
+            "bound": self.bound_,
+            "objective": self.objective_,
+            "n_restarts_run": self.n_restarts_run_,
+            "restarts": int(self.restarts),
+            "max_evals": int(self.max_evals),
+            "ftol_rel": float(self.ftol_rel),
+            "algorithm": self.algorithm,
+            "restart_subset": int(self.restart_subset),
+        }
+        for name in self._PRIOR_NAMES:
+            st[name] = prior_to_array(getattr(self, name))
+        return st
+
+    @classmethod
+    def from_state(cls, state: Mapping[str, Any]) -> VHGP:
+        """Rebuild a fitted VHGP from `state()` without refitting (same factors, same moments)."""
+        if str(state.get("kind")) != cls.kind:
+            raise ModelError(f"state is of kind {state.get('kind')!r}, not {cls.kind!r}")
+        model = cls(
+            restarts=int(state["restarts"]),
+            max_evals=int(state["max_evals"]),
+            ftol_rel=float(state["ftol_rel"]),
+            algorithm=str(state["algorithm"]),
+            restart_subset=int(state["restart_subset"]),
+            log_ls_prior=prior_from_array(state["log_ls_prior"]),
+            log_ls_g_prior=prior_from_array(state["log_ls_g_prior"]),
+            log_sf_prior=prior_from_array(state["log_sf_prior"]),
+            log_sg_prior=prior_from_array(state["log_sg_prior"]),
+            mu0_prior=prior_from_array(state["mu0_prior"]),
+        )
+        X = np.asarray(state["X"], dtype=float)
+        y = np.asarray(state["y"], dtype=float)
+        std = Standardizer()
+        std.mean_, std.sd_ = float(state["y_mean"]), float(state["y_sd"])
+        params = cls._pack(
+            np.asarray(state["log_lambda"], dtype=float),
+            float(state["log_sf"]),
+            np.atleast_1d(np.asarray(state["log_lengthscales"], dtype=float)),
+            float(state["log_sg"]),
+            np.atleast_1d(np.asarray(state["log_lengthscales_g"], dtype=float)),
+            float(state["mu0"]),
+        )
+        value, _, fac = vhgp_bound(
+            params, X, std.transform(y), model._priors(), jitter=float(state["jitter"])
+        )
+        model._set_fitted(X, y, std, params, fac, value, int(state["n_restarts_run"]))
+        return model
