@@ -35,6 +35,7 @@ app.command("report")(report.command)
 app.command("ls")(inspect.ls)
 app.command("show")(inspect.show)
 app.command("tasks")(inspect.tasks)
+app.command("algorithms")(inspect.algorithms)
 
 
 def main() -> None:

@@ -129,3 +129,27 @@ def tasks(as_json: Annotated[bool, typer.Option("--json", help="Machine-readable
     for r in rows:
         table.add_row(r["name"], ", ".join(r["policies"]), ", ".join(r["terms"]) or "(from params.terms)", r["summary"])
     console().print(table)
+
+
+@guarded
+def algorithms(as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False) -> None:
+    """List the algorithms, their settings and the criteria their phases may use (with defaults)."""
+    from varisk_cli.algorithms.registry import algorithm_names, get_algorithm_class
+
+    rows: list[dict[str, Any]] = []
+    for name in algorithm_names():
+        cls = get_algorithm_class(name)
+        rows.append({"name": name, "doc": (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else "",
+                     "settings": {k: {"default": d, "doc": doc} for k, (d, doc) in cls.settings_doc.items()},
+                     "phases": {c: {k: {"default": d, "doc": doc} for k, (d, doc) in s.items()} for c, s in cls.phase_doc.items()}})
+    if as_json:
+        print_json(rows)
+        return
+    c = console()
+    for r in rows:
+        c.print(f"[bold]{r['name']}[/]: {r['doc']}")
+        for k, v in r["settings"].items():
+            c.print(f"    {k} = {v['default']!r}: {v['doc']}", markup=False)
+        for crit, settings in r["phases"].items():
+            keys = ", ".join(f"{k}={v['default']!r}" for k, v in settings.items()) or "no settings"
+            c.print(f"    phase criterion {crit}: {keys}", markup=False)
