@@ -292,10 +292,7 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
     nthread = min(os.cpu_count() or 1, b) if nthread is None else nthread
     models = [m] * b
     datas = [mujoco.MjData(m) for _ in range(max(nthread, 1))]
-    sens = np.tile(_initial_sensors(m, state[0]), (b, 1))
-    for i in range(1, b):
-        if loop.bob_angle[i] != loop.bob_angle[0]:
-            sens[i] = _initial_sensors(m, state[i])
+    sens = np.stack([_initial_sensors(m, s) for s in state])
     states = np.empty((b, k, ix.nstate))
     sensors = np.empty((b, k, m.nsensordata))
     control = np.empty((b, k, ix.nu))
@@ -351,7 +348,8 @@ def simulate_reference(params: UbotParams, controller: ArmController,
             else:
                 state, sens = states[:, -1].copy(), sensors[:, -1].copy()
         parts.append(loop.result())
-    return _concat(parts)
+    return _concat(parts) if parts else simulate_batch(params, controller, impact_momentum, rngs, horizon,
+                                                       record_hz=record_hz)
 
 
 def _concat(parts: list[BatchResult]) -> BatchResult:

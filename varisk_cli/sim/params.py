@@ -83,8 +83,9 @@ class UbotParams:
     """Wheel motor terminal resistance (Ω); assumed."""
     wheel_no_load_speed: float = 25.0
     """Wheel speed at 13.1 V with no load (rad/s, 2.25 m/s at the rim); assumed."""
-    wheel_current_limit: float = 3.2
-    """Wheel motor driver current limit (A); calibrated (bounds the LQR's wheel torque)."""
+    wheel_current_limit: float = 3.4
+    """Wheel motor driver current limit (A); calibrated: bounds the LQR's wheel torque (3.4 A: 1.8 N·m,
+    ~20 N of traction per wheel) so that a fixed-arm robot fails about half the time at 6.7 Ns."""
     joint_speed_limit: float = 5.0 * math.pi / 4.0
     """Arm joint no-load speed at 13.1 V (rad/s); thesis sec. 3.3.3. Sets the arm motor constant."""
     arm_kp: float = 60.0
@@ -150,7 +151,8 @@ class UbotParams:
     response_delay: float = 0.05
     """Arm response starts this long after detection (s); thesis: ~50 ms."""
     fail_pitch: float = 0.45
-    """|pitch| beyond which the safety rig would catch the robot: latched failure (rad); calibrated."""
+    """|pitch| beyond which the safety rig would catch the robot: latched failure (rad); assumed. Not
+    sensitive: with the LQR's limited wheel torque a robot past ~0.3 rad falls to the floor (~1.6 rad)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
