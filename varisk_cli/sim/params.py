@@ -152,7 +152,7 @@ class UbotParams:
     """Arm response starts this long after detection (s); thesis: ~50 ms."""
     fail_pitch: float = 0.45
     """|pitch| beyond which the safety rig would catch the robot: latched failure (rad); assumed. Not
-    sensitive: with the LQR's limited wheel torque a robot past ~0.3 rad falls to the floor (~1.6 rad)."""
+    sensitive: a robot the LQR does not recover falls to the floor (~1.6 rad)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
