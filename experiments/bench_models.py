@@ -1,0 +1,84 @@
+"""Benchmark of the cost models: fit and prediction times of the VHGP and the GP.
+
+Data: x ~ U[0, 1]^4, f = sin(3x0) + cos(2x1) + 0.5·x2² - x3, noise sd 0.05 + 0.5·x0².
+Prints one JSON line per measurement:
+    {"model", "N", "D", "what", "seconds", ...}
+where ``what`` is "fit_single" (VHGP, one start, no restarts), "fit_restarts" (10 restarts),
+"predict" (moments with gradients at 1000 query points).
+
+    python experiments/bench_models.py [--sizes 25 50 100] [--restarts 10] [--blas-threads 1]
+
+``--blas-threads`` (default 1) sets OPENBLAS_NUM_THREADS/OMP_NUM_THREADS before numpy loads: the
+models' matrices are at most 1000×1000, where BLAS threads help little and, on a shared machine,
+spinning threads slow every LAPACK call by an order of magnitude. Pass 0 to leave the environment
+as it is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+
+def _data(N: int, seed: int = 0):
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(size=(N, 4))
+    f = np.sin(3 * X[:, 0]) + np.cos(2 * X[:, 1]) + 0.5 * X[:, 2] ** 2 - X[:, 3]
+    return X, f + (0.05 + 0.5 * X[:, 0] ** 2) * rng.normal(size=N)
+
+
+def _emit(**fields: object) -> None:
+    print(json.dumps(fields), flush=True)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[25, 50, 100, 200, 500, 1000])
+    parser.add_argument("--restarts", type=int, default=10)
+    parser.add_argument("--blas-threads", type=int, default=1)
+    parser.add_argument("--skip-gp", action="store_true", help="only the VHGP")
+    args = parser.parse_args(argv)
+    if args.blas_threads > 0:
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ[var] = str(args.blas_threads)
+
+    import numpy as np
+
+    from varisk_cli.models import GP, VHGP
+
+    threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
+    Xq = np.random.default_rng(1).uniform(size=(1000, 4))
+    for N in args.sizes:
+        X, y = _data(N)
+        t = time.perf_counter()
+        single = VHGP(restarts=0).fit(X, y)
+        _emit(model="vhgp", N=N, D=4, what="fit_single", seconds=round(time.perf_counter() - t, 4),
+              bound=round(single.bound_, 3), blas_threads=threads)
+        t = time.perf_counter()
+        multi = VHGP(restarts=args.restarts, random_state=0).fit(X, y)
+        _emit(model="vhgp", N=N, D=4, what="fit_restarts", restarts=args.restarts,
+              seconds=round(time.perf_counter() - t, 4), bound=round(multi.bound_, 3), blas_threads=threads)
+        t = time.perf_counter()
+        multi.moments(Xq, grad=True)
+        _emit(model="vhgp", N=N, D=4, what="predict", M=len(Xq), seconds=round(time.perf_counter() - t, 4),
+              blas_threads=threads)
+        if args.skip_gp:
+            continue
+        t = time.perf_counter()
+        gp = GP(restarts=args.restarts, random_state=0).fit(X, y)
+        _emit(model="gp", N=N, D=4, what="fit_restarts", restarts=args.restarts,
+              seconds=round(time.perf_counter() - t, 4), log_posterior=round(gp.log_posterior_, 3),
+              blas_threads=threads)
+        t = time.perf_counter()
+        gp.moments(Xq, grad=True)
+        _emit(model="gp", N=N, D=4, what="predict", M=len(Xq), seconds=round(time.perf_counter() - t, 4),
+              blas_threads=threads)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
