@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from conftest import drive, phases
+from algo_harness import drive, phases
 
 from varisk_cli.algorithms.baselines import CMAES
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import drive, phases
+from algo_harness import drive, phases
 
 from varisk_cli.algorithms.grid import Grid, grid_points
 from varisk_cli.algorithms.random import RandomSearch

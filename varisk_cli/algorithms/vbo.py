@@ -1,0 +1,145 @@
+"""Variational Bayesian optimisation (thesis Alg. 2, section 4.3).
+
+Each model-based proposal: (a) fit the cost model (VHGP by default, eq. 4.40 bound with log
+hyperpriors, warm-started from the previous fit plus random restarts) on every usable trial in
+unit-scaled θ; (b) optimise the phase's criterion over the unit box under the policy's
+constraints with multi-start SLSQP:
+
+* ``ei``:  maximise EI(θ, μ_best) (eq. 4.20) with μ_best = min_j E_q[Ĵ(θ_j)] and ξ·σ_f;
+* ``cb``:  minimise E_q[Ĵ] + κ √V_q[Ĵ] (eq. 4.41), κ fixed;
+* ``rcb``: the same with κ ~ N(kappa_mean, kappa_sd²) drawn per trial (4.3.4.2);
+* ``eri``: maximise ERI(θ, κ, μ_best, s_best) (eq. 4.39), (μ_best, s_best) of the data point
+  minimising E_q + κ√V_q (eq. 4.36-4.38), ξ·σ_f;
+* ``random``: N0 uniform initial trials.
+
+ε-random sampling (4.3.4.2): with probability ``epsilon`` an ``ei``/``eri`` trial is drawn
+uniformly instead (recorded as criterion ``random`` with ``info.epsilon_random``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+from varisk_cli.algorithms._modelling import (
+    criterion_params,
+    fit_model,
+    optimize_criterion,
+    predictive,
+    to_feasible_theta,
+    unit_box,
+    usable_data,
+)
+from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
+from varisk_cli.algorithms.random import random_proposals
+from varisk_cli.algorithms.registry import register_algorithm
+from varisk_cli.errors import UserError
+from varisk_cli.policies.base import Policy
+
+#: Fewest usable trials a model-based phase needs; fewer and the trial is drawn at random.
+MIN_DATA = 2
+
+
+class ModelBased(Algorithm):
+    """Alg. 1/2 machinery shared by `VBO` and `BO`: model fit with warm start, criterion search.
+
+    State carried between proposals: the last fitted model's ``state()`` (``snapshot``), used as
+    the warm start of the next fit. A resumed run restores it, so it refits exactly as the
+    uninterrupted run did. Randomness: ε draw, κ draw, model restarts and optimiser starts come
+    from independent children of the proposal rng, in that fixed order.
+    """
+
+    default_model: ClassVar[dict[str, Any]] = {"kind": "vhgp", "restarts": 10}
+    default_starts: ClassVar[int] = 25
+
+    def __init__(self, policy: Policy, settings: Mapping[str, Any], phases: list[PhaseSpec]) -> None:
+        super().__init__(policy, settings, phases)
+        self._state: dict[str, Any] | None = None
+        self.model_settings = {**self.default_model, **dict(self.settings.get("model") or {})}
+        self.starts = int(self.settings.get("starts", self.default_starts))
+        known = set(self.phase_doc)
+        for ph in phases:
+            if ph.criterion not in known:
+                raise UserError(f"algorithm.phases[{ph.index}].criterion",
+                                f"{self.name} has no phase criterion {ph.criterion!r}",
+                                f"choose one of {sorted(known)}", ph.criterion)
+
+    def snapshot(self) -> dict[str, Any] | None:
+        """The ``state()`` of the model fitted for the last proposal (None before the first fit)."""
+        return None if self._state is None else dict(self._state)
+
+    def restore(self, snapshot: Mapping[str, Any]) -> None:
+        """Take a stored model state back as the warm start of the next fit (``--resume``)."""
+        self._state = dict(snapshot)
+
+    def fit(self, history: History, rng: np.random.Generator) -> tuple[Any, np.ndarray]:
+        """Fit the model on the usable trials (warm start: the last state); returns (model, X_unit)."""
+        theta, y, _ = usable_data(history)
+        X = unit_box(self.policy).to_unit(theta)
+        model = fit_model(X, y, self.model_settings, rng=rng, warm_start=self._state)
+        self._state = model.state()
+        return model, X
+
+    def propose(self, history: History, phase: PhaseSpec, n_max: int,
+                rng: np.random.Generator) -> list[Proposal]:
+        """One model-based proposal (``random`` phases: ``n_max`` uniform ones)."""
+        r_eps, r_kappa, r_fit, r_opt, r_rand = rng.spawn(5)
+        if phase.criterion == "random":
+            return random_proposals(self.policy, max(1, n_max), r_rand)
+        settings = {**{k: v[0] for k, v in self.phase_doc[phase.criterion].items()}, **phase.settings}
+        eps = float(settings.get("epsilon", 0.0))
+        kappa_draw = float(r_kappa.standard_normal())
+        if r_eps.random() < eps or int(np.isfinite(history.cost).sum()) < MIN_DATA:
+            props = random_proposals(self.policy, 1, r_rand)
+            props[0].info = {"epsilon_random": True, "phase_criterion": phase.criterion}
+            return props
+        crit, kappa = phase.criterion, float("nan")
+        if crit == "rcb":
+            kappa = float(settings.get("kappa_mean", 0.0)) + float(settings["kappa_sd"]) * kappa_draw
+            crit = "cb"
+        elif crit in ("cb", "eri"):
+            kappa = float(settings["kappa"])
+        model, X = self.fit(history, r_fit)
+        params = criterion_params(crit, model, X, kappa=0.0 if np.isnan(kappa) else kappa,
+                                  xi=float(settings.get("xi", 0.0)))
+        u, value = optimize_criterion(crit, model, params, self.policy, starts=self.starts, rng=r_opt,
+                                      candidates=X)
+        theta = to_feasible_theta(self.policy, u)
+        mean, sd = predictive(model, unit_box(self.policy).to_unit(theta)[None])
+        info: dict[str, Any] = {"criterion_value": value, "pred_mean": float(mean[0]),
+                                "pred_sd": float(sd[0]), "n_data": int(X.shape[0])}
+        info.update({k: float(v) for k, v in params.items()})
+        return [Proposal(theta=theta, criterion=phase.criterion, kappa=kappa, info=info)]
+
+
+_MODEL_DOC = "cost model: kind (vhgp | gp), restarts, log_ls_prior [mean, sd] of log length-scales"
+
+
+@register_algorithm
+class VBO(ModelBased):
+    """Variational Bayesian optimisation, thesis Alg. 2 (see the module docstring)."""
+
+    name = "vbo"
+    settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {
+        "model": ({"kind": "vhgp", "restarts": 10}, _MODEL_DOC),
+        "starts": (25, "random restarts of the criterion optimisation (25 in 4.3.1)"),
+    }
+    phase_doc: ClassVar[dict[str, dict[str, tuple[Any, str]]]] = {
+        "random": {},
+        "ei": {
+            "xi": (1.0, "exploration ξ, multiplied by the signal sd σ_f (Lizotte scaling, 2.3.2)"),
+            "epsilon": (0.2, "probability of a uniform random trial instead (ε-random EI, 4.3.4.2)"),
+        },
+        "cb": {"kappa": (0.0, "risk factor κ of E + κ s (κ > 0 risk-averse), eq. 4.41")},
+        "rcb": {
+            "kappa_sd": (1.0, "κ ~ N(kappa_mean, kappa_sd²) drawn per trial (randomised CB, 4.3.4.2)"),
+            "kappa_mean": (0.0, "mean of the randomised κ"),
+        },
+        "eri": {
+            "kappa": (0.0, "risk factor κ of the risk improvement, eq. 4.35"),
+            "xi": (0.0, "exploration ξ, multiplied by σ_f"),
+            "epsilon": (0.0, "probability of a uniform random trial instead"),
+        },
+    }
