@@ -1,0 +1,90 @@
+"""Offline selection: reweighting (eq. 5.17), snapshot rebuild, Alg. 4 locality, user errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from varisk_cli.algorithms.base import History
+from varisk_cli.errors import UserError
+from varisk_cli.policies.scalar import Scalar
+from varisk_cli.selection import refit_or_rebuild, reselect, reweighted_cost
+
+GP = {"kind": "gp", "restarts": 2}
+
+
+def history(theta: np.ndarray, terms: np.ndarray, weights: np.ndarray) -> History:
+    n = theta.shape[0]
+    return History(theta, terms @ weights, terms, ("near", "far"), np.zeros(n, bool), np.zeros(n, int),
+                   [{} for _ in range(n)])
+
+
+@pytest.fixture
+def two_terms():
+    rng = np.random.default_rng(0)
+    x = np.linspace(0.0, 1.0, 25)[:, None]
+    near = (x[:, 0] - 0.2) ** 2 + 0.005 * rng.standard_normal(25)
+    far = (x[:, 0] - 0.8) ** 2 + 0.005 * rng.standard_normal(25)
+    return Scalar({"x": (0.0, 1.0)}), history(x, np.c_[near, far], np.array([1.0, 0.01]))
+
+
+def test_reweighting_moves_the_choice(two_terms):
+    policy, hist = two_terms
+    rng = np.random.default_rng(1)
+    (base,) = reselect(hist, policy, model_settings=GP, snapshot=None, kappas=[0.0], starts=4, rng=rng)
+    (rew,) = reselect(hist, policy, model_settings=GP, snapshot=None, kappas=[0.0], starts=4,
+                      weights={"near": 0.01, "far": 1.0}, rng=rng)
+    assert abs(base.theta[0] - 0.2) < 0.1 and abs(rew.theta[0] - 0.8) < 0.1
+    assert rew.weights == {"near": 0.01, "far": 1.0} and rew.n_data == 25
+    np.testing.assert_allclose(reweighted_cost(hist, {"far": 2.0}), 2.0 * hist.terms[:, 1])
+    with pytest.raises(UserError, match="no cost term"):
+        reweighted_cost(hist, {"energy": 1.0})
+
+
+def test_snapshot_rebuilt_only_for_its_data(two_terms):
+    policy, hist = two_terms
+    model = refit_or_rebuild(hist, policy, GP, rng=np.random.default_rng(0))
+    state = model.state()
+    again = refit_or_rebuild(hist, policy, GP, state, rng=np.random.default_rng(5))
+    np.testing.assert_array_equal(again.lengthscales_, model.lengthscales_)
+    fewer = History(hist.theta[:-1], hist.cost[:-1], hist.terms[:-1], hist.term_names, hist.failed[:-1],
+                    hist.phase[:-1], hist.info[:-1])
+    refit = refit_or_rebuild(fewer, policy, GP, state, rng=np.random.default_rng(5))
+    assert refit.state()["X"].shape[0] == 24
+
+
+def test_local_selection_stays_in_the_ball():
+    rng = np.random.default_rng(2)
+    policy = Scalar({"a": (0.0, 10.0), "b": (-1.0, 1.0)})
+    theta = policy.sample(rng, 40)
+    u = (theta - policy.lower) / (policy.upper - policy.lower)
+    cost = np.sum((u - 0.9) ** 2, axis=1) + 0.01 * rng.standard_normal(40)
+    hist = history(theta, np.c_[cost, np.zeros(40)], np.array([1.0, 0.0]))
+    center = np.array([3.0, -0.2])
+    sels = reselect(hist, policy, model_settings=GP, snapshot=None, kappas=[-1.0, 1.0], local=True,
+                    center=center, radius=0.3, starts=4, rng=rng, min_neighbors=4)
+    assert [s.kappa for s in sels] == [-1.0, 1.0]
+    for s in sels:
+        d = np.linalg.norm((s.theta - center) / (policy.upper - policy.lower))
+        assert d <= 0.3 + 1e-6 and s.local and s.radius == 0.3
+        assert 4 <= s.n_data < 40
+    (glob,) = reselect(hist, policy, model_settings=GP, snapshot=None, kappas=[0.0], starts=4, rng=rng)
+    assert np.linalg.norm((glob.theta - policy.lower) / (policy.upper - policy.lower) - 0.9) < 0.2
+
+
+def test_user_errors(two_terms):
+    policy, hist = two_terms
+    rng = np.random.default_rng(0)
+    kw = {"model_settings": GP, "snapshot": None, "rng": rng, "starts": 2}
+    with pytest.raises(UserError, match="radius"):
+        reselect(hist, policy, kappas=[0.0], local=True, center=np.array([0.5]), radius=0.01, **kw)
+    with pytest.raises(UserError, match="unknown criterion"):
+        reselect(hist, policy, kappas=[0.0], criterion="nope", **kw)
+    with pytest.raises(UserError, match="needs a risk factor"):
+        reselect(hist, policy, kappas=[], criterion="cb", **kw)
+    tiny = History(hist.theta[:1], hist.cost[:1], hist.terms[:1], hist.term_names, hist.failed[:1],
+                   hist.phase[:1], hist.info[:1])
+    with pytest.raises(UserError, match="finite cost"):
+        reselect(tiny, policy, kappas=[0.0], **kw)
+    (one,) = reselect(hist, policy, kappas=[1.0, 2.0], criterion="mean", **kw)
+    assert np.isnan(one.kappa) and one.label == "mean"
