@@ -6,7 +6,13 @@ Prints one JSON line per measurement:
 where ``what`` is "fit_single" (VHGP, one start, no restarts), "fit_restarts" (10 restarts),
 "predict" (moments with gradients at 1000 query points).
 
+With ``--proposal`` it instead times one VBO proposal (Alg. 2 steps a-b) at N = 50 and 200: refit
+the VHGP with a warm start from the fit on the first N - 1 points and ``--proposal-restarts``
+random restarts, then maximise EI (eq. 4.20, 45 Gauss-Hermite nodes) with 25 starts of
+`varisk_cli.optim.optimize`; "fit", "ei" and "proposal" (their sum) lines are printed.
+
     python experiments/bench_models.py [--sizes 25 50 100] [--restarts 10] [--blas-threads 1]
+    python experiments/bench_models.py --proposal [--proposal-restarts 2]
 
 ``--blas-threads`` (default 1) sets OPENBLAS_NUM_THREADS/OMP_NUM_THREADS before numpy loads: the
 models' matrices are at most 1000×1000, where BLAS threads help little and, on a shared machine,
@@ -42,6 +48,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--restarts", type=int, default=10)
     parser.add_argument("--blas-threads", type=int, default=1)
     parser.add_argument("--skip-gp", action="store_true", help="only the VHGP")
+    parser.add_argument("--proposal", action="store_true", help="time VBO proposals at N = 50, 200")
+    parser.add_argument("--proposal-restarts", type=int, default=2)
     args = parser.parse_args(argv)
     if args.blas_threads > 0:
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -52,6 +60,9 @@ def main(argv: list[str] | None = None) -> None:
     from varisk_cli.models import GP, VHGP
 
     threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
+    if args.proposal:
+        _proposals(args.proposal_restarts, threads)
+        return
     Xq = np.random.default_rng(1).uniform(size=(1000, 4))
     for N in args.sizes:
         X, y = _data(N)
@@ -78,6 +89,38 @@ def main(argv: list[str] | None = None) -> None:
         gp.moments(Xq, grad=True)
         _emit(model="gp", N=N, D=4, what="predict", M=len(Xq), seconds=round(time.perf_counter() - t, 4),
               blas_threads=threads)
+
+
+def _proposals(restarts: int, threads: str) -> None:
+    import numpy as np
+
+    from varisk_cli.criteria import expected_improvement
+    from varisk_cli.models import VHGP
+    from varisk_cli.optim import optimize
+
+    for N in (50, 200):
+        X, y = _data(N)
+        previous = VHGP(restarts=restarts, random_state=0).fit(X[:-1], y[:-1]).state()
+        rng = np.random.default_rng(0)
+        t0 = time.perf_counter()
+        model = VHGP(restarts=restarts, random_state=rng).fit(X, y, warm_start=previous)
+        t1 = time.perf_counter()
+        mu_best = float(np.min(model.moments(X).mean))
+
+        def ei(u: np.ndarray, model: VHGP = model, mu_best: float = mu_best) -> tuple[float, np.ndarray]:
+            v, g = expected_improvement(model.moments(u[None, :], grad=True), mu_best)
+            assert g is not None
+            return float(v[0]), g[0]
+
+        def ei_batch(U: np.ndarray, model: VHGP = model, mu_best: float = mu_best) -> np.ndarray:
+            return expected_improvement(model.moments(U), mu_best)[0]
+
+        res = optimize(ei, np.zeros(4), np.ones(4), starts=25, rng=rng, maximize=True, batch_fun=ei_batch, x0=X)
+        t2 = time.perf_counter()
+        common = {"model": "vhgp", "N": N, "D": 4, "restarts": restarts, "blas_threads": threads}
+        _emit(what="proposal_fit", seconds=round(t1 - t0, 4), **common)
+        _emit(what="proposal_ei", seconds=round(t2 - t1, 4), ei_evals=res.n_evals, **common)
+        _emit(what="proposal", seconds=round(t2 - t0, 4), **common)
 
 
 if __name__ == "__main__":

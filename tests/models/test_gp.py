@@ -137,3 +137,20 @@ def test_non_finite_costs_raise_model_error(bad):
 def test_empty_data_raises_model_error():
     with pytest.raises(ModelError):
         GP().fit(np.zeros((0, 2)), np.zeros(0))
+
+
+def test_make_model_and_model_from_state_dispatch_on_kind():
+    from varisk_cli.models import VHGP, make_model, model_from_state
+
+    X, y = _data(N=15)
+    gp = make_model("gp", restarts=1, random_state=0)
+    vh = make_model("vhgp", restarts=1, random_state=0)
+    assert isinstance(gp, GP) and isinstance(vh, VHGP)
+    for model in (gp.fit(X, y), vh.fit(X, y)):
+        again = model_from_state(model.state())
+        assert type(again) is type(model)
+        assert np.array_equal(again.predict(X)[1], model.predict(X)[1])
+    with pytest.raises(ModelError, match="unknown model kind"):
+        make_model("sparse")
+    with pytest.raises(ModelError, match="unknown model kind"):
+        model_from_state({"kind": "nope"})

@@ -108,7 +108,8 @@ class GP:
         algorithm: nlopt local algorithm, "mma" (default), "slsqp" or "lbfgs".
 
     Fitted attributes: X_ (N, D), y_ (N,), lengthscales_ (D,), signal_sd_ and noise_sd_ (cost
-    units), mean_ (cost units), log_posterior_, jitter_, n_restarts_run_.
+    units), mean_ (cost units), log_posterior_ (MAP log posterior as a density of y in cost units),
+    jitter_, n_restarts_run_.
     """
 
     kind = "gp"
@@ -232,7 +233,8 @@ class GP:
         self.signal_sd_ = math.exp(self.log_sf_) * std.sd_
         self.noise_sd_ = math.exp(self.log_sn_) * std.sd_
         self.mean_ = std.inverse(self.mean_s_).item()
-        self.log_posterior_ = float(value)
+        # A density of y in cost units: the standardisation z = (y - m)/sd has Jacobian sd^{-N}.
+        self.log_posterior_ = float(value) - X.shape[0] * math.log(std.sd_)
         self.n_restarts_run_ = int(n_restarts)
 
     def moments(self, X: Array, grad: bool = False) -> Moments:
@@ -315,5 +317,6 @@ class GP:
             params, X, std.transform(y), model._priors(), jitter=float(state["jitter"])
         )
         fac["mean"] = float(state["mean_std"])
-        model._set_fitted(X, y, std, params, fac, float(state["log_posterior"]), int(state["n_restarts_run"]))
+        value = float(state["log_posterior"]) + X.shape[0] * math.log(std.sd_)
+        model._set_fitted(X, y, std, params, fac, value, int(state["n_restarts_run"]))
         return model
