@@ -42,16 +42,17 @@ def reference_episode(theta: np.ndarray, tau: float, p: PendulumParams) -> tuple
     def alpha_of(phi: float) -> float:
         return abs(math.fmod(phi, 2 * math.pi) % (2 * math.pi) - math.pi)
 
+    kick = 0.5 * h * p.gravity / p.length
     phi, omega = 0.0, 0.0
-    g = -p.gravity / p.length * math.sin(phi)
+    g = -kick * math.sin(phi)
     alpha = alpha_of(phi)
     area = 0.0
     for k in range(n):
-        u = (impulse((k + 1) * h) - impulse(k * h)) / (h * p.mass * p.length**2)
-        phi_new = phi + h * omega + 0.5 * h * h * (u + g)
-        g_new = -p.gravity / p.length * math.sin(phi_new)
-        omega += h * u + 0.5 * h * (g + g_new)
-        phi, g = phi_new, g_new
+        u = (impulse((k + 1) * h) - impulse(k * h)) / (2.0 * p.mass * p.length**2)  # ½h · mean torque / (m l²)
+        omega = omega + u + g
+        phi = phi + h * omega
+        g = -kick * math.sin(phi)
+        omega = omega + u + g
         alpha_new = alpha_of(phi)
         if alpha_new < p.goal_tol:
             frac = (alpha - p.goal_tol) / (alpha - alpha_new)

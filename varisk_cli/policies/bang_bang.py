@@ -58,7 +58,7 @@ def impulse(theta: Array, t: Array | float, tau_max: Array | float) -> Array:
     Args and returns as `torque`.
     """
     s1, s2, tau, t = _broadcast(theta, t, tau_max)
-    negative = np.clip(t - s1, 0.0, s2 - s1)
+    negative = np.minimum(np.maximum(t - s1, 0.0), s2 - s1)  # time spent at −τ_max so far
     return np.asarray(tau * (t - 2.0 * negative))
 
 

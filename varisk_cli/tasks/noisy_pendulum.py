@@ -112,14 +112,14 @@ def _validate(p: PendulumParams) -> tuple[int, int]:
 
 def simulate(theta: Array, tau_max: Array, params: PendulumParams, *, record: bool = True,
              phi0: float = 0.0, omega0: float = 0.0) -> Trajectories:
-    """Integrate B pendulum episodes together (velocity Verlet, see the module docstring).
+    """Integrate B pendulum episodes together (velocity Verlet as kick-drift-kick, see the module docstring).
 
     Args:
         theta: bang-bang switching times [t1, t2], shape (B, 2).
         tau_max: maximum torque of each episode, shape (B,).
         params: the task parameters.
         record: keep φ and φ̇ at ``record_hz`` (costs memory R·B floats each).
-        phi0, omega0: initial raw angle and velocity (thesis: 0, 0; other values test the physics).
+        phi0, omega0: initial raw angle in (−π, π) and velocity (thesis: 0, 0; others test the physics).
 
     Returns:
         `Trajectories` of the B episodes.
@@ -133,15 +133,22 @@ def simulate(theta: Array, tau_max: Array, params: PendulumParams, *, record: bo
     grav = params.gravity / params.length
     tol = params.goal_tol
 
+    if not abs(phi0) < np.pi:
+        raise ValueError(f"phi0 must lie in (-π, π), got {phi0}")
+    kick = 0.5 * h * grav
     phi = np.full(batch, float(phi0))
     omega = np.full(batch, float(omega0))
-    g_acc = -grav * np.sin(phi)
-    alpha = angle_from_upright(phi)
+    g_kick = np.sin(phi) * -kick  # ½h · gravity's angular acceleration −(g/l)·sin φ
+    # Until an episode ends φ stays in (−π, π): it cannot pass upright without entering the goal
+    # region, so α = π − |φ|. A step that jumps past upright gives α < 0 < tol and also ends it.
+    alpha = np.pi - np.abs(phi)
+    alpha_new = np.empty(batch)
+    scratch = np.empty(batch)
     area = np.zeros(batch)
-    half_h = np.full(batch, 0.5 * h)  # 0.5·h while the episode runs, 0 after it ended
+    half_h = np.full(batch, 0.5 * h)  # trapezoid weight: ½h while the episode runs, 0 after it ended
+    goal = np.full(batch, tol)  # arrival threshold on α; −inf once the episode ended
     t_end = np.full(batch, params.horizon)
     reached = np.zeros(batch, dtype=bool)
-    impulse_prev = np.zeros(batch)
 
     n_rec = n_steps // per_sample + 1 if record else 0
     rec_phi = np.empty((n_rec, batch))
@@ -150,31 +157,48 @@ def simulate(theta: Array, tau_max: Array, params: PendulumParams, *, record: bo
         rec_phi[0] = phi
         rec_omega[0] = omega
 
-    for k in range(n_steps):
-        impulse_next = bang_bang.impulse(theta, (k + 1) * h, tau_max)
-        u_acc = (impulse_next - impulse_prev) / (h * inertia)
-        impulse_prev = impulse_next
-        phi = phi + h * omega + (0.5 * h * h) * (u_acc + g_acc)
-        g_new = -grav * np.sin(phi)
-        omega = omega + h * u_acc + (0.5 * h) * (g_acc + g_new)
-        g_acc = g_new
-        alpha_new = angle_from_upright(phi)
-        area += half_h * (alpha + alpha_new)
-        if record and (k + 1) % per_sample == 0:
-            rec_phi[(k + 1) // per_sample] = phi
-            rec_omega[(k + 1) // per_sample] = omega
-        arrived = (alpha_new < tol) & (half_h > 0)
-        if arrived.any():
-            i = np.flatnonzero(arrived)
-            frac = (alpha[i] - tol) / (alpha[i] - alpha_new[i])
-            # replace the full step's trapezoid by the one up to the crossing, where α = tol
-            area[i] += 0.5 * h * (frac * (alpha[i] + tol) - (alpha[i] + alpha_new[i]))
-            t_end[i] = (k + frac) * h
-            reached[i] = True
-            half_h[i] = 0.0
-            if not half_h.any():
-                break
-        alpha = alpha_new
+    # The torque kicks of a block of steps are computed at once (bounded memory), the state is
+    # updated in place: the per-step numpy overhead dominates for the small batches of a run.
+    block = max(16, min(1000, 2_000_000 // max(batch, 1)))
+    running = True
+    for k0 in range(0, n_steps, block):
+        k1 = min(n_steps, k0 + block)
+        impulse = bang_bang.impulse(theta, np.arange(k0, k1 + 1) * h, tau_max)
+        u_kick = np.ascontiguousarray(np.diff(impulse, axis=1).T) / (2.0 * inertia)  # ½h · mean u/(m l²)
+        for k in range(k0, k1):
+            u = u_kick[k - k0]
+            omega += u  # kick: ω_{k+½} = ω_k + ½h·(ū_k/(m l²) − (g/l)·sin φ_k)
+            omega += g_kick
+            np.multiply(omega, h, out=scratch)  # drift: φ_{k+1} = φ_k + h·ω_{k+½}
+            phi += scratch
+            np.sin(phi, out=g_kick)
+            g_kick *= -kick
+            omega += u  # kick: ω_{k+1} = ω_{k+½} + ½h·(ū_k/(m l²) − (g/l)·sin φ_{k+1})
+            omega += g_kick
+            np.abs(phi, out=alpha_new)  # α = π − |φ| while running (see above)
+            np.subtract(np.pi, alpha_new, out=alpha_new)
+            np.add(alpha, alpha_new, out=scratch)
+            scratch *= half_h
+            area += scratch
+            if record and (k + 1) % per_sample == 0:
+                rec_phi[(k + 1) // per_sample] = phi
+                rec_omega[(k + 1) // per_sample] = omega
+            arrived = np.less(alpha_new, goal)
+            if arrived.any():
+                i = np.flatnonzero(arrived)
+                frac = (alpha[i] - tol) / (alpha[i] - alpha_new[i])
+                # replace the full step's trapezoid by the one up to the crossing, where α = tol
+                area[i] += 0.5 * h * (frac * (alpha[i] + tol) - (alpha[i] + alpha_new[i]))
+                t_end[i] = (k + frac) * h
+                reached[i] = True
+                half_h[i] = 0.0
+                goal[i] = -np.inf
+                running = not reached.all()
+                if not running:
+                    break
+            alpha, alpha_new = alpha_new, alpha
+        if not running:
+            break
 
     t = np.arange(n_rec) * (per_sample * h)
     n_samples = np.minimum(np.floor(t_end / (per_sample * h) + 1e-9).astype(int) + 1, n_rec)
