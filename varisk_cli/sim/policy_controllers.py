@@ -1,0 +1,121 @@
+"""Arm controllers that execute the learned policies of the uBot-5 experiments (`ArmController`s).
+
+`SplineArms` (sec. 3.3.3): both arms follow the symmetric cubic-spline shoulder/elbow-pitch
+reference of `varisk_cli.policies.spline` (eqs. 3.1-3.5), tracked by the fixed joint PD controllers
+of the motor drivers ("pd" mode); roll and yaw hold their initial angles.
+
+`ExponentialArms` (sec. 4.4.3): each joint group gets the commanded motor power τ_i(t) = e^{−λ_i t}
+of `varisk_cli.policies.exponential` as a signed terminal-voltage fraction ("power" mode), in the
+direction `direction` says for that joint; once every τ_i(t) < r the arms are retracted to the
+nominal pose by the low-gain controller `varisk_cli.sim.arms.retraction_power` (which also holds
+them before the response starts).
+
+Both are evaluated once per control tick for a batch of B episodes whose responses start at
+different times. Episodes are grouped by their response time and each group is evaluated with one
+call of the policy's function at that scalar time, so an episode's command is bit-identical
+whatever other episodes share its batch (the task's ``rollout_batch == rollout`` contract).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from varisk_cli.policies import exponential, spline
+from varisk_cli.sim.arms import ArmObs, retraction_power
+from varisk_cli.sim.model import ArmMode
+from varisk_cli.sim.params import UbotParams
+
+Array = np.ndarray
+
+#: Columns (in `ARM_JOINTS` order) of the shoulder pitch and elbow of the left and right arm.
+SHOULDER_PITCH = [0, 4]
+ELBOW = [3, 7]
+#: Joint group of every arm joint for the exponential policy: 0 left pitch (shoulder pitch, elbow),
+#: 1 right pitch, 2 lateral (shoulder roll and yaw of both arms, mirrored by the joint axes).
+POWER_GROUP = [0, 2, 2, 0, 1, 2, 2, 1]
+
+
+def by_response_time(t_response: Array, fn: Callable[[Array, float], Array], out: Array) -> Array:
+    """Fill ``out[i]`` with ``fn(idx, t)`` for the episodes ``idx`` whose response time is t >= 0.
+
+    Args:
+        t_response: (B,) time since the response began (s); negative or -inf before it.
+        fn: ``(indices (n,), t) -> (n, ...)`` evaluated once per distinct response time.
+        out: (B, ...) array to fill in place (rows of episodes not yet responding are left as they are).
+
+    Returns:
+        ``out``.
+    """
+    started = t_response >= 0.0
+    for t in np.unique(t_response[started]):
+        idx = np.flatnonzero(t_response == t)
+        out[idx] = fn(idx, float(t))
+    return out
+
+
+class SplineArms:
+    """PD references (B, 2, 8) from the cubic-spline policy θ (B, 4) (sec. 3.3.3).
+
+    Args:
+        thetas: (B, 4) [alpha_shoulder, alpha_elbow, t_wp, t_f] per episode.
+        params: the simulation parameters (the non-pitch joints hold `UbotParams.arm_initial`).
+        nominal: (2,) nominal [shoulder, elbow] pitch of both arms (rad): the spline's start and end.
+    """
+
+    mode: ArmMode = "pd"
+
+    def __init__(self, thetas: Array, params: UbotParams, nominal: Array | Sequence[float]) -> None:
+        self.thetas = np.asarray(thetas, dtype=float)
+        self.nominal = np.asarray(nominal, dtype=float)
+        self.hold = np.asarray(params.arm_initial, dtype=float)
+
+    def _pitch(self, idx: Array, t: float) -> Array:
+        pos, vel = spline.reference(self.thetas[idx], t, self.nominal)  # (n, 2) each
+        return np.stack([pos, vel], axis=1)  # (n, 2 [pos, vel], 2 [shoulder, elbow])
+
+    def __call__(self, obs: ArmObs) -> Array:
+        b = obs.q.shape[0]
+        pitch = np.empty((b, 2, 2))
+        pitch[:, 0] = self.nominal
+        pitch[:, 1] = 0.0
+        by_response_time(obs.t_response, self._pitch, pitch)
+        ref = np.zeros((b, 2, 8))
+        ref[:, 0] = self.hold
+        for cols, j in ((SHOULDER_PITCH, 0), (ELBOW, 1)):
+            ref[:, :, cols] = pitch[:, :, j, None]
+        return ref
+
+
+class ExponentialArms:
+    """Power commands (B, 8) from the exponential policy θ (B, 3) (sec. 4.4.3).
+
+    Args:
+        thetas: (B, 3) [lam_left, lam_right, lam_lateral] per episode (1/s).
+        params: the simulation parameters (retraction gains, `UbotParams.arm_initial` = nominal pose).
+        direction: (8,) sign (or scale, in [-1, 1]) of the voltage applied to each arm joint while
+            its group is powered: the joint's command is direction_j · τ_{group(j)}(t).
+        retract_below: r: retract once every τ_i(t) < r (thesis: 0.25).
+    """
+
+    mode: ArmMode = "power"
+
+    def __init__(self, thetas: Array, params: UbotParams, direction: Array | Sequence[float],
+                 retract_below: float) -> None:
+        self.thetas = np.asarray(thetas, dtype=float)
+        self.params = params
+        self.direction = np.asarray(direction, dtype=float)
+        self.retract_below = float(retract_below)
+        self.nominal = np.asarray(params.arm_initial, dtype=float)
+
+    def _power(self, idx: Array, t: float) -> Array:
+        return exponential.power(self.thetas[idx], t)  # (n, 3)
+
+    def __call__(self, obs: ArmObs) -> Array:
+        b = obs.q.shape[0]
+        tau = by_response_time(obs.t_response, self._power, np.zeros((b, 3)))
+        powered = (obs.t_response >= 0.0) & np.any(tau >= self.retract_below, axis=1)
+        drive = self.direction * tau[:, POWER_GROUP]
+        retract = retraction_power(obs.q, obs.qd, self.nominal, self.params)
+        return np.where(powered[:, None], drive, retract)

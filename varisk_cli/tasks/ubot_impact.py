@@ -1,0 +1,91 @@
+"""Impact recovery of the uBot-5 with cubic-spline arm motions (thesis ch. 3, sec. 3.3-3.4).
+
+The simulated robot (`varisk_cli.sim`) is struck in the back by the 3.3 kg pendulum bob with a
+momentum drawn uniformly in ``momentum ± momentum_spread`` (thesis: 5.6 ± 0.8 Ns low, 6.7 ± 1.0 Ns
+high). About 50 ms after the IMU detects the impact both arms follow the symmetric cubic spline of
+θ = [alpha_shoulder, alpha_elbow, t_wp, t_f] (`varisk_cli.policies.spline`, eqs. 3.1-3.5, zero
+waypoint velocities), tracked by the fixed joint PD drivers; the constraints 3.6-3.9 are checked
+before anything is simulated. The fixed-arm control policy of sec. 3.4 is any θ whose waypoint is
+the nominal pose, e.g. [0, 0, 0.5, 1.0] (the reference then never moves), or ``fixed_arms: true``.
+
+Cost (eq. 3.10), over the T = 3.5 s window after the impact sampled at 100 Hz (`_ubot`)::
+
+    J = ∫ x_wheel² + ẋ_wheel² + g(x(t))·I(t)·V dt,   g = 0.001, or 0.005 from the failure on,
+
+reported as named terms so that J = Σ_k w_k·term_k with the default weights:
+
+    wheel          ∫ x_wheel² + ẋ_wheel² dt         (SI: m and m/s)      weight 1
+    energy         ∫ I·V dt                          (J)                  weight 0.001
+    energy_failed  ∫ I·V dt from the failure on      (J; 0 if none)       weight 0.004 (0.001 + 0.004 = 0.005)
+    diverged       1 if the simulation diverged      (-)                  weight 100 (a finite penalty)
+
+The wheel term is in SI units; the thesis' absolute costs (~1.3e3-4.5e3) suggest another length
+unit, so compare relative changes with it (the weights are a config setting: ``cost.weights``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from varisk_cli.errors import UserError
+from varisk_cli.policies.base import Policy
+from varisk_cli.policies.spline import CubicSpline
+from varisk_cli.sim.arms import ArmController
+from varisk_cli.sim.engine import BatchResult
+from varisk_cli.sim.model import ArmMode
+from varisk_cli.sim.policy_controllers import ELBOW, SHOULDER_PITCH, SplineArms
+from varisk_cli.tasks._ubot import UbotTask, UbotTaskParams, Window
+from varisk_cli.tasks.registry import register_task
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class ImpactParams(UbotTaskParams):
+    """Parameters of `ubot_impact` (see `UbotTaskParams`; momentum default: the low impact)."""
+
+    momentum: float = field(default=5.6, metadata={
+        "doc": "target impact momentum of the pendulum bob (Ns); thesis: 5.6 (low impact), 6.7 (high impact)"})
+
+
+@register_task
+class UbotImpact(UbotTask):
+    """uBot-5 impact recovery with a symmetric cubic-spline arm response (thesis 3.3-3.4, eq. 3.10)."""
+
+    name = "ubot_impact"
+    summary = "uBot-5 recovers from a pendulum impact with cubic-spline arm motions (thesis ch. 3, eq. 3.10)"
+    cost_terms: ClassVar[dict[str, str]] = {
+        "wheel": "∫ x_wheel² + ẋ_wheel² dt over the 3.5 s after the impact (m²·s + m²/s)",
+        "energy": "∫ I(t)·V dt, the electrical energy of all 11 motors over the window (J)",
+        "energy_failed": "∫ I(t)·V dt from the latched failure to the window's end (J); 0 without failure",
+        "diverged": "1 if the simulation diverged (numerically unstable), else 0",
+    }
+    #: eq. 3.10: g = 0.001 before, 0.001 + 0.004 = 0.005 after a failure; a diverged episode costs 100.
+    default_weights: ClassVar[dict[str, float]] = {"wheel": 1.0, "energy": 0.001, "energy_failed": 0.004,
+                                                  "diverged": 100.0}
+    policy_kinds = ("spline",)
+    default_bounds: ClassVar[dict[str, tuple[float, float]]] = dict(CubicSpline.default_bounds)
+    Params = ImpactParams
+    arm_mode: ArmMode = "pd"
+
+    def __init__(self, params: Any, policy: Policy) -> None:
+        super().__init__(params, policy)
+        assert isinstance(policy, CubicSpline)
+        self.nominal = policy.nominal
+        initial = np.asarray(self.sim_params.arm_initial)
+        for name, cols, j in (("nominal_shoulder", SHOULDER_PITCH, 0), ("nominal_elbow", ELBOW, 1)):
+            if not np.all(initial[cols] == self.nominal[j]):
+                raise UserError(f"policy.settings.{name}",
+                                "the spline's nominal pose must be the robot's initial arm pose, for both arms",
+                                f"set it to {initial[cols[0]]:g} (UbotParams.arm_initial) or change task.params.sim",
+                                value=float(self.nominal[j]))
+
+    def controller(self, thetas: Array) -> ArmController:
+        return SplineArms(thetas, self.sim_params, self.nominal)
+
+    def terms(self, w: Window, res: BatchResult, i: int) -> dict[str, float]:
+        return {"wheel": float(w.wheel[i]), "energy": float(w.energy[i]),
+                "energy_failed": float(w.energy_failed[i]), "diverged": float(res.diverged[i])}
