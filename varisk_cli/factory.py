@@ -29,7 +29,8 @@ def task_spec(cfg: Any) -> TaskSpec:
     import json
 
     d = cfg.to_dict()
-    return TaskSpec(d["task"]["name"], json.dumps(d["task"]["params"], sort_keys=True), json.dumps(d["policy"], sort_keys=True))
+    # the policy's bounds keep their config order: it is the order of θ (spline, exponential check it)
+    return TaskSpec(d["task"]["name"], json.dumps(d["task"]["params"], sort_keys=True), json.dumps(d["policy"]))
 
 
 def make_policy(policy: dict[str, Any]) -> Policy:
