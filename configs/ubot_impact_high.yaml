@@ -1,0 +1,23 @@
+# uBot-5 impact recovery, high impact (thesis 3.3-3.4): a 6.7 ± 1.0 Ns pendulum strike, where the
+# fixed-arm robot fails about half the time. Symmetric cubic-spline arm motions
+# θ = [alpha_shoulder, alpha_elbow, t_wp, t_f] under constraints 3.6-3.9, cost 3.10 (g = 0.001,
+# 0.005 after a failure). Bayesian optimisation of the expected cost with a MAP GP (log-length-scale
+# prior N(0, 3²), 30 restarts) and EI (ξ = 0.1·σ_f, 40 restarts): 35 trials in all, the first 10
+# random (the thesis does not give N0); greedy PI pick at the end (eq. 3.11).
+# Fixed arms: θ = [0, 0, 0.5, 1.0].
+#   varisk run configs/ubot_impact_high.yaml
+#   varisk evaluate results/ubot-impact-high --theta <learned> --theta 0,0,0.5,1.0 --repeats 10
+name: ubot-impact-high
+seed: 0
+task: {name: ubot_impact, params: {momentum: 6.7, momentum_spread: 1.0}}
+policy:
+  kind: spline
+  bounds: {alpha_shoulder: [-1.5, 1.5], alpha_elbow: [-1.0, 1.0], t_wp: [0.05, 1.0], t_f: [0.1, 1.5]}
+cost: {weights: {wheel: 1.0, energy: 0.001, energy_failed: 0.004, diverged: 100.0}}
+algorithm:
+  name: bo
+  model: {kind: gp, restarts: 30}
+  starts: 40
+  phases:
+    - {criterion: random, trials: 10}
+    - {criterion: ei, trials: 25, xi: 0.1}
