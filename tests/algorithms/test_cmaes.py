@@ -36,3 +36,14 @@ def test_cmaes_respects_constraints(ordered):
     hist, _, _ = drive(CMAES(ordered, {}, phases(("cmaes", 30, {}))), cost, seed=0, batch=5)
     assert np.all(hist.theta[:, 0] >= hist.theta[:, 1] - 1e-7)
     assert np.linalg.norm(hist.theta[-5:].mean(0) - [0.5, 0.5]) < 0.25
+
+
+def test_cmaes_in_one_dimension(box1):
+    """A slope to the bound grows σ past cma's std cap, which must not crash in 1-D."""
+    def cost(theta, rng):
+        return float(-theta[0] + 0.5 * rng.standard_normal())
+
+    hist, _, _ = drive(CMAES(box1, {"popsize": 4, "sigma0": 0.3}, phases(("cmaes", 40, {}))), cost,
+                       seed=1, batch=4)
+    assert np.all((hist.theta >= 0.0) & (hist.theta <= 1.0))
+    assert hist.theta[-8:].mean() > 0.6

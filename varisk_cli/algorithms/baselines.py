@@ -75,6 +75,10 @@ class CMAES(Algorithm):
             "verb_log": 0, "verb_disp": 0, "verb_filenameprefix": "",
             "randn": lambda lam, n: gen.standard_normal((lam, n)),
         }
+        if dim == 1:
+            # cma (4.x) caps each std at a third of the bound range by rescaling sigma_vec, which
+            # raises "not yet initialized" in 1-D; the bound handling alone keeps samples in [0, 1].
+            opts["maxstd"] = np.inf
         if int(self.settings.get("popsize", 0)) > 0:
             opts["popsize"] = int(self.settings["popsize"])
         return cma.CMAEvolutionStrategy(self._x0(), float(self.settings.get("sigma0", 0.3)), opts)
