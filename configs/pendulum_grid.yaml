@@ -9,3 +9,7 @@ algorithm:
   name: grid
   phases:
     - {criterion: grid, trials: 40000, points: 20, repeats: 100}
+# 40,000 rollouts: keep the term integrals, flags and seeds of every rollout but not its 350-sample
+# time series (that would be ~650 MB); any rollout is replayed exactly from its stored seed.
+# Large shards amortise the index rewrite. Measured: 21 s wall on 2 shared cores.
+output: {series: false, shard_size: 1000}

@@ -47,6 +47,8 @@ class RunStore:
         self.dir = Path(run_dir)
         self.index_path = self.dir / INDEX
         self._index: dict[str, Any] | None = None
+        self._next_shard: int | None = None
+        self._n: int | None = None
 
     # -- lifecycle -------------------------------------------------------------------------
     @classmethod
@@ -125,14 +127,20 @@ class RunStore:
     def append_shard(self, rows: Mapping[str, np.ndarray], rollouts: Mapping[int, Mapping[str, np.ndarray]],
                      models: Mapping[int, Mapping[str, Any]], status: str = "running") -> None:
         """Write the next shard, then extend the index with its rows and links."""
-        shards = self.shard_paths()
-        k = shards[-1][0] + 1 if shards else 0
+        if self._next_shard is None or self._n is None:
+            shards = self.shard_paths()
+            self._next_shard = shards[-1][0] + 1 if shards else 0
+            self._n = self.n_trials
+        k = self._next_shard
         rows = dict(rows)
         rows["shard"] = np.full(len(rows["trial"]), k, dtype=np.int64)
         rel = f"{SHARDS}/shard_{k:06d}.h5"
         hdf5.write_shard(self.dir / rel, rows, rollouts, models)
-        n = self.n_trials + len(rows["trial"])
+        n = self._n + len(rows["trial"])
         hdf5.append_index(self.index_path, rows, rel, sorted(models), {"n_trials": n, "status": status})
+        # Only this process writes the run (lock), so counters kept here stay true and the index
+        # need not be read back after every shard (that made long runs quadratic).
+        self._next_shard, self._n = k + 1, n
         self._index = None
 
     def set_status(self, status: str) -> None:
@@ -165,6 +173,7 @@ class RunStore:
             rows["shard"] = np.full(len(rows["trial"]), k, dtype=np.int64)
             n += len(rows["trial"])
             hdf5.append_index(self.index_path, rows, f"{SHARDS}/{path.name}", models, {"n_trials": n})
+        self._next_shard, self._n = None, None
         for sub, group, root in ((SELECTIONS, "selections", "/selection"), (EVALUATIONS, "evaluations", "/evaluation")):
             for p in sorted((self.dir / sub).glob("*.h5")):
                 key = p.stem.split("_")[-1].lstrip("0") or "0"
