@@ -147,3 +147,23 @@ def test_arguments_are_checked() -> None:
         simulate_batch(P, HoldArms(P), [5.6, 6.7], rngs([1]), 1.0)
     with pytest.raises(ValueError, match="record_hz"):
         simulate_batch(P, HoldArms(P), 5.6, rngs([1]), 1.0, record_hz=33.0)
+
+
+class FullPowerYaw:
+    """Power mode: full supply voltage on both shoulder-yaw motors from t = 0 (no gravity load)."""
+
+    mode: ArmMode = "power"
+
+    def __call__(self, obs: ArmObs) -> np.ndarray:
+        cmd = np.zeros_like(obs.q)
+        cmd[:, [2, 6]] = 1.0
+        return cmd
+
+
+def test_back_emf_enforces_the_joint_speed_limit() -> None:
+    r = simulate_batch(P, FullPowerYaw(), 0.0, rngs([20]), 0.3, record_hz=200.0)
+    speed = np.abs(r.arm_qd[0, :, [2, 6]])
+    assert speed.max() <= P.joint_speed_limit * 1.001
+    assert speed.max() > 0.8 * P.joint_speed_limit
+    # current limited by the driver while accelerating
+    assert np.abs(r.current[0, :, 3:]).max() <= P.arm_current_limit * (1 + 1e-9)

@@ -99,6 +99,7 @@ def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd") -> str:
         + [f'<actuatorvel name="vel_{m}" actuator="{m}"/>' for m in MOTORS]
     )
     pivot = bob_pivot(p)
+    wheel_armature = p.wheel_rotor_inertia * p.wheel_gear**2
     shoulder_y = wy / 2.0 + 0.04
     ts, td = p.bob_timeconst, p.bob_dampratio
     return f"""<mujoco model="ubot5">
@@ -107,7 +108,7 @@ def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd") -> str:
     <flag warmstart="disable"/>
   </option>
   <default>
-    <joint damping="{p.joint_damping:.9g}"/>
+    <joint damping="{p.joint_damping:.9g}" armature="{p.arm_rotor_inertia * p.arm_gear**2:.9g}"/>
     <geom contype="0" conaffinity="0" friction="1 0.01 0.001"/>
   </default>
   <worldbody>
@@ -116,11 +117,11 @@ def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd") -> str:
       <freejoint name="root"/>
       <geom name="base" type="box" size="0.07 0.13 0.05" pos="0 0 0.02" mass="{p.base_mass:.9g}"/>
       <body name="wheel_l" pos="0 {p.wheel_track / 2:.9g} 0">
-        <joint name="wheel_l" axis="0 1 0" damping="0"/>
+        <joint name="wheel_l" axis="0 1 0" damping="0" armature="{wheel_armature:.9g}"/>
         <geom name="wheel_l" type="sphere" size="{r:.9g}" mass="{p.wheel_mass:.9g}"/>
       </body>
       <body name="wheel_r" pos="0 {-p.wheel_track / 2:.9g} 0">
-        <joint name="wheel_r" axis="0 1 0" damping="0"/>
+        <joint name="wheel_r" axis="0 1 0" damping="0" armature="{wheel_armature:.9g}"/>
         <geom name="wheel_r" type="sphere" size="{r:.9g}" mass="{p.wheel_mass:.9g}"/>
       </body>
       <body name="torso" pos="0 0 {p.trunk_height:.9g}">
@@ -135,7 +136,7 @@ def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd") -> str:
       </body>
     </body>
     <body name="bob" pos="{pivot[0]:.9g} 0 {pivot[2]:.9g}">
-      <joint name="bob_hinge" axis="0 1 0" damping="0"/>
+      <joint name="bob_hinge" axis="0 1 0" damping="0" armature="0"/>
       <geom name="bob" type="sphere" size="{p.bob_radius:.9g}" pos="0 0 {-p.pendulum_length:.9g}"
             mass="{p.bob_mass:.9g}"/>
     </body>

@@ -77,15 +77,20 @@ class UbotParams:
     """Arm motor terminal resistance (Ω); assumed."""
     arm_current_limit: float = 4.0
     """Arm motor driver current limit (A); assumed: ~14 N·m at the joint."""
+    arm_rotor_inertia: float = 1.0e-6
+    """Arm/trunk motor rotor inertia (kg·m²); assumed (a 25 mm brushed motor). Reflected through the
+    gear as joint armature J·G²; without it the arm joints are unphysically stiff."""
     wheel_gear: float = 20.0
     """Wheel gear ratio; assumed."""
     wheel_motor_resistance: float = 0.5
     """Wheel motor terminal resistance (Ω); assumed."""
     wheel_no_load_speed: float = 25.0
     """Wheel speed at 13.1 V with no load (rad/s, 2.25 m/s at the rim); assumed."""
-    wheel_current_limit: float = 3.4
-    """Wheel motor driver current limit (A); calibrated: bounds the LQR's wheel torque (3.4 A: 1.8 N·m,
-    ~20 N of traction per wheel) so that a fixed-arm robot fails about half the time at 6.7 Ns."""
+    wheel_rotor_inertia: float = 1.0e-5
+    """Wheel motor rotor inertia (kg·m²); assumed (a 40 mm brushed motor); joint armature J·G²."""
+    wheel_current_limit: float = 3.6
+    """Wheel motor driver current limit (A); calibrated: bounds the LQR's wheel torque (3.6 A: 1.9 N·m,
+    ~21 N of traction per wheel) so that a fixed-arm robot fails about half the time at 6.7 Ns."""
     joint_speed_limit: float = 5.0 * math.pi / 4.0
     """Arm joint no-load speed at 13.1 V (rad/s); thesis sec. 3.3.3. Sets the arm motor constant."""
     arm_kp: float = 60.0
