@@ -13,7 +13,8 @@ constraints with multi-start SLSQP:
 * ``random``: N0 uniform initial trials.
 
 ε-random sampling (4.3.4.2): with probability ``epsilon`` an ``ei``/``eri`` trial is drawn
-uniformly instead (recorded as criterion ``random`` with ``info.epsilon_random``).
+uniformly instead (recorded as criterion ``random`` with ``info.epsilon_random``). So is a
+model-based trial while fewer than `MIN_DATA` trials have a finite cost (``info.too_few_data``).
 """
 
 from __future__ import annotations
@@ -91,9 +92,13 @@ class ModelBased(Algorithm):
         settings = {**{k: v[0] for k, v in self.phase_doc[phase.criterion].items()}, **phase.settings}
         eps = float(settings.get("epsilon", 0.0))
         kappa_draw = float(r_kappa.standard_normal())
-        if r_eps.random() < eps or int(np.isfinite(history.cost).sum()) < MIN_DATA:
+        if r_eps.random() < eps:
             props = random_proposals(self.policy, 1, r_rand)
             props[0].info = {"epsilon_random": True, "phase_criterion": phase.criterion}
+            return props
+        if int(np.isfinite(history.cost).sum()) < MIN_DATA:
+            props = random_proposals(self.policy, 1, r_rand)
+            props[0].info = {"too_few_data": True, "phase_criterion": phase.criterion}
             return props
         crit, kappa = phase.criterion, float("nan")
         if crit == "rcb":
