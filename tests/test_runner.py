@@ -15,6 +15,7 @@ from varisk_cli.executors import ProcessExecutor, SerialExecutor
 from varisk_cli.runner import execute, run_dir_for
 from varisk_cli.seeding import rng_from_seed
 from varisk_cli.store.run import RunStore
+
 from conftest import write_config
 
 

@@ -9,6 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from varisk_cli.cli.app import app
+
 from conftest import write_config
 
 runner = CliRunner()

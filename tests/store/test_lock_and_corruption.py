@@ -16,6 +16,7 @@ from varisk_cli.errors import UserError
 from varisk_cli.runner import execute, run_dir_for
 from varisk_cli.store.lock import RunLock
 from varisk_cli.store.run import RunStore
+
 from conftest import write_config
 
 

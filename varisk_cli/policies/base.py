@@ -10,7 +10,6 @@ Pure numpy: no mujoco, h5py, typer, rich or pydantic here.
 
 from __future__ import annotations
 
-from abc import ABC
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
@@ -21,7 +20,7 @@ from varisk_cli.errors import InfeasibleTheta
 Array = np.ndarray
 
 
-class Policy(ABC):
+class Policy:
     """Base class of all parameterizations.
 
     Args:
