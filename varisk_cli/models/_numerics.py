@@ -38,12 +38,16 @@ def cholesky_jitter(A: Array, jitter: float | None = None) -> tuple[Array, float
 
 
 def cho_inverse(L: Array) -> Array:
-    """A⁻¹ from the lower Cholesky factor L of A, shape (N, N); LAPACK potri, about N³/3·2 flops."""
+    """A⁻¹ from the lower Cholesky factor L of A (upper triangle zero, as `cholesky_jitter` returns
+    it), shape (N, N); LAPACK potri, about 2N³/3 flops."""
     inv, info = lapack.dpotri(L, lower=1)
     if info != 0:
         raise np.linalg.LinAlgError(f"dpotri failed with info={info}")
-    inv = np.tril(inv)
-    return inv + np.tril(inv, -1).T
+    # potri fills the lower triangle and leaves L's zero upper triangle, so inv + invᵀ double-counts
+    # only the diagonal.
+    full = inv + inv.T
+    full[np.diag_indices_from(full)] *= 0.5
+    return full
 
 
 def minimize_bounded(

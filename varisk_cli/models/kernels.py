@@ -16,6 +16,7 @@ the full tensors and serve as their slow references in tests.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
 Array = np.ndarray
 
@@ -23,26 +24,13 @@ Array = np.ndarray
 def se_scaled_sqdist(X1: Array, X2: Array | None, log_ls: Array) -> Array:
     """Σ_d (x1_d - x2_d)² / ℓ_d², X1 (N, D), X2 (M, D) or None (= X1) -> (N, M).
 
-    Computed as |a|² + |b|² - 2 a·b (one matrix product); with X2 None the result is exactly
-    symmetric with an exactly zero diagonal, which keeps K(X, X) symmetric for the Cholesky.
+    scipy's cdist sums the squared differences directly: exactly symmetric with an exactly zero
+    diagonal (and zeros for duplicated θ) when X2 is None, which keeps K(X, X) well defined for the
+    Cholesky, and several times faster than a rank-D matrix product here.
     """
     ls = np.exp(np.asarray(log_ls, dtype=float))
     A = X1 / ls
-    sa = np.einsum("nd,nd->n", A, A)
-    if X2 is None:
-        d2 = A @ A.T
-        # The BLAS product is not bitwise symmetric; averaging with its transpose makes it so.
-        d2 += d2.T
-        d2 *= -1.0
-        d2 += sa[:, None] + sa[None, :]
-        np.fill_diagonal(d2, 0.0)
-    else:
-        Bm = X2 / ls
-        d2 = A @ Bm.T
-        d2 *= -2.0
-        d2 += sa[:, None]
-        d2 += np.einsum("nd,nd->n", Bm, Bm)[None, :]
-    return np.maximum(d2, 0.0, out=d2)
+    return cdist(A, A if X2 is None else X2 / ls, "sqeuclidean")
 
 
 def se(X1: Array, X2: Array | None, log_sf: float, log_ls: Array) -> Array:
