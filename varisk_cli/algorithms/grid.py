@@ -22,7 +22,8 @@ def grid_points(policy: Policy, points: int) -> Array:
     (the box centre when ``points == 1``); the last dimension varies fastest.
 
     Returns:
-        shape (G, D) with G <= points^D: the nodes that satisfy the policy's constraints.
+        shape (G, D) with G <= points^D: the nodes that satisfy the policy's constraints (to the
+        tolerance of `Policy.violation`, the check the runner applies to every proposal).
     """
     if points < 1:
         raise UserError("algorithm.phases.points", "a grid needs at least one point per dimension",
@@ -34,7 +35,7 @@ def grid_points(policy: Policy, points: int) -> Array:
     mesh = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, policy.dim)
     if policy.n_constraints == 0:
         return mesh
-    keep = np.array([policy.constraints(row)[0].max(initial=-np.inf) <= 0.0 for row in mesh])
+    keep = np.array([not policy.violation(row) for row in mesh])
     return mesh[keep]
 
 
