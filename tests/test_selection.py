@@ -88,3 +88,13 @@ def test_user_errors(two_terms):
         reselect(tiny, policy, kappas=[0.0], **kw)
     (one,) = reselect(hist, policy, kappas=[1.0, 2.0], criterion="mean", **kw)
     assert np.isnan(one.kappa) and one.label == "mean"
+
+
+def test_bad_model_settings_are_user_errors(two_terms):
+    policy, hist = two_terms
+    with pytest.raises(UserError, match=r"algorithm\.model"):
+        reselect(hist, policy, model_settings={"kind": "gp", "restart": 2}, snapshot=None, kappas=[0.0],
+                 rng=np.random.default_rng(0))
+    (sel,) = reselect(hist, policy, model_settings={"kind": "gp", "restarts": 1, "log_ls_prior": [0.0, 2.0]},
+                      snapshot=None, kappas=[0.0], starts=2, rng=np.random.default_rng(0))
+    assert policy.violation(sel.theta) == ""

@@ -86,17 +86,25 @@ def fit_model(X_unit: Array, y: Array, settings: Mapping[str, Any], *, rng: np.r
     """Fit the cost model ``settings`` describes on X_unit (n, D) and costs y (n,).
 
     ``settings`` is the algorithm's ``model`` block: ``kind`` (``vhgp`` | ``gp``) and the model's
-    own keyword settings (``restarts``, ``log_ls_prior``, ...); ``random_state`` is ``rng``. A warm
-    start from a previous fit (``state()``) of the same kind and dimension is used (Alg. 2 step a),
-    one that does not fit these data is dropped and the model is fitted from its restarts.
+    own keyword settings (``restarts``, ``log_ls_prior``, ...; YAML lists for ``*_prior`` become
+    tuples); ``random_state`` is ``rng``. A warm start from a previous fit (``state()``) of the
+    same kind and dimension is used (Alg. 2 step a); one that does not fit these data is dropped
+    and the model is fitted from its restarts.
+
+    Raises:
+        UserError: an unknown kind or a setting the model does not take.
     """
     from varisk_cli.models import make_model
 
-    opts = {k: v for k, v in settings.items() if k != "kind"}
-    if "log_ls_prior" in opts and opts["log_ls_prior"] is not None:
-        opts["log_ls_prior"] = tuple(opts["log_ls_prior"])
+    opts = {k: tuple(v) if k.endswith("_prior") and isinstance(v, list) else v
+            for k, v in settings.items() if k != "kind"}
     kind = str(settings.get("kind", "vhgp"))
-    model = make_model(kind, **opts, random_state=rng)
+    try:
+        model = make_model(kind, **opts, random_state=rng)
+    except (ModelError, TypeError) as err:
+        raise UserError("algorithm.model", f"cannot build the {kind!r} model: {err}",
+                        "use kind gp or vhgp with that model's settings (restarts, log_ls_prior, ...)",
+                        dict(settings)) from err
     if warm_start is not None and str(warm_start.get("kind", kind)) == kind:
         try:
             return model.fit(X_unit, y, warm_start=warm_start)
