@@ -36,7 +36,7 @@ def run_sections(store: RunStore, out: Path) -> tuple[list[tuple[str, str]], dic
     extra_sections, extra_figs, extra_summary = extras.sections(store, out, name)
     figures += extra_figs
     summary.update(extra_summary)
-    summary["figures"] = [str(p) for p, _ in figures]
+    summary["figures"] = [str(p) for p, _ in figures] + list(summary.get("figure_files", {}).values())
 
     overview = table(["field", "value"], [
         ("task", summary["task"]), ("algorithm", summary["algorithm"]), ("status", summary["status"]),

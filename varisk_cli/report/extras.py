@@ -1,14 +1,16 @@
-"""Report sections beyond the learning curve: selections, evaluations, comparisons of runs."""
+"""Report sections beyond the learning curve: selections, the cost model, length-scales, κ sweeps,
+evaluations, comparisons of runs."""
 
 from __future__ import annotations
 
+import html as _html
 import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from varisk_cli.report import plots
+from varisk_cli.report import model_data, model_plots, plots
 from varisk_cli.report.html import figure, table
 from varisk_cli.store.run import RunStore
 
@@ -40,9 +42,12 @@ def evaluation_rows(store: RunStore) -> list[dict[str, Any]]:
 
 
 def sections(store: RunStore, out: Path, name: str) -> tuple[list[tuple[str, str]], list[tuple[Path, str]], dict[str, Any]]:
+    """The run's sections after the learning curve: selections, cost model, criteria, length-scales,
+    κ sweeps, evaluations. Figures are embedded in these sections (the returned figure list, for
+    the run's figures section, stays empty); their paths are in ``summary["figure_files"]``."""
     secs: list[tuple[str, str]] = []
     figs: list[tuple[Path, str]] = []
-    summary: dict[str, Any] = {}
+    summary: dict[str, Any] = {"figure_files": {}}
     sel = selection_rows(store)
     if sel:
         summary["selections"] = sel
@@ -50,10 +55,134 @@ def sections(store: RunStore, out: Path, name: str) -> tuple[list[tuple[str, str
             ["selection", "label", "criterion", "κ", "θ*", "predicted mean", "predicted sd"],
             [(r["selection"], r["label"], r["criterion"], r["kappa"], ", ".join(f"{k}={v:.4g}" for k, v in r["theta"].items()),
               r["pred_mean"], r["pred_sd"]) for r in sel], left=3)))
+    secs += model_sections(store, out, name, sel, summary)
+    secs += sweep_sections(store, out, name, sel, summary)
     ev = evaluation_rows(store)
     if ev:
         summary["evaluations"] = ev
+        secs += evaluation_sections(store, out, name, summary)
     return secs, figs, summary
+
+
+def model_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, Any]],
+                   summary: dict[str, Any]) -> list[tuple[str, str]]:
+    """Cost model over θ with data and θ*; criterion curves (1-D); length-scales. Fills
+    ``summary["model"]`` (or ``summary["model_note"]`` when the run has no model-capable data)."""
+    rm, note = model_data.run_model(store)
+    if rm is None:
+        summary["model_note"] = note
+        return [(f"{name}: cost model", f"<p>No model figures: {_html.escape(note)}.</p>")]
+    files = summary["figure_files"]
+    points = model_data.selection_points(store, sel)
+    info: dict[str, Any] = {"kind": rm.kind, "source": rm.source, "snapshot_trial": rm.snapshot_trial, "n_fit": rm.n_fit}
+    if note:
+        info["note"] = note
+    where = ""
+    if rm.dim > 2:
+        i, j = model_data.slice_dims(rm)
+        fixed = model_data.anchor(rm)
+        info["slice"] = {"dims": [rm.names[i], rm.names[j]],
+                         "fixed": {n: float(v) for d, (n, v) in enumerate(zip(rm.names, fixed, strict=True)) if d not in (i, j)}}
+        where = (f" Slice over the two most sensitive parameters ({rm.names[i]}, {rm.names[j]}: shortest length-scales) "
+                 "with the others fixed at the model's best data point ("
+                 + ", ".join(f"{k}={v:.4g}" for k, v in info["slice"]["fixed"].items())
+                 + "); trials are projected onto the slice.")
+    if rm.policy.n_constraints and rm.dim >= 2:
+        where += " Infeasible θ (policy constraints) is left blank."
+    path = model_plots.model_figure(rm, points, out / f"{name}_model.png", f"{name}: cost model over θ")
+    files["model"] = str(path)
+    sel_txt = (f" Stars: θ* of the stored selections ({len(points)} picks), coloured by κ." if points else "")
+    if len(points) < len(sel):
+        sel_txt += f" {len(sel) - len(points)} pick(s) made under other cost weights are not shown."
+    html = figure(path, f"{rm.describe()}" + (f" ({note})" if note else "") + ". "
+                  + ("Predicted mean with ± 2 sd of the cost (√V_q, eq. 4.10; wide band) and ± 2 c* (latent mean, "
+                     "narrow band)" if rm.dim == 1 else "Predicted mean (left) and sd √V_q (eq. 4.10, right)")
+                  + "; filled circles: trials the model was fitted on, hollow: later trials, ×: failed trials."
+                  + sel_txt + where)
+    if rm.dim == 1:
+        cpath, best = model_plots.criterion_figure(rm, out / f"{name}_criteria.png", f"{name}: selection criteria over θ")
+        files["criteria"] = str(cpath)
+        info["criterion_optima"] = best
+        html += figure(cpath, "EI and ERI(κ) (eq. 4.20, 4.39; ξ = 0, each scaled to max 1 as in Fig. 4.2) and CB(κ) = E + κ s "
+                              "(eq. 4.41) from the same model; dots mark each criterion's optimum over θ.")
+        html += table(["criterion", f"optimum {rm.names[0]}"], list(best.items()))
+    secs = [(f"{name}: cost model", html)]
+    ls = model_data.lengthscales(rm)
+    if "f" in ls:
+        info["lengthscales"] = {k: dict(zip(rm.names, map(float, ls[k]), strict=True)) for k in ("f", "g") if k in ls}
+        info["sensitivity"] = {k: dict(zip(rm.names, map(float, ls[f"sens_{k}"]), strict=True)) for k in ("f", "g") if k in ls}
+        headers = ["parameter", "ℓ_f (unit)", "ℓ_f (θ units)", "sensitivity f"]
+        if "g" in ls:
+            headers += ["ℓ_g (unit)", "ℓ_g (θ units)", "sensitivity g"]
+        rows = [[n, ls["f"][d], ls["physical_f"][d], ls["sens_f"][d]]
+                + ([ls["g"][d], ls["physical_g"][d], ls["sens_g"][d]] if "g" in ls else []) for d, n in enumerate(rm.names)]
+        html = table(headers, rows)
+        if rm.dim > 1:
+            lpath = model_plots.lengthscale_figure(ls, rm.names, out / f"{name}_lengthscales.png",
+                                                   f"{name}: relative sensitivity per parameter")
+            files["lengthscales"] = str(lpath)
+            html = figure(lpath, "1/ℓ_d normalised to a maximum of 1, from the model's unit-scaled length-scales: the longer "
+                                 "the length-scale, the less the cost (f) or its noise (g) changes with that parameter "
+                                 "(thesis 3.5).") + html
+        secs.append((f"{name}: length-scales (relative sensitivity)", html))
+    summary["model"] = info
+    return secs
+
+
+def sweep_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, Any]],
+                   summary: dict[str, Any]) -> list[tuple[str, str]]:
+    """One κ-sweep figure (Fig. 6.7) per selection with two or more κ."""
+    from varisk_cli.factory import make_policy
+    from varisk_cli.offline import stored_config
+
+    sweeps = model_data.kappa_sweeps(sel, store.theta_names)
+    if not sweeps:
+        return []
+    policy = make_policy(stored_config(store).to_dict()["policy"])
+    html = ""
+    for sw in sweeps:
+        sid = sw["selection"]
+        path = model_plots.kappa_sweep_figure(sw, store.theta_names, policy.lower, policy.upper,
+                                              out / f"{name}_kappa_sweep_{sid}.png",
+                                              f"{name}: selection {sid} ({sw['criterion']}) against κ")
+        summary["figure_files"][f"kappa_sweep_{sid}"] = str(path)
+        html += figure(path, f"Selection {sid} ({sw['label']}, {len(sw['kappa'])} values of κ): θ* per parameter (axes span "
+                             "the policy bounds), then the model's predicted mean and sd at θ*, as stored with the selection.")
+    return [(f"{name}: selected policy against κ", html)]
+
+
+def evaluation_sections(store: RunStore, out: Path, name: str, summary: dict[str, Any]) -> list[tuple[str, str]]:
+    """Per evaluation: the bar figure (Figs. 4.6, 5.4) and the table of Welch and F tests."""
+    html = ""
+    stats = []
+    for eid in store.evaluation_ids():
+        ev = model_data.evaluation_data(store, eid)
+        path = model_plots.evaluation_figure(ev, out / f"{name}_evaluation_{eid}.png",
+                                             f"{name}: evaluation {eid}"
+                                             + (f" of selection {ev['selection']}" if ev["selection"] >= 0 else ""))
+        summary["figure_files"][f"evaluation_{eid}"] = str(path)
+        has_pred = ev["pred_mean"] is not None
+        html += figure(path, f"Evaluation {eid}: {ev['costs'].shape[1]} new rollouts per policy; dots are rollouts (× failed), "
+                             "black: sample mean ± 2 sd"
+                             + (", orange: the selection's predicted mean ± 2 sd (√V_q)" if has_pred else "")
+                             + "; the count of failed rollouts is written above each column.")
+        html += table(["policy", "n", "mean", "sd", "failed", "predicted mean", "predicted sd"],
+                      [(lab, ev["costs"].shape[1], ev["mean"][i], ev["sd"][i], int(ev["n_failed"][i]),
+                        ev["pred_mean"][i] if has_pred else None, ev["pred_sd"][i] if has_pred else None)
+                       for i, lab in enumerate(ev["labels"])])
+        if ev["tests"]:
+            html += table(["a", "b", "Welch t", "df", "p (means)", "F", "df₁", "df₂", "p (variances)", "p < 0.05"],
+                          [(t["a"], t["b"], t["welch_t"], t["welch_df"], t["welch_p"], t["f"], t["f_df1"], t["f_df2"], t["f_p"],
+                            ", ".join(w for w, q in (("means", t["welch_p"]), ("variances", t["f_p"])) if q < 0.05) or "—")
+                           for t in ev["tests"]], left=2)
+        stats.append({"evaluation": eid, "selection": ev["selection"], "figure": str(path), "tests": ev["tests"],
+                      "policies": [{"label": lab, "n": int(ev["costs"].shape[1]), "mean": float(ev["mean"][i]),
+                                    "sd": float(ev["sd"][i]), "n_failed": int(ev["n_failed"][i]),
+                                    "pred_mean": float(ev["pred_mean"][i]) if has_pred else None,
+                                    "pred_sd": float(ev["pred_sd"][i]) if has_pred else None}
+                                   for i, lab in enumerate(ev["labels"])]})
+    summary["evaluation_stats"] = stats
+    return [(f"{name}: evaluations", html)]
 
 
 def comparison(stores: list[RunStore], out: Path) -> tuple[list[tuple[str, str]], dict[str, Any]]:

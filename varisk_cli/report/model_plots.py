@@ -1,0 +1,273 @@
+"""PNG figures of a run's cost model, its selections and evaluations (matplotlib, Agg backend).
+
+Each function draws what `model_data` computed from the stored run, writes one file and returns
+its path. Costs are in the run's cost units (the weighted sum of its cost terms).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from varisk_cli.report import model_data
+from varisk_cli.report.model_data import RunModel
+from varisk_cli.report.plots import _plt
+
+BLUE, RED, GREY, DARK, ORANGE, GREEN = "#4477aa", "#cc3311", "#999999", "#222222", "#ee7733", "#228833"
+Array = np.ndarray
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.savefig(path)
+    _plt().close(fig)
+    return path
+
+
+def _data_points(ax: Any, rm: RunModel, xi: int, yi: int | None, y: Array | None = None) -> None:
+    """Trials on an axis: model data (filled), trials the model has not seen (hollow), failed (×).
+
+    ``yi`` is the θ index on the y-axis (2-D), or None with ``y`` the costs to plot (1-D); there a
+    failed trial without a finite cost is drawn as × along the bottom edge.
+    """
+    yv = rm.theta[:, yi] if yi is not None else y
+    assert yv is not None
+    seen, fail = rm.in_model & ~rm.failed, rm.failed
+    unseen = ~rm.in_model & ~rm.failed
+    edge = "white" if yi is not None else BLUE
+    ax.plot(rm.theta[seen, xi], yv[seen], "o", ms=4, color=BLUE, mec=edge, mew=0.6, label="trial (model data)")
+    if unseen.any():
+        ax.plot(rm.theta[unseen, xi], yv[unseen], "o", ms=4, mfc="none", color=ORANGE,
+                label="trial (not in the model)")
+    if not fail.any():
+        return
+    text = f"failed trial ({int(fail.sum())})"
+    label: str | None = text
+    if yi is None and not np.isfinite(yv[fail]).all():
+        lost = fail & ~np.isfinite(yv)
+        ax.plot(rm.theta[lost, xi], np.full(int(lost.sum()), 0.03), "x", ms=6, mew=1.5, color=RED,
+                transform=ax.get_xaxis_transform(), label=text + ", no cost: at the bottom")
+        fail, label = fail & ~lost, None
+    ax.plot(rm.theta[fail, xi], yv[fail], "x", ms=6, mew=1.5, color=RED, label=label)
+
+
+def _selections(ax: Any, points: list[dict[str, Any]], name_x: str, name_y: str | None,
+                mean_at: Any = None) -> Any:
+    """θ* of the selections, coloured by κ (coolwarm: blue risk-seeking, red risk-averse)."""
+    if not points:
+        return None
+    k = np.array([p["kappa"] for p in points], dtype=float)
+    kk = np.where(np.isfinite(k), k, 0.0)
+    lim = max(float(np.abs(kk).max()), 1e-9)
+    x = np.array([p["theta"][name_x] for p in points])
+    y = np.array([p["theta"][name_y] for p in points]) if name_y is not None else mean_at(x)
+    return ax.scatter(x, y, c=kk, cmap="coolwarm", vmin=-lim, vmax=lim, marker="*", s=150, edgecolors=DARK,
+                      linewidths=0.7, zorder=5, clip_on=False, label="selected θ*(κ)")
+
+
+def model_figure(rm: RunModel, points: list[dict[str, Any]], path: Path, title: str) -> Path:
+    """The model over θ. D = 1: predicted mean, ±2 sd of the cost (√V_q, eq. 4.10) and ±2 c* (the
+    latent mean's uncertainty), with the trials and the selected θ* (as Fig. 4.3). D ≥ 2: heatmaps
+    of the predicted mean and sd (as Fig. 4.4b), trials and θ* overlaid; for D > 2 a slice through
+    `model_data.anchor` over the two most sensitive parameters."""
+    plt = _plt()
+    if rm.dim == 1:
+        g = model_data.grid_1d(rm)
+        fig, ax = plt.subplots(figsize=(7.5, 4.0), dpi=110, layout="constrained")
+        x, m = g["x"], g["mean"]
+        ax.fill_between(x, m - 2 * g["sd"], m + 2 * g["sd"], color=BLUE, alpha=0.18, label="± 2 sd (cost, eq. 4.10)")
+        ax.fill_between(x, m - 2 * g["latent_sd"], m + 2 * g["latent_sd"], color=BLUE, alpha=0.35, label="± 2 c* (latent mean)")
+        ax.plot(x, m, "-", color=DARK, lw=1.5, label="predicted mean")
+        _data_points(ax, rm, 0, None, rm.cost)
+        sc = _selections(ax, points, rm.names[0], None, lambda t: model_data.predictive(rm, t[:, None])["mean"])
+        ax.set_xlabel(rm.names[0])
+        ax.set_ylabel("cost")
+        ax.legend(fontsize=7, loc="best")
+        if sc is not None:
+            fig.colorbar(sc, ax=ax, label="κ", pad=0.01)
+    else:
+        g = model_data.grid_2d(rm)
+        i, j = g["dims"]
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.3), dpi=110, layout="constrained")
+        extent = (g["xs"][0], g["xs"][-1], g["ys"][0], g["ys"][-1])
+        for ax, values, lab in zip(axes, (g["mean"], g["sd"]), ("predicted mean", "predicted sd (√V, eq. 4.10)"), strict=True):
+            im = ax.imshow(values, origin="lower", aspect="auto", extent=extent, cmap="viridis")
+            fig.colorbar(im, ax=ax, label="cost")
+            _data_points(ax, rm, i, j)
+            sc = _selections(ax, points, rm.names[i], rm.names[j])
+            ax.set_xlim(extent[0], extent[1])
+            ax.set_ylim(extent[2], extent[3])
+            ax.set_xlabel(rm.names[i])
+            ax.set_ylabel(rm.names[j])
+            ax.set_title(lab, fontsize=10)
+        if sc is not None:
+            fig.colorbar(sc, ax=axes.tolist(), label="κ of θ*", location="bottom", shrink=0.4)
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, fontsize=7, loc="outside lower left", ncol=2, frameon=False)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def criterion_figure(rm: RunModel, path: Path, title: str) -> tuple[Path, dict[str, float]]:
+    """Selection criteria over θ for a 1-D run (as Fig. 4.2): EI and ERI(κ) (each scaled to a
+    maximum of 1 for display, as in the thesis) above, CB(κ) below; each curve's optimum marked.
+
+    Returns:
+        the path and each criterion's optimising θ (argmax for EI/ERI, argmin for CB).
+    """
+    plt = _plt()
+    g = model_data.grid_1d(rm)
+    x = g["x"]
+    curves = model_data.criterion_curves(rm, x)
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.6), dpi=110, layout="constrained", sharex=True)
+    best: dict[str, float] = {}
+    eri_colours = iter([BLUE, RED, GREEN, ORANGE])
+    for key, v in curves.items():
+        if not key.startswith("CB"):
+            colour = DARK if key == "EI" else next(eri_colours, GREY)
+            peak = float(np.max(v))
+            shown = v / peak if peak > 0 else v
+            line = top.plot(x, shown, "-" if key == "EI" else "--", color=colour, label=key)[0]
+            k = int(np.argmax(v))
+            top.plot(x[k], shown[k], "o", color=line.get_color(), ms=6)
+        else:
+            line = bottom.plot(x, v, "-", label=key)[0]
+            k = int(np.argmin(v))
+            bottom.plot(x[k], v[k], "o", color=line.get_color(), ms=6)
+        best[key] = float(x[k])
+    top.set_ylabel("criterion / its max")
+    top.set_title("improvement criteria (maximised; ξ = 0)", fontsize=10)
+    top.legend(fontsize=7)
+    bottom.set_ylabel("cost")
+    bottom.set_title("confidence bound E + κ·s (minimised)", fontsize=10)
+    bottom.legend(fontsize=7)
+    bottom.set_xlabel(rm.names[0])
+    fig.suptitle(title)
+    return _save(fig, path), best
+
+
+def kappa_sweep_figure(sweep: dict[str, Any], names: list[str], lower: Array, upper: Array, path: Path,
+                       title: str) -> Path:
+    """θ* components, predicted mean and predicted sd of one selection against κ (as Fig. 6.7)."""
+    plt = _plt()
+    k = sweep["kappa"]
+    d = len(names)
+    fig, axes = plt.subplots(d + 2, 1, figsize=(7, 1.6 * (d + 2) + 0.6), dpi=110, layout="constrained", sharex=True)
+    for n in range(d):
+        ax = axes[n]
+        ax.plot(k, sweep["theta"][:, n], "o-", color=BLUE, ms=4)
+        ax.set_ylim(lower[n] - 0.03 * (upper[n] - lower[n]), upper[n] + 0.03 * (upper[n] - lower[n]))
+        ax.set_ylabel(f"θ*: {names[n]}")
+    axes[d].plot(k, sweep["pred_mean"], "o-", color=DARK, ms=4)
+    axes[d].set_ylabel("predicted mean")
+    axes[d + 1].plot(k, sweep["pred_sd"], "o-", color=RED, ms=4)
+    axes[d + 1].set_ylabel("predicted sd")
+    axes[d + 1].set_xlabel("κ (risk-seeking < 0 < risk-averse)")
+    for ax in axes:
+        ax.axvline(0.0, color=GREY, lw=0.7, ls=":")
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def lengthscale_figure(ls: dict[str, Any], names: list[str], path: Path, title: str) -> Path:
+    """Relative sensitivity (1/ℓ_d)/max_d(1/ℓ_d) of the cost mean (f) and, for a VHGP, of the log
+    noise variance (g) to each parameter, from unit-scaled length-scales (thesis 3.5)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(max(4.5, 1.1 * len(names) + 2.5), 3.4), dpi=110, layout="constrained")
+    keys = [k for k in ("f", "g") if k in ls]
+    width = 0.8 / len(keys)
+    pos = np.arange(len(names))
+    labels = {"f": "cost mean f", "g": "log noise variance g"}
+    for n, (key, colour) in enumerate(zip(keys, (BLUE, ORANGE), strict=False)):
+        ax.bar(pos + (n - (len(keys) - 1) / 2) * width, ls[f"sens_{key}"], width, color=colour, label=labels[key])
+    ax.set_xticks(pos, names)
+    ax.set_ylim(0, 1.08)
+    ax.set_ylabel("1/ℓ, normalised to max 1")
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def evaluation_figure(ev: dict[str, Any], path: Path, title: str) -> Path:
+    """Per evaluated policy: every rollout's cost (failures ×, those without a finite cost in the
+    band near the top, count above the column), the sample mean ± 2 sd, and beside it the model's predicted mean ± 2 sd when the policies came from a
+    selection (as Figs. 4.6 and 5.4)."""
+    plt = _plt()
+    labels, costs, failed = ev["labels"], ev["costs"], ev["failed"]
+    p = len(labels)
+    fig, ax = plt.subplots(figsize=(min(12.0, max(5.0, 1.3 * p + 2.0)), 4.2), dpi=110, layout="constrained")
+    rng = np.random.default_rng(0)  # display jitter only
+    top = np.nanmax(np.where(np.isfinite(costs), costs, np.nan)) if np.isfinite(costs).any() else 1.0
+    has_pred = ev["pred_mean"] is not None
+    fail_label: str | None = "failed rollout"
+    for n in range(p):
+        c, f = costs[n], failed[n]
+        jit = n - 0.12 + rng.uniform(-0.08, 0.08, size=c.size)
+        ax.plot(jit[~f], c[~f], "o", ms=3.5, color=BLUE, alpha=0.55, label="rollout" if n == 0 else None)
+        if f.any():
+            lost = f & ~np.isfinite(c)
+            ax.plot(jit[f & ~lost], c[f & ~lost], "x", ms=6, mew=1.5, color=RED, label=fail_label)
+            ax.plot(jit[lost], np.full(int(lost.sum()), 0.86), "x", ms=6, mew=1.5, color=RED,
+                    transform=ax.get_xaxis_transform())
+            fail_label = None
+        ax.errorbar(n + 0.05, ev["mean"][n], yerr=2 * ev["sd"][n], fmt="s", color=DARK, capsize=5, ms=6,
+                    label="sample mean ± 2 sd" if n == 0 else None)
+        if has_pred:
+            ax.errorbar(n + 0.25, ev["pred_mean"][n], yerr=2 * ev["pred_sd"][n], fmt="D", color=ORANGE, capsize=5, ms=5,
+                        label="predicted mean ± 2 sd" if n == 0 else None)
+        ax.annotate(f"{int(ev['n_failed'][n])}/{c.size} failed", (n, 1.0), xycoords=("data", "axes fraction"),
+                    xytext=(0, -12), textcoords="offset points", ha="center", fontsize=7,
+                    color=RED if ev["n_failed"][n] else GREY)
+    ax.set_xticks(range(p), labels)
+    ax.set_xlim(-0.6, p - 0.4)
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, max(hi, top) + 0.22 * (max(hi, top) - lo))
+    ax.set_ylabel("cost")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4, frameon=False)
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def comparison_model_figure(models: list[tuple[str, RunModel]], path: Path, title: str) -> Path:
+    """Runs of one task side by side on one scale. D = 1: each run's predicted mean ± 2 sd with
+    its trials (as Fig. 4.3b vs c), and a last panel overlaying every run's predicted sd.
+    D = 2: each run's predicted-sd heatmap on a shared colour scale, trials overlaid."""
+    plt = _plt()
+    n = len(models)
+    if models[0][1].dim == 1:
+        fig, axes = plt.subplots(1, n + 1, figsize=(3.6 * (n + 1), 3.8), dpi=110, layout="constrained", sharex=True)
+        for ax, (name, rm) in zip(axes[:-1], models, strict=False):
+            g = model_data.grid_1d(rm)
+            ax.fill_between(g["x"], g["mean"] - 2 * g["sd"], g["mean"] + 2 * g["sd"], color=BLUE, alpha=0.2, label="± 2 sd")
+            ax.plot(g["x"], g["mean"], "-", color=DARK, lw=1.3, label="predicted mean")
+            _data_points(ax, rm, 0, None, rm.cost)
+            ax.set_title(f"{name} ({rm.kind.upper()}, {rm.n_fit} points)", fontsize=9)
+            ax.set_xlabel(rm.names[0])
+            axes[-1].plot(g["x"], g["sd"], "-", lw=1.5, label=name)
+        axes[0].set_ylabel("cost")
+        axes[0].legend(fontsize=7)
+        for ax in axes[1:-1]:
+            ax.sharey(axes[0])
+        axes[-1].set_title("predicted sd", fontsize=9)
+        axes[-1].set_xlabel(models[0][1].names[0])
+        axes[-1].set_ylabel("cost sd")
+        axes[-1].legend(fontsize=7)
+    else:
+        grids = [(name, rm, model_data.grid_2d(rm)) for name, rm in models]
+        vmax = max(float(np.nanmax(g["sd"])) for _, _, g in grids)
+        fig, axes = plt.subplots(1, n, figsize=(4.4 * n + 1, 3.9), dpi=110, layout="constrained", squeeze=False)
+        im = None
+        for ax, (name, rm, g) in zip(axes[0], grids, strict=True):
+            i, j = g["dims"]
+            extent = (g["xs"][0], g["xs"][-1], g["ys"][0], g["ys"][-1])
+            im = ax.imshow(g["sd"], origin="lower", aspect="auto", extent=extent, cmap="viridis", vmin=0.0, vmax=vmax)
+            _data_points(ax, rm, i, j)
+            ax.set_xlim(extent[0], extent[1])
+            ax.set_ylim(extent[2], extent[3])
+            ax.set_title(f"{name} ({rm.kind.upper()}, {rm.n_fit} points)", fontsize=9)
+            ax.set_xlabel(rm.names[i])
+            ax.set_ylabel(rm.names[j])
+        fig.colorbar(im, ax=axes[0].tolist(), label="predicted sd (cost)")
+    fig.suptitle(title)
+    return _save(fig, path)
