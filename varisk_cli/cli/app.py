@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from varisk_cli import __version__
-from varisk_cli.cli import evaluate, inspect, report, reselect, run, validate
+from varisk_cli.cli import evaluate, inspect, render, report, reselect, run, validate
 
 app = typer.Typer(
     name="varisk",
@@ -32,6 +32,7 @@ app.command("validate")(validate.command)
 app.command("reselect")(reselect.command)
 app.command("evaluate")(evaluate.command)
 app.command("report")(report.command)
+app.command("render")(render.command)
 app.command("ls")(inspect.ls)
 app.command("show")(inspect.show)
 app.command("tasks")(inspect.tasks)

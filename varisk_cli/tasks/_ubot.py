@@ -24,7 +24,7 @@ import hashlib
 import json
 import math
 from abc import abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -184,17 +184,20 @@ class UbotTask(Task):
         """`controller`, or `HoldArms` when ``fixed_arms``."""
         return HoldArms(self.sim_params) if self.params.fixed_arms else self.controller(thetas)
 
-    def simulate(self, thetas: Array, rngs: Sequence[np.random.Generator]) -> BatchResult:
+    def simulate(self, thetas: Array, rngs: Sequence[np.random.Generator], *,
+                 engine: Callable[..., BatchResult] = simulate_batch) -> BatchResult:
         """Check every θ (raises `InfeasibleTheta` before simulating), then run the batch together.
 
         Args:
             thetas: (B, D) policies. rngs: B generators, one per episode.
+            engine: `simulate_batch`, or its per-step reference `simulate_reference` (same result;
+                `varisk_cli.report.filmstrip` replays through it to see every physics step).
         """
         thetas = np.asarray(thetas, dtype=float).reshape(len(rngs), self.policy.dim)
         for th in thetas:
             self.policy.check(th)
-        return simulate_batch(self.sim_params, self.arm_controller(thetas), self.params.momentum, rngs,
-                              self.sim_horizon, record_hz=self.params.record_hz)
+        return engine(self.sim_params, self.arm_controller(thetas), self.params.momentum, rngs,
+                      self.sim_horizon, record_hz=self.params.record_hz)
 
     def rollout(self, theta: Array, rng: np.random.Generator) -> Rollout:
         """One episode of θ (shape (D,)); see `rollout_batch`."""
@@ -202,11 +205,14 @@ class UbotTask(Task):
 
     def rollout_batch(self, thetas: Array, rngs: Sequence[np.random.Generator]) -> list[Rollout]:
         """B episodes in one `simulate_batch` call; thetas (B, D), each episode draws from its own rng."""
-        res = self.simulate(thetas, rngs)
+        return self.rollouts(self.simulate(thetas, rngs))
+
+    def rollouts(self, res: BatchResult) -> list[Rollout]:
+        """The `Rollout` (terms, series, flags, info) of every episode of a simulated batch."""
         p = self.params
         w = window_integrals(res, p.horizon, p.pre_impact, p.record_hz)
         out = []
-        for i in range(len(rngs)):
+        for i in range(len(res.failed)):
             failure = (res.t >= res.fail_time[i]) if w.failed[i] else np.zeros(res.t.shape, dtype=bool)
             series = {
                 "t": res.t, "pitch": res.pitch[i], "pitch_rate": res.pitch_rate[i], "wheel_x": res.wheel_x[i],

@@ -1,0 +1,80 @@
+"""`varisk render`: replays a stored uBot-5 trial exactly and writes a filmstrip; clean exits otherwise."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import pytest
+from typer.testing import CliRunner
+
+from conftest import write_config
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # effective only if mujoco is not imported yet
+
+from varisk_cli.cli.app import app
+
+runner = CliRunner()
+
+
+def _run(*args: str) -> tuple[int, str]:
+    res = runner.invoke(app, list(args))
+    return res.exit_code, res.output
+
+
+@pytest.fixture(scope="module")
+def ubot_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("render")
+    cfg = write_config(
+        folder, name="ubot",
+        task={"name": "ubot_impact", "params": {"momentum": 6.7, "horizon": 0.6}},
+        policy={"kind": "spline", "bounds": {"alpha_shoulder": [-1.5, 1.5], "alpha_elbow": [-1.0, 1.0],
+                                             "t_wp": [0.05, 1.0], "t_f": [0.1, 1.5]}},
+        algorithm={"name": "random", "phases": [{"criterion": "random", "trials": 2}]},
+    )
+    code, out = _run("run", str(cfg), "-q")
+    assert code == 0, out
+    return folder / "results" / "ubot"
+
+
+def test_render_replays_the_stored_trial_and_writes_png_and_gif(ubot_run: Path, tmp_path: Path) -> None:
+    png = tmp_path / "strip.png"
+    code, out = _run("render", str(ubot_run), "--trial", "1", "--out", str(png), "--frames", "3",
+                     "--duration", "0.4", "--gif", "--json")
+    if code == 2 and "OpenGL" in out:
+        pytest.skip("no offscreen OpenGL here: " + out.strip().splitlines()[0])
+    assert code == 0, out
+    result = json.loads(out)
+    assert result["matches"] and result["mjcf_matches"]
+    assert result["replayed_cost"] == pytest.approx(result["stored_cost"], rel=1e-12)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert Path(result["gif"]).read_bytes()[:4] == b"GIF8"
+    assert len(result["frame_times"]) == 3 and result["frame_times"][0] == pytest.approx(-0.1)
+
+
+def test_render_without_gl_is_a_clear_usage_error(ubot_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from varisk_cli.report import filmstrip
+
+    def no_gl(*args: Any, **kwargs: Any) -> None:
+        raise RuntimeError("an OpenGL platform library has not been loaded into this process")
+
+    monkeypatch.setattr(filmstrip.mujoco, "Renderer", no_gl)
+    code, out = _run("render", str(ubot_run), "--trial", "0", "--out", str(tmp_path / "x.png"), "--frames", "2")
+    assert code == 2
+    text = " ".join(out.split())
+    assert "offscreen OpenGL" in text and "MUJOCO_GL=osmesa" in text and "libosmesa6" in text
+    assert "Traceback" not in out and not (tmp_path / "x.png").exists()
+
+
+def test_render_refuses_runs_that_are_not_mujoco_tasks(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path, algorithm={"name": "random", "phases": [{"criterion": "random", "trials": 2}]})
+    assert _run("run", str(cfg), "-q")[0] == 0
+    code, out = _run("render", str(tmp_path / "results" / "t"), "--trial", "0")
+    assert code == 2 and "not a MuJoCo task" in out
+
+
+def test_render_rejects_a_trial_that_does_not_exist(ubot_run: Path) -> None:
+    code, out = _run("render", str(ubot_run), "--trial", "7")
+    assert code == 2 and "--trial" in out

@@ -1,0 +1,238 @@
+"""Filmstrips of stored uBot-5 rollouts (like thesis Figs. 3.4 and 4.7), replayed in MuJoCo.
+
+A stored trial keeps its θ and its rollout seed, and an episode's randomness comes only from the
+generator built from that seed (`varisk_cli.seeding.rng_from_seed`), so the episode can be run
+again exactly. `replay` runs it through the engine's per-step reference loop
+(`varisk_cli.sim.engine.simulate_reference`, bit-identical to the batched engine the run used)
+while a MuJoCo control callback copies ``qpos`` at every physics step; the replayed cost is
+compared with the stored one, which tells whether the simulator changed since the run.
+`render_frames` draws chosen instants with MuJoCo's offscreen renderer (``mujoco.Renderer``:
+EGL or OSMesa, selected by the ``MUJOCO_GL`` environment variable before mujoco is imported) from a
+fixed side camera; `write_strip` lays them out left to right with their times, frames after a
+failure outlined in red (as in Fig. 3.4); `write_gif` writes an animation.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from varisk_cli.errors import UserError
+from varisk_cli.seeding import rng_from_seed
+from varisk_cli.sim.engine import simulate_reference
+from varisk_cli.sim.model import build_model, ubot_xml
+from varisk_cli.tasks._ubot import UbotTask
+from varisk_cli.tasks.base import Rollout
+
+Array = np.ndarray
+
+GL_HELP = ("Rendering needs an offscreen OpenGL context, chosen by the MUJOCO_GL environment variable. "
+           "Hardware or Mesa EGL: `apt-get install -y libegl1` and run with MUJOCO_GL=egl (varisk's default); "
+           "pure software rendering: `apt-get install -y libosmesa6` and run with MUJOCO_GL=osmesa. "
+           "Everything else in varisk works without OpenGL.")
+
+#: Colours (RGBA) by body-name prefix, so robot, arms and pendulum stand apart in the frames.
+_COLOURS = (("bob", (0.85, 0.15, 0.1, 1.0)), ("l_", (0.95, 0.6, 0.1, 1.0)), ("r_", (0.95, 0.6, 0.1, 1.0)),
+            ("torso", (0.2, 0.4, 0.8, 1.0)), ("wheel", (0.15, 0.15, 0.15, 1.0)), ("base", (0.3, 0.3, 0.35, 1.0)))
+
+#: A sky and a 10 cm checker floor (so wheel travel is visible), added to the render copy only.
+_RENDER_ASSETS = """<asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="1 1 1" rgb2="0.75 0.85 0.95" width="64" height="64"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.85 0.85 0.85" rgb2="0.7 0.7 0.7" width="64" height="64"/>
+    <material name="grid" texture="grid" texrepeat="10 10" texuniform="true"/>
+  </asset>
+  """
+
+
+@dataclass
+class Replay:
+    """One stored episode run again.
+
+    Attributes:
+        rollout: what the task reports for the replayed episode (terms, series, flags, info).
+        times: (S,) physics-step times (s) from the bob's release.
+        qpos: (S, nq) MuJoCo positions at those times.
+    """
+
+    rollout: Rollout
+    times: Array
+    qpos: Array
+
+
+def replay(task: UbotTask, theta: Array, seed: int) -> Replay:
+    """Run the episode of θ (shape (D,)) with the rollout seed ``seed`` again, recording every step."""
+    params = task.sim_params
+    build_model(params, task.mode)  # compile before the callback is installed (compilation runs mj_forward)
+    steps: dict[int, Array] = {}
+
+    def capture(m: Any, d: Any) -> None:
+        # Called by mj_forward in every mj_step. Setup code (LQR design, initial state) runs mj_forward
+        # on other MjData at t = 0 first, so the last call per step index is the episode's own.
+        steps[round(d.time / params.timestep)] = np.array(d.qpos)
+
+    mujoco.set_mjcb_control(capture)
+    try:
+        res = task.simulate(np.asarray(theta, dtype=float)[None, :], [rng_from_seed(seed)], engine=simulate_reference)
+    finally:
+        mujoco.set_mjcb_control(None)
+    keys = sorted(steps)
+    return Replay(task.rollouts(res)[0], np.array(keys) * params.timestep, np.stack([steps[k] for k in keys]))
+
+
+def frame_times(rollout: Rollout, n: int, duration: float, before: float = 0.1) -> Array:
+    """(n,) instants from ``before`` s ahead of the detected impact to ``duration`` s after it (s)."""
+    start = rollout.info["window_start"]
+    return np.asarray(start - before + np.linspace(0.0, duration + before, n))
+
+
+def make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    """``mujoco.Renderer``, or a `UserError` explaining how to get OpenGL when there is none."""
+    try:
+        return mujoco.Renderer(model, height, width)
+    except Exception as err:
+        raise UserError("render", f"MuJoCo could not open an offscreen OpenGL context ({type(err).__name__}: {err})",
+                        GL_HELP) from None
+
+
+def _render_model(task: UbotTask) -> mujoco.MjModel:
+    """A private copy of the simulated model with colours and lighting for pictures."""
+    xml = ubot_xml(task.sim_params, task.mode).replace("<worldbody>", _RENDER_ASSETS + "<worldbody>", 1)
+    m = mujoco.MjModel.from_xml_string(xml)
+    for g in range(m.ngeom):
+        body = m.body(m.geom_bodyid[g]).name
+        for prefix, rgba in _COLOURS:
+            if body.startswith(prefix):
+                m.geom_rgba[g] = rgba
+                break
+    floor = m.geom("floor").id
+    m.geom_matid[floor] = m.material("grid").id
+    m.geom_rgba[floor] = (1.0, 1.0, 1.0, 1.0)
+    m.vis.headlight.ambient[:] = 0.45
+    m.vis.headlight.diffuse[:] = 0.55
+    m.vis.rgba.haze[:] = (1.0, 1.0, 1.0, 1.0)
+    return m
+
+
+def render_frames(task: UbotTask, rep: Replay, times: Array | Sequence[float], *, width: int = 360,
+                  height: int = 480) -> list[Array]:
+    """Images (height, width, 3) uint8 of the replayed episode at ``times`` (s), fixed side camera.
+
+    The camera looks along +y at the robot (it faces right, the pendulum hangs on the left),
+    centred on the range of base positions over ``times`` so every frame shares one viewpoint.
+    """
+    m = _render_model(task)
+    d = mujoco.MjData(m)
+    idx = [int(np.clip(np.searchsorted(rep.times, t, side="right") - 1, 0, len(rep.times) - 1)) for t in times]
+    base = m.joint("root").qposadr[0]
+    xs = rep.qpos[idx, base]
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = (0.5 * (xs.min() + xs.max()) - 0.1, 0.0, 0.4)
+    cam.distance = 1.7 + max(0.0, float(xs.max() - xs.min()) - 0.5)
+    cam.azimuth, cam.elevation = 90.0, -12.0
+    renderer = make_renderer(m, height, width)
+    try:
+        images = []
+        for i in idx:
+            d.qpos[:] = rep.qpos[i]
+            mujoco.mj_forward(m, d)
+            renderer.update_scene(d, camera=cam)
+            images.append(renderer.render().copy())
+    finally:
+        renderer.close()
+    return images
+
+
+def write_strip(path: Path, images: Sequence[Array], times: Array | Sequence[float], rollout: Rollout, title: str) -> Path:
+    """A PNG: the frames left to right, each labelled with its time after the impact; frames at or after
+    the latched failure are outlined in red."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t0 = rollout.info["window_start"]
+    fail = rollout.info["fail_time"]
+    n = len(images)
+    fig, axes = plt.subplots(1, n, figsize=(1.9 * n, 3.0), squeeze=False)
+    for ax, img, t in zip(axes[0], images, times, strict=True):
+        ax.imshow(img)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        failed = math.isfinite(fail) and t >= fail
+        for spine in ax.spines.values():
+            spine.set_edgecolor("red" if failed else "0.6")
+            spine.set_linewidth(3.0 if failed else 0.8)
+        ax.set_title(f"t = {t - t0:+.2f} s", fontsize=9, color="red" if failed else "black")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_gif(path: Path, images: Sequence[Array], fps: float = 25.0) -> Path:
+    """An animated GIF of the frames at ``fps`` (the thesis' video ran at 25 frames/s)."""
+    from PIL import Image
+
+    frames = [Image.fromarray(img) for img in images]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=round(1000.0 / fps), loop=0)
+    return path
+
+
+def render_trial(run_dir: str | Path, trial: int, *, out: Path | None = None, frames: int = 8,
+                 duration: float = 1.5, gif: bool = False) -> dict[str, Any]:
+    """Replay trial ``trial`` of a stored run and write its filmstrip (and GIF); return a summary.
+
+    Raises:
+        UserError: the run's task is not a MuJoCo task, the trial does not exist, or there is no GL.
+    """
+    from varisk_cli.factory import build_task, task_spec
+    from varisk_cli.offline import stored_config
+    from varisk_cli.store.run import RunStore
+    from varisk_cli.tasks.base import total_cost
+
+    store = RunStore.open(run_dir)
+    cfg = stored_config(store)
+    task = build_task(task_spec(cfg))
+    if not isinstance(task, UbotTask):
+        raise UserError("RUN", f"task {cfg.task.name!r} is not a MuJoCo task, so there is nothing to render",
+                        "render runs of ubot_impact or ubot_variable_risk")
+    rows = store.trials()
+    if not 0 <= trial < store.n_trials:
+        raise UserError("--trial", f"the run has trials 0..{store.n_trials - 1}", "pick one of those", trial)
+    theta = np.asarray(rows["theta"][trial], dtype=float)
+    seed = int(rows["seed"][trial])
+    rep = replay(task, theta, seed)
+    stored = float(rows["cost"][trial])
+    cost = total_cost(rep.rollout.terms, store.weights)
+    matches = bool(np.isclose(cost, stored, rtol=1e-9, atol=1e-12) or (math.isnan(cost) and math.isnan(stored)))
+    times = frame_times(rep.rollout, frames, duration)
+    images = render_frames(task, rep, times)
+    target = out or store.dir / "render" / f"trial_{trial:06d}.png"
+    r = rep.rollout
+    outcome = (f"failed at {r.info['fail_time'] - r.info['window_start']:+.2f} s" if r.failed else "recovered")
+    if r.diverged:
+        outcome = "diverged"
+    theta_txt = ", ".join(f"{v:.3g}" for v in theta)
+    title = (f"{cfg.name} trial {trial}: θ = [{theta_txt}], {r.info['momentum']:.2f} Ns, {outcome}, "
+             f"cost {cost:.4g}" + ("" if matches else f" (stored {stored:.4g}: the simulator changed)"))
+    write_strip(Path(target), images, times, r, title)
+    result: dict[str, Any] = {
+        "png": str(target), "trial": trial, "theta": theta.tolist(), "seed": seed, "stored_cost": stored,
+        "replayed_cost": cost, "matches": matches, "failed": r.failed, "diverged": r.diverged,
+        "momentum": r.info["momentum"], "frame_times": (times - r.info["window_start"]).tolist(),
+        "mjcf_matches": store.provenance().get("mjcf_sha256") == task.provenance()["mjcf_sha256"],
+    }
+    if gif:
+        anim_times = frame_times(rep.rollout, max(2, round(25.0 * (duration + 0.1)) + 1), duration)
+        result["gif"] = str(write_gif(Path(target).with_suffix(".gif"), render_frames(task, rep, anim_times)))
+    return result
