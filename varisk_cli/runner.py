@@ -236,6 +236,7 @@ def _finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Ex
     existing = {str(store.selection(s).get("label", "")) for s in store.selection_ids()}
     out: list[int] = []
     history = store.history()
+    _store_final_model(cfg, store, history)
     final = algorithm.finalize(history, proposal_rng(cfg.seed, len(history) + 1))
     if final and "final" not in existing:
         out.append(store.add_selection(_selection_record("final", final, store.weights)))
@@ -248,6 +249,34 @@ def _finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Ex
                 progress(store.n_trials, store.n_trials, f"evaluating {len(cfg.evaluation.kappas)} policies")
             evaluate_selection(store, sid, repeats=cfg.evaluation.repeats, executor=ex, spec=spec, seed=cfg.seed)
     return out
+
+
+#: Fitting a cost model costs O(N³): a run with more trials than this (a ground-truth grid) gets no
+#: end-of-run model; `varisk reselect` would fit one on demand.
+FINAL_MODEL_MAX_TRIALS = 1000
+
+
+def _store_final_model(cfg: ExperimentConfig, store: RunStore, history: History) -> None:
+    """Fit the run's model on all N trials once, so `varisk reselect` rebuilds it instantly.
+
+    Model-based algorithms store the model that proposed each batch, fitted on the trials before
+    it; the last trial is in none of them. Skipped for runs without a model-capable history.
+    """
+    from varisk_cli.errors import UserError as _UserError
+    from varisk_cli.offline import model_settings
+    from varisk_cli.selection import refit_or_rebuild
+
+    n = len(history)
+    if n in store.model_trials() or n > FINAL_MODEL_MAX_TRIALS:
+        return
+    latest = store.latest_snapshot()
+    policy = make_policy(cfg.to_dict()["policy"])
+    try:
+        model = refit_or_rebuild(history, policy, model_settings(cfg), None if latest is None else latest[1],
+                                 rng=proposal_rng(cfg.seed, n))
+    except _UserError:
+        return
+    store.add_model(n, model.state())
 
 
 def _selection_record(label: str, rows: list[dict[str, Any]], weights: dict[str, float]) -> dict[str, Any]:

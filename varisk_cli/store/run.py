@@ -21,6 +21,7 @@ from varisk_cli.store import hdf5
 from varisk_cli.store.schema import (
     EVALUATIONS,
     INDEX,
+    MODELS,
     SCHEMA_NAME,
     SCHEMA_VERSION,
     SELECTIONS,
@@ -155,7 +156,7 @@ class RunStore:
         everything after it is left out. Returns the number of trials recovered.
         """
         for tmp in list(self.dir.glob(f"*{TMP_SUFFIX}")) + list((self.dir / SHARDS).glob(f"*{TMP_SUFFIX}")) \
-                + list((self.dir / SELECTIONS).glob(f"*{TMP_SUFFIX}")) + list((self.dir / EVALUATIONS).glob(f"*{TMP_SUFFIX}")):
+                + list((self.dir / SELECTIONS).glob(f"*{TMP_SUFFIX}")) + list((self.dir / MODELS).glob(f"*{TMP_SUFFIX}")) + list((self.dir / EVALUATIONS).glob(f"*{TMP_SUFFIX}")):
             tmp.unlink(missing_ok=True)
         idx = self.index()
         attrs = idx["attrs"]
@@ -174,7 +175,8 @@ class RunStore:
             n += len(rows["trial"])
             hdf5.append_index(self.index_path, rows, f"{SHARDS}/{path.name}", models, {"n_trials": n})
         self._next_shard, self._n = None, None
-        for sub, group, root in ((SELECTIONS, "selections", "/selection"), (EVALUATIONS, "evaluations", "/evaluation")):
+        for sub, group, root in ((MODELS, "models", "/model"), (SELECTIONS, "selections", "/selection"),
+                                 (EVALUATIONS, "evaluations", "/evaluation")):
             for p in sorted((self.dir / sub).glob("*.h5")):
                 key = p.stem.split("_")[-1].lstrip("0") or "0"
                 hdf5.add_link(self.index_path, group, key, f"{sub}/{p.name}", root)
@@ -233,6 +235,14 @@ class RunStore:
         if not keys:
             return None
         return keys[-1], self.model_snapshot(keys[-1])
+
+    def add_model(self, trial: int, snapshot: Mapping[str, Any]) -> None:
+        """Store a model fitted outside the learning loop (the end-of-run fit on all N trials)."""
+        (self.dir / MODELS).mkdir(exist_ok=True)
+        rel = f"{MODELS}/model_{trial:06d}.h5"
+        hdf5.write_record(self.dir / rel, "model", snapshot)
+        hdf5.add_link(self.index_path, "models", str(trial), rel, "/model")
+        self._index = None
 
     # -- selections and evaluations -------------------------------------------------------------
     def _next_id(self, sub: str) -> int:

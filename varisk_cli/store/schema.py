@@ -13,6 +13,7 @@
         selections/<id>               external link → selections/sel_<id>.h5:/selection
         evaluations/<id>              external link → evaluations/eval_<id>.h5:/evaluation
     <run>/shards/shard_<k>.h5         trials/<column> for its rows, rollouts/<trial>, models/<trial>
+    <run>/models/model_<N>.h5         /model: the end-of-run fit on all N trials (linked as models/<N>)
     <run>/selections/sel_<id>.h5      /selection: attrs + rows (kappa, theta, pred_mean, pred_sd)
     <run>/evaluations/eval_<id>.h5    /evaluation: per-policy costs, terms, stats, rollouts/<p>/<j>
     <run>/.lock                       pid, host, time of the one writer
@@ -26,6 +27,7 @@ INDEX = "run.h5"
 SHARDS = "shards"
 SELECTIONS = "selections"
 EVALUATIONS = "evaluations"
+MODELS = "models"
 LOCK = ".lock"
 TMP_SUFFIX = ".tmp"
 
