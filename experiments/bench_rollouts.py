@@ -5,7 +5,8 @@
 (iii) the varisk closed-loop engine (`simulate_batch`): a batch of impact episodes, the LQR, the
       detectors and the arm controller evaluated every control tick, all cores;
 (iv)  the naive per-step Python loop (`simulate_reference`).
-Target: (iii) ≥ 0.8 × (ii).
+Target: (iii) ≥ 0.8 × (ii). Each measurement is the best of ``--repeats`` runs, (ii) and (iii)
+alternating (the machine may be shared).
 
     python experiments/bench_rollouts.py --batch 64 --horizon 2.0
 """
@@ -16,6 +17,7 @@ import argparse
 import json
 import os
 import time
+from collections.abc import Callable
 
 import mujoco
 import mujoco.rollout
@@ -23,6 +25,16 @@ import numpy as np
 
 from varisk_cli.sim import HoldArms, UbotParams, simulate_batch, simulate_reference
 from varisk_cli.sim.model import build_model, initial_state, release_angle
+
+
+def best_time(fn: Callable[[], object], repeats: int) -> float:
+    """Shortest wall time (s) of ``repeats`` calls."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def emit(name: str, steps: int, seconds: float, **extra: object) -> float:
@@ -37,6 +49,7 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--horizon", type=float, default=2.0, help="simulated seconds per episode")
     ap.add_argument("--reference-episodes", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     p = UbotParams()
     m = build_model(p)
@@ -47,29 +60,36 @@ def main() -> None:
                       "horizon_s": args.horizon, "timestep": p.timestep, "control_substeps": p.control_substeps}))
 
     d = mujoco.MjData(m)
-    mujoco.mj_setState(m, d, s0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    t0 = time.perf_counter()
-    mujoco.mj_step(m, d, nstep=n_steps)
-    emit("i_mj_step_no_control", n_steps, time.perf_counter() - t0, threads=1)
+
+    def plain() -> None:
+        mujoco.mj_setState(m, d, s0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        mujoco.mj_step(m, d, nstep=n_steps)
+
+    emit("i_mj_step_no_control", n_steps, best_time(plain, args.repeats), threads=1)
 
     states = np.tile(s0, (args.batch, 1))
     ctrl = np.zeros((args.batch, n_steps, m.nu))
     datas = [mujoco.MjData(m) for _ in range(nthread)]
-    with mujoco.rollout.Rollout(nthread=nthread) as pool:
-        t0 = time.perf_counter()
-        pool.rollout(m, datas, states, ctrl)
-        open_loop = emit("ii_rollout_open_loop", args.batch * n_steps, time.perf_counter() - t0, threads=nthread)
 
-    rngs = [np.random.default_rng(i) for i in range(args.batch)]
-    t0 = time.perf_counter()
-    simulate_batch(p, HoldArms(p), 6.7, rngs, args.horizon)
-    closed = emit("iii_varisk_closed_loop", args.batch * n_steps, time.perf_counter() - t0, threads=nthread,
-                  control_hz=round(1.0 / p.control_dt))
+    def closed_loop() -> None:
+        simulate_batch(p, HoldArms(p), 6.7, [np.random.default_rng(i) for i in range(args.batch)], args.horizon)
+
+    # (ii) and (iii) alternate, so a busy machine slows both alike; the best of each is reported
+    t_open, t_closed = float("inf"), float("inf")
+    with mujoco.rollout.Rollout(nthread=nthread) as pool:
+        for _ in range(args.repeats):
+            t_open = min(t_open, best_time(lambda: pool.rollout(m, datas, states, ctrl), 1))
+            t_closed = min(t_closed, best_time(closed_loop, 1))
+    open_loop = emit("ii_rollout_open_loop", args.batch * n_steps, t_open, threads=nthread)
+    closed = emit("iii_varisk_closed_loop", args.batch * n_steps, t_closed, threads=nthread,
+                  control_hz=round(1.0 / p.control_dt), includes="episode setup and LQR")
 
     k = args.reference_episodes
-    t0 = time.perf_counter()
-    simulate_reference(p, HoldArms(p), 6.7, [np.random.default_rng(i) for i in range(k)], args.horizon)
-    emit("iv_python_per_step_loop", k * n_steps, time.perf_counter() - t0, threads=1)
+
+    def reference() -> None:
+        simulate_reference(p, HoldArms(p), 6.7, [np.random.default_rng(i) for i in range(k)], args.horizon)
+
+    emit("iv_python_per_step_loop", k * n_steps, best_time(reference, 1), threads=1)
 
     print(json.dumps({"closed_over_open_loop": round(closed / open_loop, 3), "target": 0.8}))
 

@@ -254,7 +254,7 @@ def _setup(params: UbotParams, controller: ArmController, impact_momentum: float
     m = build_model(params, controller.mode)
     ix = model_index(m)
     loop = _Loop(params, design_lqr(params), ix, controller, target, rngs, n_ticks, per_record)
-    state0 = np.stack([initial_state(m, params, a) for a in loop.bob_angle]) if n else np.empty((0, ix.nstate))
+    state0 = initial_state(m, params, loop.bob_angle) if n else np.empty((0, ix.nstate))
     return m, ix, loop, state0, n_ticks
 
 
@@ -290,6 +290,9 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
     if b == 0:
         return loop.result()
     nthread = min(os.cpu_count() or 1, b) if nthread is None else nthread
+    # one chunk of episodes per thread: a control period is only k steps, so the pool's default of
+    # ~10 small chunks per thread spends a large share of each call on dispatch
+    chunk = max(1, math.ceil(b / max(nthread, 1)))
     models = [m] * b
     datas = [mujoco.MjData(m) for _ in range(max(nthread, 1))]
     sens = np.stack([_initial_sensors(m, s) for s in state])
@@ -302,7 +305,7 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
             control[:] = loop.controls(tick, state, sens)[:, None, :]
             pool.rollout(models, datas, state, control, nstep=k, state=states, sensordata=sensors,
                          skip_checks=True, control_spec=mujoco.mjtState.mjSTATE_CTRL.value,
-                         initial_warmstart=None, chunk_size=None)
+                         initial_warmstart=None, chunk_size=chunk)
             loop.advance(tick, states, sensors)
             state = np.where(loop.diverged[:, None], state0, states[:, -1])
             sens = np.where(loop.diverged[:, None], 0.0, sensors[:, -1])

@@ -283,13 +283,17 @@ def upright_qpos(m: mujoco.MjModel, p: UbotParams) -> np.ndarray:
     return qpos
 
 
-def initial_state(m: mujoco.MjModel, p: UbotParams, bob_angle: float) -> np.ndarray:
-    """FULLPHYSICS state (nstate,) at t = 0: `upright_qpos` at rest with the bob held at ``bob_angle``
-    (rad, positive behind the robot)."""
+def initial_state(m: mujoco.MjModel, p: UbotParams, bob_angle: float | np.ndarray) -> np.ndarray:
+    """FULLPHYSICS state at t = 0: `upright_qpos` at rest with the bob held at ``bob_angle`` (rad,
+    positive behind the robot). A scalar angle gives shape (nstate,), an array (B,) gives (B, nstate)."""
+    angles = np.atleast_1d(np.asarray(bob_angle, dtype=float))
     d = mujoco.MjData(m)
-    d.qpos[:] = upright_qpos(m, p)
-    d.qpos[m.joint("bob_hinge").qposadr[0]] = bob_angle
-    mujoco.mj_forward(m, d)
-    s = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS))
-    mujoco.mj_getState(m, d, s, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    return s
+    qpos = upright_qpos(m, p)
+    bob = int(m.joint("bob_hinge").qposadr[0])
+    out = np.empty((angles.size, mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)))
+    for i, angle in enumerate(angles):
+        d.qpos[:] = qpos
+        d.qpos[bob] = angle
+        mujoco.mj_forward(m, d)
+        mujoco.mj_getState(m, d, out[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    return out if np.ndim(bob_angle) else out[0]
