@@ -2,7 +2,7 @@
 
 Data: x ~ U[0, 1]^4, f = sin(3x0) + cos(2x1) + 0.5·x2² - x3, noise sd 0.05 + 0.5·x0².
 Prints one JSON line per measurement:
-    {"model", "N", "D", "what", "seconds", ...}
+    {"model", "N", "D", "what", "seconds", "cpu_seconds", ...}
 where ``what`` is "fit_single" (VHGP, one start, no restarts), "fit_restarts" (10 restarts),
 "predict" (moments with gradients at 1000 query points).
 
@@ -42,6 +42,20 @@ def _emit(**fields: object) -> None:
     print(json.dumps(fields), flush=True)
 
 
+class _Clock:
+    """Wall and process-CPU seconds since construction. With one BLAS thread the CPU time is what
+    the wall time would be on an idle core, so it stays comparable on a shared, loaded machine."""
+
+    def __init__(self) -> None:
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+
+    def read(self) -> dict[str, float]:
+        return {
+            "seconds": round(time.perf_counter() - self.wall, 4),
+            "cpu_seconds": round(time.process_time() - self.cpu, 4),
+        }
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[25, 50, 100, 200, 500, 1000])
@@ -66,28 +80,28 @@ def main(argv: list[str] | None = None) -> None:
     Xq = np.random.default_rng(1).uniform(size=(1000, 4))
     for N in args.sizes:
         X, y = _data(N)
-        t = time.perf_counter()
+        t = _Clock()
         single = VHGP(restarts=0).fit(X, y)
-        _emit(model="vhgp", N=N, D=4, what="fit_single", seconds=round(time.perf_counter() - t, 4),
+        _emit(model="vhgp", N=N, D=4, what="fit_single", **t.read(),
               bound=round(single.bound_, 3), blas_threads=threads)
-        t = time.perf_counter()
+        t = _Clock()
         multi = VHGP(restarts=args.restarts, random_state=0).fit(X, y)
         _emit(model="vhgp", N=N, D=4, what="fit_restarts", restarts=args.restarts,
-              seconds=round(time.perf_counter() - t, 4), bound=round(multi.bound_, 3), blas_threads=threads)
-        t = time.perf_counter()
+              **t.read(), bound=round(multi.bound_, 3), blas_threads=threads)
+        t = _Clock()
         multi.moments(Xq, grad=True)
-        _emit(model="vhgp", N=N, D=4, what="predict", M=len(Xq), seconds=round(time.perf_counter() - t, 4),
+        _emit(model="vhgp", N=N, D=4, what="predict", M=len(Xq), **t.read(),
               blas_threads=threads)
         if args.skip_gp:
             continue
-        t = time.perf_counter()
+        t = _Clock()
         gp = GP(restarts=args.restarts, random_state=0).fit(X, y)
         _emit(model="gp", N=N, D=4, what="fit_restarts", restarts=args.restarts,
-              seconds=round(time.perf_counter() - t, 4), log_posterior=round(gp.log_posterior_, 3),
+              **t.read(), log_posterior=round(gp.log_posterior_, 3),
               blas_threads=threads)
-        t = time.perf_counter()
+        t = _Clock()
         gp.moments(Xq, grad=True)
-        _emit(model="gp", N=N, D=4, what="predict", M=len(Xq), seconds=round(time.perf_counter() - t, 4),
+        _emit(model="gp", N=N, D=4, what="predict", M=len(Xq), **t.read(),
               blas_threads=threads)
 
 
@@ -102,9 +116,11 @@ def _proposals(restarts: int, threads: str) -> None:
         X, y = _data(N)
         previous = VHGP(restarts=restarts, random_state=0).fit(X[:-1], y[:-1]).state()
         rng = np.random.default_rng(0)
-        t0 = time.perf_counter()
+        total = _Clock()
+        fit = _Clock()
         model = VHGP(restarts=restarts, random_state=rng).fit(X, y, warm_start=previous)
-        t1 = time.perf_counter()
+        fit_time = fit.read()
+        ei_clock = _Clock()
         mu_best = float(np.min(model.moments(X).mean))
 
         def ei(u: np.ndarray, model: VHGP = model, mu_best: float = mu_best) -> tuple[float, np.ndarray]:
@@ -116,11 +132,11 @@ def _proposals(restarts: int, threads: str) -> None:
             return expected_improvement(model.moments(U), mu_best)[0]
 
         res = optimize(ei, np.zeros(4), np.ones(4), starts=25, rng=rng, maximize=True, batch_fun=ei_batch, x0=X)
-        t2 = time.perf_counter()
+        ei_time, total_time = ei_clock.read(), total.read()
         common = {"model": "vhgp", "N": N, "D": 4, "restarts": restarts, "blas_threads": threads}
-        _emit(what="proposal_fit", seconds=round(t1 - t0, 4), **common)
-        _emit(what="proposal_ei", seconds=round(t2 - t1, 4), ei_evals=res.n_evals, **common)
-        _emit(what="proposal", seconds=round(t2 - t0, 4), **common)
+        _emit(what="proposal_fit", **fit_time, **common)
+        _emit(what="proposal_ei", **ei_time, ei_evals=res.n_evals, **common)
+        _emit(what="proposal", **total_time, **common)
 
 
 if __name__ == "__main__":

@@ -196,7 +196,10 @@ class GP:
             )
             if f < best_f:
                 best_p, best_f = p, f
-        value, _, fac = gp_log_posterior(np.clip(best_p, lo, hi), X, z, priors)
+        try:
+            value, _, fac = gp_log_posterior(np.clip(best_p, lo, hi), X, z, priors)
+        except np.linalg.LinAlgError as err:
+            raise ModelError(f"GP fit failed: {err}; check X and y for degenerate data") from err
         self._set_fitted(X, y, std, np.clip(best_p, lo, hi), fac, value, len(starts))
         return self
 

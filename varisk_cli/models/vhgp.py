@@ -350,7 +350,10 @@ class VHGP:
         best = min(candidates, key=lambda c: c[0])[1]
         lo, hi = self._bounds(N, D)
         best = np.clip(best, lo, hi)
-        value, _, fac = vhgp_bound(best, X, z, self._priors())
+        try:
+            value, _, fac = vhgp_bound(best, X, z, self._priors())
+        except np.linalg.LinAlgError as err:
+            raise ModelError(f"VHGP fit failed: {err}; check X and y for degenerate data") from err
         self._set_fitted(X, y, std, best, fac, value, n_solves)
         return self
 
