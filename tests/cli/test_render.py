@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 from typer.testing import CliRunner
 
-from conftest import write_config
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # effective only if mujoco is not imported yet
-
 from varisk_cli.cli.app import app
+
+from conftest import write_config
 
 runner = CliRunner()
 
@@ -40,13 +40,16 @@ def ubot_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_render_replays_the_stored_trial_and_writes_png_and_gif(ubot_run: Path, tmp_path: Path) -> None:
+    # a fresh process: MUJOCO_GL only counts before mujoco is first imported, which other tests do
     png = tmp_path / "strip.png"
-    code, out = _run("render", str(ubot_run), "--trial", "1", "--out", str(png), "--frames", "3",
-                     "--duration", "0.4", "--gif", "--json")
-    if code == 2 and "OpenGL" in out:
-        pytest.skip("no offscreen OpenGL here: " + out.strip().splitlines()[0])
-    assert code == 0, out
-    result = json.loads(out)
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("VARISK_TEST_GL", "egl")}
+    proc = subprocess.run([sys.executable, "-m", "varisk_cli", "render", str(ubot_run), "--trial", "1", "--out", str(png),
+                           "--frames", "3", "--duration", "0.4", "--gif", "--json"],
+                          capture_output=True, text=True, env=env, timeout=120, check=False)
+    if proc.returncode == 2 and "OpenGL" in proc.stderr:
+        pytest.skip("no offscreen OpenGL here: " + " ".join(proc.stderr.split())[:300])
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
     assert result["matches"] and result["mjcf_matches"]
     assert result["replayed_cost"] == pytest.approx(result["stored_cost"], rel=1e-12)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
