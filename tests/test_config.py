@@ -10,7 +10,7 @@ import yaml
 from varisk_cli.config import ConfigError, apply_overrides, load_config
 from varisk_cli.errors import UserError
 
-from conftest import write_config
+from helpers import write_config
 
 
 def _err(path: Path, overrides: tuple[str, ...] = ()) -> str:

@@ -15,7 +15,7 @@ import pytest
 
 from varisk_cli.store.run import RunStore
 
-from conftest import TESTS, write_config
+from helpers import TESTS, write_config
 
 KILL_AFTER_SHARDS = [1, 3, 6, 9, 12]
 

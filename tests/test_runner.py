@@ -16,7 +16,7 @@ from varisk_cli.runner import execute, run_dir_for
 from varisk_cli.seeding import rng_from_seed
 from varisk_cli.store.run import RunStore
 
-from conftest import write_config
+from helpers import write_config
 
 
 def _table(run: Path) -> dict[str, np.ndarray]:

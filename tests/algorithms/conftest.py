@@ -2,14 +2,8 @@
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
-
-# Multi-threaded OpenBLAS on the models' tiny matrices is ~15x slower on a loaded machine (a 15-point
-# GP fit: 1.5 s instead of 0.1 s); one thread, unless the caller chose otherwise. Only effective
-# when numpy/scipy are not imported yet (true when pytest collects tests/algorithms first).
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import pytest
 

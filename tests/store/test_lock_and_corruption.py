@@ -17,7 +17,7 @@ from varisk_cli.runner import execute, run_dir_for
 from varisk_cli.store.lock import RunLock
 from varisk_cli.store.run import RunStore
 
-from conftest import write_config
+from helpers import write_config
 
 
 def test_live_lock_blocks_a_second_writer(tmp_path: Path) -> None:
