@@ -8,5 +8,5 @@ from pathlib import Path
 
 # One BLAS thread: the models' tiny matrices fit much slower multi-threaded on a loaded machine.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-# Appended, not prepended, so `conftest` still names tests/conftest.py (write_config).
+# Appended, so the root's test modules (helpers, userfuncs) keep precedence.
 sys.path.append(str(Path(__file__).parent))

@@ -8,7 +8,7 @@ from typing import Any
 from varisk_cli.config import load_config
 from varisk_cli.runner import execute, run_dir_for
 
-from conftest import write_config
+from helpers import write_config
 
 
 def make_run(folder: Path, **changes: Any) -> Path:

@@ -104,19 +104,34 @@ def test_cli_json_lists_the_model_figures(vbo_1d: Path, tmp_path: Path) -> None:
     assert all(_is_png(p) for p in run["figures"])
 
 
-def test_random_run_with_failures_refits_without_the_failed_trials(tmp_path: Path) -> None:
+def test_failed_trials_are_marked_and_left_out_of_the_model(tmp_path: Path) -> None:
     run = make_run(tmp_path, task=python_task("bowl"), policy={"kind": "scalar", "bounds": {"a": [0.0, 1.0]}},
                    algorithm=random_phase(10), seed=3)
     store = RunStore.open(run)
     failed = np.asarray(store.trials()["failed"], dtype=bool)
     assert failed.any(), "the fixture should contain failed trials (a > 0.85)"
     rm, _ = model_data.run_model(store)
-    assert rm is not None and rm.source == "refit"
-    assert rm.n_fit == int((~failed).sum()) and not rm.in_model[failed].any()
+    assert rm is not None and rm.source == "snapshot"  # the runner's end-of-run model
+    assert rm.n_fit == int((~failed).sum()) and not rm.in_model[failed].any() and rm.in_model[~failed].all()
     rep = build_report([store], tmp_path / "rep")
     s = rep["runs"][0]
-    assert s["model"]["source"] == "refit" and _is_png(s["figure_files"]["model"])
+    assert _is_png(s["figure_files"]["model"]) and "×: failed trials" in Path(rep["html"]).read_text()
     assert "kappa_sweep_0" not in s["figure_files"] and "evaluation_0" not in s["figure_files"]
+
+
+def test_run_without_snapshot_gets_a_reproducible_refit(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    run = make_run(tmp_path, algorithm=random_phase(8))
+    monkeypatch.setattr(RunStore, "latest_snapshot", lambda self, before=None: None)
+    store = RunStore.open(run)
+    a, _ = model_data.run_model(store)
+    b, _ = model_data.run_model(store)
+    assert a is not None and b is not None and a.source == "refit" and a.n_fit == 8 and a.in_model.all()
+    x = np.linspace(0.0, 1.0, 7)[:, None]
+    np.testing.assert_array_equal(model_data.predictive(a, x)["sd"], model_data.predictive(b, x)["sd"])
+    s = build_report([store], tmp_path / "rep")["runs"][0]
+    assert s["model"]["source"] == "refit" and _is_png(s["figure_files"]["criteria"])
+    rm, note = model_data.run_model(store, max_refit=5)
+    assert rm is None and "refits at most 5" in note
 
 
 def test_2d_run_gets_heatmaps_and_sensitivity_bars(tmp_path: Path) -> None:
@@ -170,3 +185,20 @@ def test_evaluation_figure_draws_failures_without_cost(tmp_path: Path) -> None:
 def test_lengthscale_figure_without_g(tmp_path: Path) -> None:
     ls = {"f": np.array([0.2, 0.8]), "sens_f": np.array([1.0, 0.25])}
     assert _is_png(model_plots.lengthscale_figure(ls, ["a", "b"], tmp_path / "l.png", "t"))
+
+
+def test_comparison_shows_the_models_of_one_task_side_by_side(vbo_1d: Path, tmp_path: Path) -> None:
+    other = make_run(tmp_path, name="r", algorithm=random_phase(6), seed=2)
+    rep = build_report([RunStore.open(vbo_1d), RunStore.open(other)], tmp_path / "rep")
+    cmp = rep["runs"][-1]
+    (path,) = cmp["comparison_model_figures"].values()
+    assert _is_png(path) and [m["run"] for m in cmp["comparison_models"]] == ["t", "r"]
+    assert "Runs of synthetic_two_minima" in Path(rep["html"]).read_text()
+
+
+def test_comparison_of_2d_runs_shares_one_sd_scale(tmp_path: Path) -> None:
+    bounds = {"kind": "scalar", "bounds": {"a": [0.0, 1.0], "b": [0.0, 1.0]}}
+    runs = [make_run(tmp_path, name=n, task=python_task("bowl"), policy=bounds, algorithm=random_phase(7), seed=s)
+            for n, s in (("u", 1), ("v", 2))]
+    cmp = build_report([RunStore.open(r) for r in runs], tmp_path / "rep")["runs"][-1]
+    assert len(cmp["comparison_model_figures"]) == 1 and all(_is_png(p) for p in cmp["comparison_model_figures"].values())

@@ -186,7 +186,8 @@ def evaluation_sections(store: RunStore, out: Path, name: str, summary: dict[str
 
 
 def comparison(stores: list[RunStore], out: Path) -> tuple[list[tuple[str, str]], dict[str, Any]]:
-    """Runs side by side: one table, best-so-far curves on one figure."""
+    """Runs side by side: one table, best-so-far curves on one figure, a table of the runs' models,
+    and, per task, the runs' models over θ on one scale (1-D and 2-D runs of the same parameters)."""
     from varisk_cli.report.data import best_so_far, trial_summary
 
     plt = plots._plt()
@@ -206,4 +207,44 @@ def comparison(stores: list[RunStore], out: Path) -> tuple[list[tuple[str, str]]
     fig.savefig(path)
     plt.close(fig)
     html = table(["run", "task", "algorithm", "trials", "failed", "best cost"], rows, left=3) + figure(path, "Best cost so far, all runs.")
-    return [("comparison", html)], {"comparison": [list(r) for r in rows], "comparison_figure": str(path)}
+    summary: dict[str, Any] = {"comparison": [list(r) for r in rows], "comparison_figure": str(path)}
+    model_html, model_summary = _compare_models(stores, out)
+    summary.update(model_summary)
+    return [("comparison", html + model_html)], summary
+
+
+def _compare_models(stores: list[RunStore], out: Path) -> tuple[str, dict[str, Any]]:
+    """The models table and one side-by-side model figure per group of ≥ 2 runs (same task and
+    parameters, D ≤ 2) that all have a model."""
+    models: list[tuple[str, str, model_data.RunModel | None, str]] = []
+    for store in stores:
+        rm, note = model_data.run_model(store)
+        models.append((str(store.attrs.get("name")), str(store.attrs.get("task")), rm, note))
+    rows: list[tuple[Any, ...]] = []
+    for name, _, rm, note in models:
+        if rm is None:
+            rows.append((name, "—", None, note, None))
+            continue
+        ls = model_data.lengthscales(rm)
+        rows.append((name, f"{rm.kind.upper()} ({rm.source})", rm.n_fit,
+                     ", ".join(f"{n}={v:.3g}" for n, v in zip(rm.names, ls.get("f", []), strict=False)),
+                     ", ".join(f"{n}={v:.3g}" for n, v in zip(rm.names, ls.get("g", []), strict=False)) or None))
+    html = table(["run", "model", "fitted on", "ℓ_f (unit)", "ℓ_g (unit)"], rows, left=2)
+    groups: dict[tuple[str, tuple[str, ...]], list[tuple[str, model_data.RunModel]]] = {}
+    for name, task, rm, _ in models:
+        if rm is not None and rm.dim <= 2:
+            groups.setdefault((task, tuple(rm.names)), []).append((name, rm))
+    files = {}
+    for n, ((task, names), runs) in enumerate(sorted(groups.items())):
+        if len(runs) < 2:
+            continue
+        path = model_plots.comparison_model_figure(runs, out / f"comparison_models_{n}.png",
+                                                   f"{task}: the runs' models over {', '.join(names)}")
+        files[task if task not in files else f"{task} ({n})"] = str(path)
+        what = ("each run's predicted mean ± 2 sd (√V_q, eq. 4.10) with its trials (× failed), and every run's predicted sd "
+                "in the last panel (as Fig. 4.3b vs c)" if len(names) == 1 else
+                "each run's predicted sd (√V_q, eq. 4.10) on one colour scale, trials overlaid")
+        html += figure(path, f"Runs of {task}: " + what + ". Models as in each run's own section: "
+                       + "; ".join(f"{name}: {rm.describe()}" for name, rm in runs) + ".")
+    return html, {"comparison_models": [{"run": r[0], "model": r[1], "n_fit": r[2]} for r in rows],
+                  "comparison_model_figures": files}

@@ -25,11 +25,19 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
+def _no_cost_band(ax: Any, y0: float, y1: float) -> None:
+    """Shade the band (axes fractions y0..y1) where failures without a finite cost are drawn."""
+    from matplotlib.patches import Rectangle
+
+    ax.add_patch(Rectangle((0.0, y0), 1.0, y1 - y0, transform=ax.transAxes, color=RED, alpha=0.08, lw=0))
+    ax.text(0.005, y1 - 0.005, "failed, no cost", transform=ax.transAxes, fontsize=6, color=RED, va="top")
+
+
 def _data_points(ax: Any, rm: RunModel, xi: int, yi: int | None, y: Array | None = None) -> None:
     """Trials on an axis: model data (filled), trials the model has not seen (hollow), failed (×).
 
     ``yi`` is the θ index on the y-axis (2-D), or None with ``y`` the costs to plot (1-D); there a
-    failed trial without a finite cost is drawn as × along the bottom edge.
+    failed trial without a finite cost is drawn as × in a shaded band along the bottom edge.
     """
     yv = rm.theta[:, yi] if yi is not None else y
     assert yv is not None
@@ -46,8 +54,9 @@ def _data_points(ax: Any, rm: RunModel, xi: int, yi: int | None, y: Array | None
     label: str | None = text
     if yi is None and not np.isfinite(yv[fail]).all():
         lost = fail & ~np.isfinite(yv)
-        ax.plot(rm.theta[lost, xi], np.full(int(lost.sum()), 0.03), "x", ms=6, mew=1.5, color=RED,
-                transform=ax.get_xaxis_transform(), label=text + ", no cost: at the bottom")
+        _no_cost_band(ax, 0.0, 0.07)
+        ax.plot(rm.theta[lost, xi], np.full(int(lost.sum()), 0.025), "x", ms=6, mew=1.5, color=RED,
+                transform=ax.get_xaxis_transform(), label=text)
         fail, label = fail & ~lost, None
     ax.plot(rm.theta[fail, xi], yv[fail], "x", ms=6, mew=1.5, color=RED, label=label)
 
@@ -103,6 +112,9 @@ def model_figure(rm: RunModel, points: list[dict[str, Any]], path: Path, title: 
             ax.set_title(lab, fontsize=10)
         if sc is not None:
             fig.colorbar(sc, ax=axes.tolist(), label="κ of θ*", location="bottom", shrink=0.4)
+        if g["fixed"] is not None:
+            title += " — slice at " + ", ".join(f"{n}={v:.3g}" for d, (n, v) in enumerate(zip(rm.names, g["fixed"], strict=True))
+                                                if d not in (i, j))
         handles, labels = axes[0].get_legend_handles_labels()
         fig.legend(handles, labels, fontsize=7, loc="outside lower left", ncol=2, frameon=False)
     fig.suptitle(title)
@@ -201,6 +213,7 @@ def evaluation_figure(ev: dict[str, Any], path: Path, title: str) -> Path:
     top = np.nanmax(np.where(np.isfinite(costs), costs, np.nan)) if np.isfinite(costs).any() else 1.0
     has_pred = ev["pred_mean"] is not None
     fail_label: str | None = "failed rollout"
+    any_lost = False
     for n in range(p):
         c, f = costs[n], failed[n]
         jit = n - 0.12 + rng.uniform(-0.08, 0.08, size=c.size)
@@ -208,8 +221,9 @@ def evaluation_figure(ev: dict[str, Any], path: Path, title: str) -> Path:
         if f.any():
             lost = f & ~np.isfinite(c)
             ax.plot(jit[f & ~lost], c[f & ~lost], "x", ms=6, mew=1.5, color=RED, label=fail_label)
-            ax.plot(jit[lost], np.full(int(lost.sum()), 0.86), "x", ms=6, mew=1.5, color=RED,
+            ax.plot(jit[lost], np.full(int(lost.sum()), 0.87), "x", ms=6, mew=1.5, color=RED,
                     transform=ax.get_xaxis_transform())
+            any_lost = any_lost or bool(lost.any())
             fail_label = None
         ax.errorbar(n + 0.05, ev["mean"][n], yerr=2 * ev["sd"][n], fmt="s", color=DARK, capsize=5, ms=6,
                     label="sample mean ± 2 sd" if n == 0 else None)
@@ -222,7 +236,9 @@ def evaluation_figure(ev: dict[str, Any], path: Path, title: str) -> Path:
     ax.set_xticks(range(p), labels)
     ax.set_xlim(-0.6, p - 0.4)
     lo, hi = ax.get_ylim()
-    ax.set_ylim(lo, max(hi, top) + 0.22 * (max(hi, top) - lo))
+    ax.set_ylim(lo, max(hi, top) + 0.25 * (max(hi, top) - lo))
+    if any_lost:
+        _no_cost_band(ax, 0.83, 0.91)
     ax.set_ylabel("cost")
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4, frameon=False)
     ax.set_title(title)
