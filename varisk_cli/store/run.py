@@ -87,7 +87,7 @@ class RunStore:
         try:
             idx = store.index()
         except hdf5.CorruptStore as exc:
-            raise _not_a_run(path, f"run.h5 cannot be read ({exc})") from None
+            raise _not_a_run(path, f"run.h5 is truncated or corrupted ({exc})") from None
         if idx["attrs"].get("schema") != SCHEMA_NAME:
             raise _not_a_run(path, "run.h5 was not written by varisk")
         if int(idx["attrs"].get("schema_version", 0)) > SCHEMA_VERSION:
