@@ -14,10 +14,10 @@ random restarts, then maximise EI (eq. 4.20, 45 Gauss-Hermite nodes) with 25 sta
     python experiments/bench_models.py [--sizes 25 50 100] [--restarts 10] [--blas-threads 1]
     python experiments/bench_models.py --proposal [--proposal-restarts 2]
 
-``--blas-threads`` (default 1) sets OPENBLAS_NUM_THREADS/OMP_NUM_THREADS before numpy loads: the
-models' matrices are at most 1000×1000, where BLAS threads help little and, on a shared machine,
-spinning threads slow every LAPACK call by an order of magnitude. Pass 0 to leave the environment
-as it is.
+``--blas-threads`` (default 1) sets OPENBLAS_NUM_THREADS/OMP_NUM_THREADS/MKL_NUM_THREADS before
+numpy loads: the models' matrices are at most 1000×1000, where BLAS threads help little and, on a
+shared machine, spinning threads slow every LAPACK call by an order of magnitude. Pass 0 to leave
+the environment alone (varisk's own default then applies: VARISK_BLAS_THREADS, else 1).
 """
 
 from __future__ import annotations
