@@ -1,9 +1,9 @@
 # RSSGD on the 1-D problem of thesis Fig. 5.1(b): risk-averse descent (κ = 2) of the upper
 # confidence bound F = J + κ r with a local VHGP critic, N = 50 trials, η = 0.5, σ = 0.075,
 # ε = 3.5σ (5.3). The thesis does not give the initial policy; we start at x = 0.9, to the right of
-# both minima, so the descent meets the high-variance minimum (x ≈ 0.70) first. F(κ = 2) has a
-# shallow local minimum near x ≈ 0.65 and its global one near x ≈ 0.43; seed 0 is still at
-# x ≈ 0.76 after 50 trials (measured), descending. Then offline local selection (Alg. 4,
+# both minima, so the descent meets the high-variance minimum (x ≈ 0.70) first; the true
+# F = f + 2r has a single minimum, at x ≈ 0.30. Seed 0 is still at x ≈ 0.76 after 50 trials
+# (measured), descending. Then offline local selection (Alg. 4,
 # Fig. 5.1(c)) around the lowest-cost trial:
 #   varisk run configs/synthetic_local_rssgd.yaml
 #   varisk reselect results/synthetic-local-rssgd --kappa -2,0,2 --local --center best --radius 0.2
