@@ -1,13 +1,20 @@
 """Numerical helpers the GP and the VHGP share: jittered Cholesky, inverse from a factor, a bounded
-local solve with nlopt, and input validation."""
+local solve, and input validation.
+
+The local solve is scipy's L-BFGS-B rather than nlopt: `varisk_cli.optim` is the project's only
+nlopt user and sits above the models in the import layering, and the VHGP has N + 2D + 3 variables,
+where a limited-memory quasi-Newton method is the right tool (nlopt's SLSQP keeps a dense n×n
+quasi-Newton matrix and solves a dense QP per step; MMA's first steps, scaled by the box widths,
+overflowed the bound on the benchmark data).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-import nlopt
 import numpy as np
 from scipy.linalg import lapack
+from scipy.optimize import Bounds, minimize
 
 from varisk_cli.errors import ModelError
 
@@ -50,61 +57,57 @@ def cho_inverse(L: Array) -> Array:
     return full
 
 
+class _Stop(Exception):
+    """Raised inside the objective to end a local solve (failed factorisation, non-finite value)."""
+
+
 def minimize_bounded(
     fun: Callable[[Array], tuple[float, Array]],
     x0: Array,
     lower: Array,
     upper: Array,
     *,
-    algorithm: str,
     max_evals: int,
     ftol_rel: float,
 ) -> tuple[Array, float, int]:
-    """Local minimisation of fun(x) -> (f, df/dx) within [lower, upper] with nlopt.
+    """Local minimisation of fun(x) -> (f, df/dx) within [lower, upper] by L-BFGS-B (scipy).
 
     Args:
         fun: objective and gradient, x (n,) -> (float, (n,)).
         x0: start, shape (n,), clipped into the box.
-        algorithm: "mma", "slsqp" or "lbfgs".
-        max_evals: evaluation cap; ftol_rel: relative objective tolerance.
+        lower, upper: box, shape (n,) each.
+        max_evals: evaluation cap; ftol_rel: stop when (f_k - f_k+1) / max(|f_k|, |f_k+1|, 1) ≤ ftol_rel.
 
     Returns:
-        (best x seen (n,), its f, evaluations used). nlopt round-off stops, nlopt's generic
-        failures and a failing evaluation (a matrix that is not positive definite far from the
-        optimum) all end the solve keeping the best point seen.
+        (best x seen (n,), its f, evaluations used). A failing evaluation (a matrix that is not
+        positive definite far from the optimum, a non-finite value) ends the solve keeping the best
+        point seen, as does any abnormal stop of the line search.
     """
-    codes = {"mma": nlopt.LD_MMA, "slsqp": nlopt.LD_SLSQP, "lbfgs": nlopt.LD_LBFGS}
-    if algorithm not in codes:
-        raise ValueError(f"unknown local algorithm {algorithm!r}; choose one of {sorted(codes)}")
-    n = x0.size
     best_x, best_f, n_evals = np.clip(x0, lower, upper), np.inf, 0
 
-    def objective(x: Array, grad: Array) -> float:
+    def objective(x: Array) -> tuple[float, Array]:
         nonlocal best_x, best_f, n_evals
         n_evals += 1
         try:
             f, g = fun(x)
         except np.linalg.LinAlgError:
-            raise nlopt.ForcedStop from None
+            raise _Stop from None
         if not (np.isfinite(f) and np.all(np.isfinite(g))):
-            raise nlopt.ForcedStop
+            raise _Stop
         if f < best_f:
             best_x, best_f = x.copy(), float(f)
-        if grad.size:
-            grad[:] = g
-        return float(f)
+        return float(f), np.asarray(g, dtype=float)
 
-    opt = nlopt.opt(codes[algorithm], n)
-    opt.set_lower_bounds(lower)
-    opt.set_upper_bounds(upper)
-    opt.set_min_objective(objective)
-    opt.set_maxeval(int(max_evals))
-    opt.set_ftol_rel(ftol_rel)
-    if algorithm == "lbfgs":
-        opt.set_vector_storage(min(n, 20))
     try:
-        opt.optimize(np.clip(x0, lower, upper))
-    except (nlopt.RoundoffLimited, nlopt.ForcedStop, nlopt.runtime_error, RuntimeError):
+        minimize(
+            objective,
+            best_x,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=Bounds(lower, upper),
+            options={"maxfun": int(max_evals), "maxiter": int(max_evals), "ftol": ftol_rel, "gtol": 1e-8},
+        )
+    except _Stop:
         pass
     return best_x, best_f, n_evals
 

@@ -4,7 +4,8 @@ Model, in standardised cost units z = (y - mean) / sd and unit-scaled θ:
 
     z = m 1 + J(Θ) + ε,   J ~ GP(0, k_f) with k_f the SE kernel (2.11),   ε ~ N(0, σ_n² I)   (2.12)
 
-Hyperparameters ψ = (log σ_f, log ℓ_1..D, log σ_n) maximise the log posterior
+Hyperparameters ψ = (log σ_f, log ℓ_1..D, log σ_n) maximise, by bounded L-BFGS-B with this analytic
+gradient, the log posterior
 
     log p(z | Θ, ψ, m̂) + Σ_k log N(log ψ_k | m_k, s_k²)           (2.15 with the priors of eq. 4.40)
 
@@ -103,9 +104,8 @@ class GP:
         log_sf_prior: (mean, sd) of log σ_f in standardised cost units, None for flat.
         log_sn_prior: (mean, sd) of log σ_n in standardised cost units, None for flat.
         random_state: seed or Generator for the restarts (never global state).
-        max_evals: evaluation cap of each local solve.
+        max_evals: evaluation cap of each local solve (L-BFGS-B, see `_numerics.minimize_bounded`).
         ftol_rel: relative tolerance on the objective of each local solve.
-        algorithm: nlopt local algorithm, "mma" (default), "slsqp" or "lbfgs".
 
     Fitted attributes: X_ (N, D), y_ (N,), lengthscales_ (D,), signal_sd_ and noise_sd_ (cost
     units), mean_ (cost units), log_posterior_ (MAP log posterior as a density of y in cost units),
@@ -124,7 +124,6 @@ class GP:
         random_state: int | np.random.Generator | None = None,
         max_evals: int = 200,
         ftol_rel: float = 1e-6,
-        algorithm: str = "mma",
     ) -> None:
         self.restarts = restarts
         self.log_ls_prior = log_ls_prior
@@ -133,7 +132,6 @@ class GP:
         self.random_state = random_state
         self.max_evals = max_evals
         self.ftol_rel = ftol_rel
-        self.algorithm = algorithm
 
     def _priors(self) -> tuple[LogNormalPrior | None, LogNormalPrior | None, LogNormalPrior | None]:
         return (
@@ -190,7 +188,6 @@ class GP:
                 p0,
                 lo,
                 hi,
-                algorithm=self.algorithm,
                 max_evals=self.max_evals,
                 ftol_rel=self.ftol_rel,
             )
@@ -292,7 +289,6 @@ class GP:
             "restarts": int(self.restarts),
             "max_evals": int(self.max_evals),
             "ftol_rel": float(self.ftol_rel),
-            "algorithm": self.algorithm,
         }
 
     @classmethod
@@ -307,7 +303,6 @@ class GP:
             restarts=int(state["restarts"]),
             max_evals=int(state["max_evals"]),
             ftol_rel=float(state["ftol_rel"]),
-            algorithm=str(state["algorithm"]),
         )
         X = np.asarray(state["X"], dtype=float)
         y = np.asarray(state["y"], dtype=float)

@@ -196,10 +196,9 @@ class VHGP:
         mu0_prior: (mean, sd) of μ0 = mean log noise variance, standardised cost units; default
             (-4, 6) matches the GP's log σ_n ~ N(-2, 3²).
         random_state: seed or Generator for restarts and subsets (never global state).
-        max_evals: evaluation cap of each local solve.
+        max_evals: evaluation cap of each local solve (bounded L-BFGS-B on all N + 2D + 3 variables,
+            see `_numerics.minimize_bounded`).
         ftol_rel: relative tolerance on F̂ of each local solve.
-        algorithm: nlopt local algorithm: "lbfgs" (default; N + 2D + 3 variables make SLSQP's dense
-            quasi-Newton O(N³) per step), "mma" or "slsqp".
         restart_subset: subset size for restarts on large data sets (see ``restarts``).
         refine_evals: evaluation cap of each full-data solve when N > ``restart_subset`` (the
             refinement and the warm start). On the benchmark data at N = 500 the predictive mean
@@ -225,7 +224,6 @@ class VHGP:
         random_state: int | np.random.Generator | None = None,
         max_evals: int = 300,
         ftol_rel: float = 1e-6,
-        algorithm: str = "lbfgs",
         restart_subset: int = 100,
         refine_evals: int = 60,
     ) -> None:
@@ -238,7 +236,6 @@ class VHGP:
         self.random_state = random_state
         self.max_evals = max_evals
         self.ftol_rel = ftol_rel
-        self.algorithm = algorithm
         self.restart_subset = restart_subset
         self.refine_evals = refine_evals
 
@@ -299,9 +296,7 @@ class VHGP:
             v, g, _ = vhgp_bound(x, X, z, priors)
             return -v, -g
 
-        x, f, _ = minimize_bounded(
-            negative, x0, lo, hi, algorithm=self.algorithm, max_evals=max_evals, ftol_rel=self.ftol_rel
-        )
+        x, f, _ = minimize_bounded(negative, x0, lo, hi, max_evals=max_evals, ftol_rel=self.ftol_rel)
         return x, f
 
     def fit(self, X: Array, y: Array, *, warm_start: Mapping[str, Any] | None = None) -> VHGP:
@@ -471,7 +466,6 @@ class VHGP:
             "restarts": int(self.restarts),
             "max_evals": int(self.max_evals),
             "ftol_rel": float(self.ftol_rel),
-            "algorithm": self.algorithm,
             "restart_subset": int(self.restart_subset),
             "refine_evals": int(self.refine_evals),
         }
@@ -488,7 +482,6 @@ class VHGP:
             restarts=int(state["restarts"]),
             max_evals=int(state["max_evals"]),
             ftol_rel=float(state["ftol_rel"]),
-            algorithm=str(state["algorithm"]),
             restart_subset=int(state["restart_subset"]),
             refine_evals=int(state["refine_evals"]),
             log_ls_prior=prior_from_array(state["log_ls_prior"]),
