@@ -178,8 +178,21 @@ def test_run_without_model_data_reports_with_a_note(tmp_path: Path) -> None:
 def test_evaluation_figure_draws_failures_without_cost(tmp_path: Path) -> None:
     ev = {"labels": ["κ=-1", "κ=1"], "costs": np.array([[0.1, 0.3, np.nan], [0.2, 0.25, 0.22]]),
           "failed": np.array([[False, False, True], [False, False, False]]), "mean": np.array([np.nan, 0.223]),
-          "sd": np.array([np.nan, 0.025]), "n_failed": np.array([1, 0]), "pred_mean": None, "pred_sd": None}
+          "sd": np.array([np.nan, 0.025]), "n_failed": np.array([1, 0]), "pred_mean": None, "pred_sd": None,
+          "tests": []}
     assert _is_png(model_plots.evaluation_figure(ev, tmp_path / "e.png", "t"))
+
+
+def test_significance_marks_compare_each_policy_with_the_one_before() -> None:
+    def test(a: str, b: str, welch_p: float, f_p: float) -> dict:
+        return {"a": a, "b": b, "welch_p": welch_p, "f_p": f_p}
+
+    ev = {"labels": ["p", "q", "r", "s"], "mean": np.array([1.0, 0.5, 0.6, 0.2]), "sd": np.array([1.0, 0.2, 0.1, 0.3]),
+          "tests": [test("p", "q", 0.01, 0.01), test("q", "r", 0.01, 0.2), test("s", "r", 0.04, 0.001),
+                    test("p", "s", 0.0, 0.0)]}
+    # q: lower mean and variance than p; r: higher mean (no ★), variance change not significant;
+    # s: lower mean than r; its variance differs significantly but is higher (no ▲).
+    assert model_data.significance_marks(ev) == ["", "★▲", "", "★"]
 
 
 def test_lengthscale_figure_without_g(tmp_path: Path) -> None:

@@ -97,7 +97,7 @@ def model_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, An
     html = figure(path, f"{rm.describe()}" + (f" ({note})" if note else "") + ". "
                   + ("Predicted mean with ± 2 sd of the cost (√V_q, eq. 4.10; wide band) and ± 2 c* (latent mean, "
                      "narrow band)" if rm.dim == 1 else "Predicted mean (left) and sd √V_q (eq. 4.10, right)")
-                  + "; filled circles: trials the model was fitted on, hollow: later trials, ×: failed trials."
+                  + "; filled circles: trials the model was fitted on, hollow: trials it was not, ×: failed trials."
                   + sel_txt + where)
     if rm.dim == 1:
         cpath, best = model_plots.criterion_figure(rm, out / f"{name}_criteria.png", f"{name}: selection criteria over θ")
@@ -165,7 +165,9 @@ def evaluation_sections(store: RunStore, out: Path, name: str, summary: dict[str
         html += figure(path, f"Evaluation {eid}: {ev['costs'].shape[1]} new rollouts per policy; dots are rollouts (× failed), "
                              "black: sample mean ± 2 sd"
                              + (", orange: the selection's predicted mean ± 2 sd (√V_q)" if has_pred else "")
-                             + "; the count of failed rollouts is written above each column.")
+                             + "; the count of failed rollouts is written above each column, with ★ (▲) where the "
+                             "mean (variance) is significantly lower than the column before's (Welch / F-test, p < 0.05; "
+                             "as Fig. 5.4).")
         html += table(["policy", "n", "mean", "sd", "failed", "predicted mean", "predicted sd"],
                       [(lab, ev["costs"].shape[1], ev["mean"][i], ev["sd"][i], int(ev["n_failed"][i]),
                         ev["pred_mean"][i] if has_pred else None, ev["pred_sd"][i] if has_pred else None)

@@ -271,3 +271,22 @@ def evaluation_data(store: RunStore, eid: int) -> dict[str, Any]:
             "mean": np.atleast_1d(np.asarray(ev["mean"], dtype=float)), "sd": np.atleast_1d(np.asarray(ev["sd"], dtype=float)),
             "n_failed": np.atleast_1d(np.asarray(ev["n_failed"], dtype=int)),
             "tests": list(json.loads(ev.get("tests", "[]") or "[]")), "pred_mean": pred_mean, "pred_sd": pred_sd}
+
+
+def significance_marks(ev: dict[str, Any], alpha: float = 0.05) -> list[str]:
+    """Fig. 5.4's marks per evaluated policy, each against the policy before it (P,): "★" for a
+    significantly lower mean (Welch, p < alpha), "▲" for a significantly lower variance (F-test,
+    p < alpha), from the stored tests; "" for the first policy and where neither holds."""
+    tests = {(t["a"], t["b"]): t for t in ev["tests"]}
+    labels, mean, sd = ev["labels"], ev["mean"], ev["sd"]
+    marks = [""]
+    for n in range(1, len(labels)):
+        t = tests.get((labels[n - 1], labels[n])) or tests.get((labels[n], labels[n - 1]))
+        mark = ""
+        if t is not None:
+            if t["welch_p"] < alpha and mean[n] < mean[n - 1]:
+                mark += "★"
+            if t["f_p"] < alpha and sd[n] < sd[n - 1]:
+                mark += "▲"
+        marks.append(mark)
+    return marks

@@ -203,8 +203,9 @@ def lengthscale_figure(ls: dict[str, Any], names: list[str], path: Path, title: 
 
 def evaluation_figure(ev: dict[str, Any], path: Path, title: str) -> Path:
     """Per evaluated policy: every rollout's cost (failures ×, those without a finite cost in the
-    band near the top, count above the column), the sample mean ± 2 sd, and beside it the model's predicted mean ± 2 sd when the policies came from a
-    selection (as Figs. 4.6 and 5.4)."""
+    band near the top, count above the column), the sample mean ± 2 sd, and beside it the model's
+    predicted mean ± 2 sd when the policies came from a selection (as Figs. 4.6 and 5.4). Above a
+    column, ★ / ▲: significantly lower mean / variance than the column before (p < 0.05)."""
     plt = _plt()
     labels, costs, failed = ev["labels"], ev["costs"], ev["failed"]
     p = len(labels)
@@ -214,6 +215,7 @@ def evaluation_figure(ev: dict[str, Any], path: Path, title: str) -> Path:
     has_pred = ev["pred_mean"] is not None
     fail_label: str | None = "failed rollout"
     any_lost = False
+    marks = model_data.significance_marks(ev) if ev.get("tests") else [""] * p
     for n in range(p):
         c, f = costs[n], failed[n]
         jit = n - 0.12 + rng.uniform(-0.08, 0.08, size=c.size)
@@ -233,6 +235,9 @@ def evaluation_figure(ev: dict[str, Any], path: Path, title: str) -> Path:
         ax.annotate(f"{int(ev['n_failed'][n])}/{c.size} failed", (n, 1.0), xycoords=("data", "axes fraction"),
                     xytext=(0, -12), textcoords="offset points", ha="center", fontsize=7,
                     color=RED if ev["n_failed"][n] else GREY)
+        if marks[n]:
+            ax.annotate(marks[n], (n, 1.0), xycoords=("data", "axes fraction"), xytext=(0, -24),
+                        textcoords="offset points", ha="center", fontsize=10, color=DARK)
     ax.set_xticks(range(p), labels)
     ax.set_xlim(-0.6, p - 0.4)
     lo, hi = ax.get_ylim()
