@@ -276,7 +276,8 @@ def comparison_model_figure(models: list[tuple[str, RunModel]], path: Path, titl
         axes[-1].legend(fontsize=7)
     else:
         grids = [(name, rm, model_data.grid_2d(rm)) for name, rm in models]
-        vmax = max(float(np.nanmax(g["sd"])) for _, _, g in grids)
+        finite = [g["sd"][np.isfinite(g["sd"])] for _, _, g in grids]
+        vmax = max((float(v.max()) for v in finite if v.size), default=1.0)
         fig, axes = plt.subplots(1, n, figsize=(4.4 * n + 1, 3.9), dpi=110, layout="constrained", squeeze=False)
         im = None
         for ax, (name, rm, g) in zip(axes[0], grids, strict=True):
