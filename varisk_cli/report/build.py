@@ -14,10 +14,11 @@ from varisk_cli.report.html import figure, page, table
 from varisk_cli.store.run import RunStore
 
 
-def run_sections(store: RunStore, out: Path) -> tuple[list[tuple[str, str]], dict[str, Any]]:
-    """HTML sections and the summary of one run; figures go to ``out`` (prefixed by the run name)."""
+def run_sections(store: RunStore, out: Path, tag: str | None = None) -> tuple[list[tuple[str, str]], dict[str, Any]]:
+    """HTML sections and the summary of one run; figures go to ``out``, prefixed by ``tag`` (default:
+    the run name; `build_report` makes tags unique when runs share a name)."""
     summary = trial_summary(store)
-    name = str(summary["name"])
+    name = tag or str(summary["name"])
     t = store.trials()
     figures: list[tuple[Path, str]] = []
     cost = np.asarray(t["cost"], dtype=float)
@@ -58,8 +59,10 @@ def build_report(stores: list[RunStore], out: Path) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     sections: list[tuple[str, str]] = []
     summaries = []
-    for store in stores:
-        s, summary = run_sections(store, out)
+    names = [str(s.attrs.get("name")) for s in stores]
+    for i, store in enumerate(stores):
+        tag = f"{names[i]}-{i}" if names.count(names[i]) > 1 else names[i]
+        s, summary = run_sections(store, out, tag)
         sections += s
         summaries.append(summary)
     if len(stores) > 1:

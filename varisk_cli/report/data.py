@@ -11,15 +11,21 @@ from varisk_cli.store.run import RunStore
 
 def trial_summary(store: RunStore) -> dict[str, Any]:
     """Counts, best trial, per-phase statistics."""
+    import yaml
+
     t = store.trials()
     cost = np.asarray(t["cost"], dtype=float)
+    phases_cfg = (yaml.safe_load(store.config_yaml) or {}).get("algorithm", {}).get("phases", [])
+    configured = {i: str(ph.get("criterion")) for i, ph in enumerate(phases_cfg)}
     ok = np.isfinite(cost)
     best = int(np.argmin(np.where(ok, cost, np.inf))) if ok.any() else None
     phases = []
     for p in sorted(set(np.asarray(t["phase"]).tolist())):
         m = np.asarray(t["phase"]) == p
         c = cost[m & ok]
-        phases.append({"phase": int(p), "criterion": str(t["criterion"][m][0]), "trials": int(m.sum()),
+        # the configured criterion: a phase's first trial may be an ε-random draw
+        crit = configured.get(int(p), str(t["criterion"][m][0]))
+        phases.append({"phase": int(p), "criterion": crit, "trials": int(m.sum()),
                        "failed": int(np.asarray(t["failed"])[m].sum()),
                        "mean_cost": float(c.mean()) if c.size else None, "min_cost": float(c.min()) if c.size else None})
     a = store.attrs

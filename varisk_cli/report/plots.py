@@ -64,7 +64,11 @@ def grid_figure(stats: dict[str, Any], path: Path, title: str) -> Path:
             grids.append(g)
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.8), dpi=110)
         for ax, g, lab in zip(axes, grids, ("sample mean", "sample sd"), strict=True):
-            im = ax.imshow(g, origin="lower", aspect="auto", extent=(xs[0], xs[-1], ys[0], ys[-1]), cmap="viridis")
+            # cells centred on the grid nodes: the extent runs half a spacing past the outer nodes
+            hx = (xs[1] - xs[0]) / 2 if len(xs) > 1 else 0.5
+            hy = (ys[1] - ys[0]) / 2 if len(ys) > 1 else 0.5
+            im = ax.imshow(g, origin="lower", aspect="auto", extent=(xs[0] - hx, xs[-1] + hx, ys[0] - hy, ys[-1] + hy),
+                           cmap="viridis")
             ax.set_xlabel(names[0])
             ax.set_ylabel(names[1])
             ax.set_title(lab)
