@@ -1,4 +1,4 @@
-"""Cost-distribution models (GP, VHGP). numpy/scipy(/nlopt via optim) only."""
+"""Cost-distribution models (GP, VHGP): numpy and scipy only; fitted state is plain arrays."""
 
 from __future__ import annotations
 
