@@ -20,6 +20,9 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+# isort: off
+import varisk_cli  # noqa: F401  (first: single-threaded BLAS before numpy loads)
+# isort: on
 import numpy as np
 
 from varisk_cli.algorithms._modelling import predictive, unit_box

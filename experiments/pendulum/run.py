@@ -22,6 +22,9 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+# isort: off
+import varisk_cli  # noqa: F401  (first: single-threaded BLAS before numpy loads)
+# isort: on
 import numpy as np
 from scipy.optimize import minimize
 

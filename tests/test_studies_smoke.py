@@ -1,0 +1,77 @@
+"""The reproduction studies' core functions (experiments/*/run.py) on one or two seeds, tiny budgets."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from types import ModuleType
+
+# isort: off
+import varisk_cli  # noqa: F401  (first: single-threaded BLAS before numpy loads)
+# isort: on
+import numpy as np
+import pytest
+
+from varisk_cli.config import load_config
+from varisk_cli.factory import task_spec
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def study(folder: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(f"study_{folder}", ROOT / "experiments" / folder / "run.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_fig43_pairs_bo_and_vbo_on_the_same_random_phase(tmp_path: Path) -> None:
+    fig = study("fig43_two_minima")
+    tiny = ("algorithm.phases.0.trials=5", "algorithm.phases.1.trials=1", "algorithm.model.restarts=1")
+    rows = fig.run_study(1, tmp_path, workers=1, overrides=tiny)
+    assert fig.complete_seeds(rows) == [0]
+    assert fig.same_initial_samples(rows) == {0: True}
+    summary = fig.summarize(fig.paired_rows(rows))
+    for alg in ("bo", "vbo"):
+        for counts in summary[alg]["kappa"].values():
+            assert counts["low"] + counts["high"] == 1
+        assert summary[alg]["true_sd_high"] > 10 * summary[alg]["true_sd_low"]
+    assert "| vbo | 1.5 |" in fig.format_table(summary)
+    assert fig.nearest_minimum(0.4) == "low" and fig.nearest_minimum(0.6) == "high"
+
+
+@pytest.mark.slow
+def test_pendulum_study_grid_reference_and_vbo_seed(tmp_path: Path) -> None:
+    pend = study("pendulum")
+    grid_dir, _ = pend.ground_truth_grid(tmp_path, workers=1, overrides=(
+        "algorithm.phases.0.points=2", "algorithm.phases.0.repeats=3", "algorithm.phases.0.trials=12"))
+    stats = pend.grid_stats(grid_dir)
+    assert stats["theta"].shape == (4, 2) and np.all(stats["count"] == 3)
+    assert np.all((stats["success"] >= 0) & (stats["success"] <= 1))
+    spec = task_spec(load_config(ROOT / "configs" / "pendulum_vbo.yaml", ["task.params.truth_nodes=4"]))
+    ref = pend.truth_reference(spec, points=3, refine=0)
+    for k, e in ref["kappa"].items():
+        assert e["cb"] == pytest.approx(e["mean"] + float(k) * e["sd"])
+    run = pend.run_vbo_seed(0, tmp_path, repeats=2, overrides=(
+        "algorithm.phases.0.trials=4", "algorithm.phases.1.trials=1", "algorithm.model.restarts=1",
+        "task.params.truth_nodes=4"))
+    assert "error" not in run and [p["kappa"] for p in run["picks"]] == list(pend.KAPPAS)
+    table = pend.format_tables([run], ref, {f"{k:g}": pend.grid_optimum(stats, k) for k in pend.KAPPAS},
+                               {name: {"theta": th, "mean": 0.1, "sd": 0.01, "rollouts": run["picks"][0]["rollouts"]}
+                                for name, th in pend.THESIS.items()})
+    assert "truth optimum κ=+2" in table
+
+
+@pytest.mark.slow
+def test_comparison_rows_regret_and_mvbo_own_pick(tmp_path: Path) -> None:
+    cmp = study("pendulum_comparison")
+    tiny = ("algorithm.phases.0.trials=4", "algorithm.phases.1.trials=2", "algorithm.repeats=2",
+            "algorithm.model.restarts=1", "task.params.truth_nodes=4")
+    rows = cmp.run_study(1, tmp_path, workers=1, algorithms=("mvbo",), overrides=tiny)
+    assert [r["algorithm"] for r in rows] == ["mvbo", "mvbo-own"]
+    assert rows[0]["model"] == "vhgp"
+    ref = {"kappa": {f"{k:g}": {"cb": min(r["true_cb"][i] for r in rows)} for i, k in enumerate(cmp.KAPPAS)}}
+    reg = cmp.regrets(rows, ref)
+    assert all(v >= 0 for d in reg.values() for vs in d.values() for v in vs)
+    assert "| mvbo-own | 1 |" in cmp.format_table(cmp.summarize(reg), ref)
