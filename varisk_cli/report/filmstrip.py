@@ -134,7 +134,10 @@ def render_frames(task: UbotTask, rep: Replay, times: Array | Sequence[float], *
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = (0.5 * (xs.min() + xs.max()) - 0.1, 0.0, 0.4)
-    cam.distance = 1.7 + max(0.0, float(xs.max() - xs.min()) - 0.5)
+    # half the visible width is distance·tan(fovy/2)·width/height; leave 0.5 m around the base's range
+    # for the pendulum behind and a robot lying on the floor ahead
+    half_width = math.tan(math.radians(m.vis.global_.fovy) / 2.0) * width / height
+    cam.distance = max(1.7, (0.5 * float(xs.max() - xs.min()) + 0.5) / half_width)
     cam.azimuth, cam.elevation = 90.0, -12.0
     renderer = make_renderer(m, height, width)
     try:
