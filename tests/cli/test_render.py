@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from varisk_cli.cli.app import app
 
-from conftest import write_config
+from helpers import write_config
 
 runner = CliRunner()
 
