@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -81,3 +82,36 @@ def test_render_refuses_runs_that_are_not_mujoco_tasks(tmp_path: Path) -> None:
 def test_render_rejects_a_trial_that_does_not_exist(ubot_run: Path) -> None:
     code, out = _run("render", str(ubot_run), "--trial", "7")
     assert code == 2 and "--trial" in out
+
+
+@pytest.mark.parametrize("kind", ["impact", "variable_risk"])
+def test_replay_reproduces_the_rollout_without_gl(kind: str) -> None:
+    # a parameter set no other test uses, so the models and the LQR are built inside `replay`
+    from varisk_cli.policies.exponential import ExponentialPower
+    from varisk_cli.policies.spline import CubicSpline
+    from varisk_cli.report.filmstrip import frame_times, replay
+    from varisk_cli.seeding import rng_from_seed
+    from varisk_cli.tasks.ubot_impact import ImpactParams, UbotImpact
+    from varisk_cli.tasks.ubot_variable_risk import UbotVariableRisk, VariableRiskParams
+
+    fresh = {"horizon": 0.3, "sim": {"fail_pitch": 0.4499 if kind == "impact" else 0.4498}}
+    if kind == "impact":
+        task: Any = UbotImpact(ImpactParams(momentum=6.7, **fresh), CubicSpline(CubicSpline.default_bounds))
+        theta = np.array([-0.5, 0.4, 0.25, 0.6])
+    else:
+        task = UbotVariableRisk(VariableRiskParams(momentum=7.0, **fresh), ExponentialPower(ExponentialPower.default_bounds))
+        theta = np.array([9.0, 6.0, 8.0])
+    rep = replay(task, theta, 1234)
+    direct = task.rollout(theta, rng_from_seed(1234))
+    assert rep.rollout.terms == direct.terms and rep.rollout.failed == direct.failed
+    for k, v in direct.series.items():
+        np.testing.assert_array_equal(rep.rollout.series[k], v, err_msg=k)
+    assert np.all(np.diff(rep.times) > 0) and rep.qpos.shape == (len(rep.times), task_nq(task))
+    times = frame_times(rep.rollout, 4, 0.2)
+    assert times[0] == pytest.approx(rep.rollout.info["window_start"] - 0.1) and len(times) == 4
+
+
+def task_nq(task: Any) -> int:
+    from varisk_cli.sim.model import build_model
+
+    return int(build_model(task.sim_params, task.mode).nq)

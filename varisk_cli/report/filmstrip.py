@@ -26,6 +26,7 @@ import numpy as np
 from varisk_cli.errors import UserError
 from varisk_cli.seeding import rng_from_seed
 from varisk_cli.sim.engine import simulate_reference
+from varisk_cli.sim.lqr import design_lqr
 from varisk_cli.sim.model import build_model, ubot_xml
 from varisk_cli.tasks._ubot import UbotTask
 from varisk_cli.tasks.base import Rollout
@@ -68,7 +69,10 @@ class Replay:
 def replay(task: UbotTask, theta: Array, seed: int) -> Replay:
     """Run the episode of θ (shape (D,)) with the rollout seed ``seed`` again, recording every step."""
     params = task.sim_params
-    build_model(params, task.mode)  # compile before the callback is installed (compilation runs mj_forward)
+    # compile the models and design the LQR before the callback is installed: a model compiled while
+    # a Python control callback is set fails in MuJoCo's engine
+    build_model(params, task.mode)
+    design_lqr(params)
     steps: dict[int, Array] = {}
 
     def capture(m: Any, d: Any) -> None:
