@@ -1,0 +1,148 @@
+"""Thesis 4.4.3 in simulation: VBO on the uBot-5's exponential arm responses, then four CB policies.
+
+Runs `configs/ubot_variable_risk.yaml` (15 random + 15 EI (ξ = 1, ε = 0.2) + 15 randomised-CB trials,
+VHGP model), which ends by selecting θ*(κ) = argmin E[J] + κ·s for κ = 2, 0, -1.5, -2 on the learned
+cost distribution and rolling each out ``repeats`` times; adds ``repeats`` fixed-arm rollouts
+(``task.params.fixed_arms``, the baseline of Fig. 4.6). Prints and (``--readme``) writes a table of
+each policy's predicted mean and sd next to its sample mean, sd and failures, and the Welch / F
+tests of every κ against κ = 2.
+
+``--scan`` first rolls out fixed arms and a few hand-picked θ at ``--scan-momentum`` (the thesis'
+9.9 Ns) to show how the simulated robot fares at the thesis' impact.
+
+    python experiments/ubot_variable_risk/run.py --momentum 7.0 --seeds 0,1,2 --scan --readme
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from varisk_cli.config import load_config
+from varisk_cli.executors import SerialExecutor
+from varisk_cli.factory import build_task, task_spec
+from varisk_cli.offline import evaluate_thetas
+from varisk_cli.runner import execute
+from varisk_cli.seeding import rng_from_seed
+from varisk_cli.store.run import RunStore
+from varisk_cli.tasks.base import total_cost
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+CONFIG = REPO / "configs" / "ubot_variable_risk.yaml"
+SCAN = np.array([[15, 15, 15], [8, 8, 8], [4, 4, 4], [2, 2, 2], [15, 2, 15], [15, 15, 2], [15, 15, 8]], dtype=float)
+
+
+def fixed_spec(cfg: object) -> object:
+    spec = task_spec(cfg)
+    params = json.loads(spec.params_json)
+    return replace(spec, params_json=json.dumps({**params, "fixed_arms": True}, sort_keys=True))
+
+
+def scan(momentum: float, episodes: int, seed: int) -> str:
+    """Fixed arms and the SCAN policies at ``momentum``: failures and mean ± sd cost, a markdown table."""
+    cfg = load_config(CONFIG, [f"task.params.momentum={momentum}"])
+    lines = [f"| policy at {momentum} Ns | failed | cost mean ± sd |", "|---|---|---|"]
+    for label, spec, thetas in (("fixed arms", fixed_spec(cfg), SCAN[:1]), (None, task_spec(cfg), SCAN)):
+        task = build_task(spec)  # type: ignore[arg-type]
+        batch = np.repeat(thetas, episodes, axis=0)
+        rs = task.rollout_batch(batch, [rng_from_seed(seed * 100000 + i) for i in range(len(batch))])
+        for k, th in enumerate(thetas):
+            part = rs[k * episodes:(k + 1) * episodes]
+            c = np.array([total_cost(r.terms, task.default_weights) for r in part])
+            name = label or "λ = [" + ", ".join(f"{v:g}" for v in th) + "]"
+            lines.append(f"| {name} | {sum(r.failed for r in part)}/{episodes} | {c.mean():.2f} ± {c.std(ddof=1):.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def study(momentum: float, phases: list[int], repeats: int, seed: int, out: Path) -> tuple[str, dict]:
+    cfg = load_config(CONFIG, [f"seed={seed}", f"task.params.momentum={momentum}", f"evaluation.repeats={repeats}",
+                               *(f"algorithm.phases.{i}.trials={n}" for i, n in enumerate(phases))])
+    run_dir = out / "ubot-variable-risk"
+    execute(cfg, run_dir, force=run_dir.exists())
+    store = RunStore.open(run_dir)
+    sid = next(i for i in store.selection_ids() if store.selection(i).get("label") == "evaluation")
+    sel = store.selection(sid)
+    eid = next(e for e in store.evaluation_ids() if int(store.evaluation(e)["selection"]) == sid)
+    ev = store.evaluation(eid)
+    fixed_id = evaluate_thetas(store, SCAN[:1], ["fixed arms"], repeats=repeats, executor=SerialExecutor(),
+                               spec=fixed_spec(cfg))  # type: ignore[arg-type]
+    fx = store.evaluation(fixed_id)
+    tests = {(t["a"], t["b"]): t for t in json.loads(ev["tests"])}
+    labels = json.loads(ev["labels"])
+    lines = ["| policy | θ = [λ_left, λ_right, λ_lateral] | predicted E[J] ± s | sample mean | sample sd | failed "
+             "| vs κ=2: Welch p (mean) / F p (variance) |", "|---|---|---|---|---|---|---|"]
+    for i, lab in enumerate(labels):
+        th = ", ".join(f"{v:.2f}" for v in np.asarray(sel["theta"][i]))
+        t = tests.get((labels[0], lab)) or tests.get((lab, labels[0]))
+        vs = "—" if t is None else f"{t['welch_p']:.2g} / {t['f_p']:.2g}"
+        lines.append(f"| {lab} | {th} | {float(sel['pred_mean'][i]):.2f} ± {float(sel['pred_sd'][i]):.2f} | "
+                     f"{float(ev['mean'][i]):.2f} | {float(ev['sd'][i]):.2f} | {int(ev['n_failed'][i])}/{repeats} | {vs} |")
+    lines.append(f"| fixed arms | — | — | {float(fx['mean'][0]):.2f} | {float(fx['sd'][0]):.2f} | "
+                 f"{int(fx['n_failed'][0])}/{repeats} | |")
+    compact = [f"{float(sel['pred_mean'][i]):.1f} ± {float(sel['pred_sd'][i]):.1f} → {float(ev['mean'][i]):.1f} ± "
+               f"{float(ev['sd'][i]):.1f} ({int(ev['n_failed'][i])}/{repeats})" for i in range(len(labels))]
+    trials = store.trials()
+    summary = {"labels": labels, "compact": compact, "fixed": f"{float(fx['mean'][0]):.1f} ± {float(fx['sd'][0]):.1f} "
+               f"({int(fx['n_failed'][0])}/{repeats})", "seed": seed,"run": str(run_dir), "trials": int(store.n_trials), "failed_trials": int(np.sum(trials["failed"])),
+               "diverged_trials": int(np.sum(trials["diverged"])), "best_trial_cost": float(np.nanmin(trials["cost"])),
+               "evaluation": eid, "fixed_evaluation": fixed_id}
+    return "\n".join(lines) + "\n", summary
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--momentum", type=float, default=9.9, help="impact momentum of the VBO study (thesis: 9.9 Ns)")
+    ap.add_argument("--phases", default="15,15,15", help="trials of the random, EI and rCB phases (thesis: 15,15,15)")
+    ap.add_argument("--repeats", type=int, default=10, help="evaluation rollouts per policy (thesis: 10)")
+    ap.add_argument("--seeds", default="0", help="comma-separated run seeds; the first one gets the full table")
+    ap.add_argument("--scan", action="store_true", help="first scan fixed arms and a few θ at --scan-momentum")
+    ap.add_argument("--scan-momentum", type=float, default=9.9)
+    ap.add_argument("--scan-episodes", type=int, default=6)
+    ap.add_argument("--out", type=Path, default=REPO / "results" / "ubot_variable_risk")
+    ap.add_argument("--readme", action="store_true", help="write the tables into this folder's README.md")
+    args = ap.parse_args()
+    t0 = time.time()
+    parts = []
+    if args.scan:
+        parts.append(scan(args.scan_momentum, args.scan_episodes, int(args.seeds.split(",")[0])))
+        print(parts[-1])
+    phases = [int(n) for n in args.phases.split(",")]
+    seeds = [int(x) for x in args.seeds.split(",")]
+    summaries = []
+    for seed in seeds:
+        text, summary = study(args.momentum, phases, args.repeats, seed, args.out / f"seed{seed}")
+        summaries.append(summary)
+        if seed == seeds[0]:
+            parts.append(f"VBO at {args.momentum} Ns (seed {seed}), {summary['trials']} trials ({summary['failed_trials']} "
+                         f"failed, {summary['diverged_trials']} diverged), CB selections evaluated {args.repeats}× each:"
+                         f"\n\n{text}")
+            print(parts[-1])
+    if len(seeds) > 1:
+        head = "| seed | " + " | ".join(summaries[0]["labels"]) + " | fixed arms |"
+        rows = [head, "|" + "---|" * (len(summaries[0]["labels"]) + 2)]
+        rows += [f"| {s['seed']} | " + " | ".join(s["compact"]) + f" | {s['fixed']} |" for s in summaries]
+        parts.append("All seeds, per policy: predicted E[J] ± s → sample mean ± sd (failed):\n\n" + "\n".join(rows) + "\n")
+        print(parts[-1])
+    wall = time.time() - t0
+    summary = summaries[0]
+    cmd = (f"python experiments/ubot_variable_risk/run.py --momentum {args.momentum} --phases {args.phases} "
+           f"--repeats {args.repeats} "
+           f"--seeds {args.seeds}" + (f" --scan --scan-momentum {args.scan_momentum} --scan-episodes {args.scan_episodes}"
+                                    if args.scan else ""))
+    print(json.dumps({**summary, "wall_s": round(wall, 1), "command": cmd}))
+    if args.readme:
+        readme = HERE / "README.md"
+        block = f"<!-- measured:start -->\n`{cmd}` ({wall / 60:.1f} min)\n\n" + "\n".join(parts) + "<!-- measured:end -->"
+        readme.write_text(re.sub(r"<!-- measured:start -->.*<!-- measured:end -->", lambda _: block,
+                                 readme.read_text(), flags=re.S))
+
+
+if __name__ == "__main__":
+    main()
