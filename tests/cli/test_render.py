@@ -72,6 +72,14 @@ def test_render_without_gl_is_a_clear_usage_error(ubot_run: Path, tmp_path: Path
     assert "Traceback" not in out and not (tmp_path / "x.png").exists()
 
 
+def test_render_with_an_unknown_gl_backend_is_a_usage_error(ubot_run: Path) -> None:
+    env = {**os.environ, "MUJOCO_GL": "no-such-gl"}
+    proc = subprocess.run([sys.executable, "-m", "varisk_cli", "render", str(ubot_run), "--trial", "0"],
+                          capture_output=True, text=True, env=env, timeout=120, check=False)
+    assert proc.returncode == 2, proc.stderr
+    assert "MUJOCO_GL" in proc.stderr and "egl" in proc.stderr and "Traceback" not in proc.stderr
+
+
 def test_render_refuses_runs_that_are_not_mujoco_tasks(tmp_path: Path) -> None:
     cfg = write_config(tmp_path, algorithm={"name": "random", "phases": [{"criterion": "random", "trials": 2}]})
     assert _run("run", str(cfg), "-q")[0] == 0

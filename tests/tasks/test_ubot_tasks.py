@@ -172,6 +172,10 @@ def test_bad_task_settings_are_user_errors() -> None:
         impact(record_hz=300.0)
     with pytest.raises(UserError, match="power_direction"):
         variable_risk(power_direction=(1.0,) * 7)
+    with pytest.raises(UserError, match="momentum"):
+        impact(momentum=-1.0)
+    with pytest.raises(UserError, match="horizon"):
+        impact(horizon=0.0)
     with pytest.raises(UserError, match=r"policy\.kind"):
         UbotImpact(ImpactParams(), ExponentialPower(ExponentialPower.default_bounds))
 
