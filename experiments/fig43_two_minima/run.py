@@ -146,9 +146,18 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         for m in MINIMA:
             entry[f"median_pred_sd_{m}"] = float(np.median([r["pred_sd"][m] for r in rs]))
             entry[f"true_sd_{m}"] = float(rs[0]["true_sd"][m])
-        entry["high_over_low_sd_gt_2"] = int(sum(r["pred_sd"]["high"] > 2 * r["pred_sd"]["low"] for r in rs))
+        distinguishing = [r for r in rs if r["pred_sd"]["high"] > 2 * r["pred_sd"]["low"]]
+        entry["high_over_low_sd_gt_2"] = len(distinguishing)
+        entry["thesis_pattern"] = sum(_thesis_pattern(r) for r in rs)
+        entry["thesis_pattern_when_distinguishing"] = sum(_thesis_pattern(r) for r in distinguishing)
+        entry["same_pick_both_kappas"] = sum(len(set(r["nearest"])) == 1 for r in rs)
         out[alg] = entry
     return out
+
+
+def _thesis_pattern(row: dict[str, Any]) -> bool:
+    """κ = -1.5 picked the high-variance and κ = +1.5 the low-variance minimum (Fig. 4.3d)."""
+    return dict(zip(row["kappa"], row["nearest"], strict=True)) == {-1.5: "high", 1.5: "low"}
 
 
 def format_table(summary: dict[str, Any]) -> str:
@@ -161,6 +170,11 @@ def format_table(summary: dict[str, Any]) -> str:
         for k, c in e["kappa"].items():
             lines.append(f"| {alg} | {k} | {c['low']} | {c['high']} | {e['median_pred_sd_low']:.3f} "
                          f"| {e['median_pred_sd_high']:.3f} | {e['high_over_low_sd_gt_2']}/{e['runs']} |")
+    lines += ["", "| algorithm | seeds with κ=-1.5 → high and κ=+1.5 → low | of those with sd(0.75) > 2·sd(0.25) "
+              "| seeds with the same pick for both κ |", "|---|---|---|---|"]
+    for alg, e in summary.items():
+        lines.append(f"| {alg} | {e['thesis_pattern']}/{e['runs']} | {e['thesis_pattern_when_distinguishing']}/"
+                     f"{e['high_over_low_sd_gt_2']} | {e['same_pick_both_kappas']}/{e['runs']} |")
     return "\n".join(lines)
 
 
