@@ -41,7 +41,6 @@ def test_fig43_pairs_bo_and_vbo_on_the_same_random_phase(tmp_path: Path) -> None
     assert fig.nearest_minimum(0.4) == "low" and fig.nearest_minimum(0.6) == "high"
 
 
-@pytest.mark.slow
 def test_pendulum_study_grid_reference_and_vbo_seed(tmp_path: Path) -> None:
     pend = study("pendulum")
     grid_dir, _ = pend.ground_truth_grid(tmp_path, workers=1, overrides=(
@@ -50,20 +49,19 @@ def test_pendulum_study_grid_reference_and_vbo_seed(tmp_path: Path) -> None:
     assert stats["theta"].shape == (4, 2) and np.all(stats["count"] == 3)
     assert np.all((stats["success"] >= 0) & (stats["success"] <= 1))
     spec = task_spec(load_config(ROOT / "configs" / "pendulum_vbo.yaml", ["task.params.truth_nodes=4"]))
-    ref = pend.truth_reference(spec, points=3, refine=0)
-    for k, e in ref["kappa"].items():
+    refs = pend.reference_policies(spec, points=3, refine=1, repeats=2)
+    for k, e in refs["truth"]["kappa"].items():
         assert e["cb"] == pytest.approx(e["mean"] + float(k) * e["sd"])
+        assert e["cb"] <= e["grid_cb_min"] + 1e-12
     run = pend.run_vbo_seed(0, tmp_path, repeats=2, overrides=(
         "algorithm.phases.0.trials=4", "algorithm.phases.1.trials=1", "algorithm.model.restarts=1",
         "task.params.truth_nodes=4"))
     assert "error" not in run and [p["kappa"] for p in run["picks"]] == list(pend.KAPPAS)
-    table = pend.format_tables([run], ref, {f"{k:g}": pend.grid_optimum(stats, k) for k in pend.KAPPAS},
-                               {name: {"theta": th, "mean": 0.1, "sd": 0.01, "rollouts": run["picks"][0]["rollouts"]}
-                                for name, th in pend.THESIS.items()})
-    assert "truth optimum κ=+2" in table
+    grid = {f"{k:g}": pend.grid_optimum(stats, k) for k in pend.KAPPAS}
+    table = pend.format_tables([run], refs["truth"], grid, refs["thesis"])
+    assert "truth optimum κ=+2" in table and "κ=-2 (thesis)" in table
 
 
-@pytest.mark.slow
 def test_comparison_rows_regret_and_mvbo_own_pick(tmp_path: Path) -> None:
     cmp = study("pendulum_comparison")
     tiny = ("algorithm.phases.0.trials=4", "algorithm.phases.1.trials=2", "algorithm.repeats=2",

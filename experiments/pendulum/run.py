@@ -241,9 +241,9 @@ def format_tables(runs: list[dict[str, Any]], reference: dict[str, Any], grid: d
     return "\n".join(lines)
 
 
-def reference_policies(spec: TaskSpec, *, points: int = 41, repeats: int = 100) -> dict[str, Any]:
+def reference_policies(spec: TaskSpec, *, points: int = 41, refine: int = 3, repeats: int = 100) -> dict[str, Any]:
     """`truth_reference` plus rollout stats at each optimum; truth and rollout stats of the thesis' picks."""
-    ref = truth_reference(spec, points=points)
+    ref = truth_reference(spec, points=points, refine=refine)
     for j, e in enumerate(ref["kappa"].values()):
         e["rollouts"] = rollout_stats(spec, np.array([e["theta"]]), repeats=repeats, root=1000 + j)[0]
     th = np.array(list(THESIS.values()))
