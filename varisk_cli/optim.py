@@ -97,6 +97,13 @@ class _Best:
             self.x, self.f = np.array(x, dtype=float), f
 
 
+
+#: Ways a local nlopt run can end early that still leave usable evaluations. nlopt ≥ 2.8 raises
+#: ``nlopt.runtime_error`` (not a RuntimeError subclass) for a generic failure; older versions raise
+#: RuntimeError.
+_NLOPT_STOPS: tuple[type[BaseException], ...] = (nlopt.RoundoffLimited, nlopt.ForcedStop, RuntimeError,
+                                                 *((nlopt.runtime_error,) if hasattr(nlopt, "runtime_error") else ()))
+
 def _as_box(lower: Array, upper: Array) -> tuple[Array, Array]:
     lo = np.atleast_1d(np.asarray(lower, dtype=float))
     hi = np.atleast_1d(np.asarray(upper, dtype=float))
@@ -179,7 +186,7 @@ def _local_run(prob: _Problem, fun: Objective, x_start: Array, sign: float, meth
     opt.set_xtol_rel(float(xtol_rel))
     try:
         opt.optimize(np.clip(x_start, prob.lower, prob.upper))
-    except (nlopt.RoundoffLimited, nlopt.ForcedStop, RuntimeError):
+    except _NLOPT_STOPS:
         pass  # keep whatever this run evaluated
     if errors:
         raise errors[0]

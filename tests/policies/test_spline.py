@@ -75,14 +75,14 @@ def test_reference_shapes_and_batch_equality() -> None:
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_feasible_splines_respect_the_speed_limit(seed: int) -> None:
-    p = policy()
+    p = policy(speed_factor=1.5)
     theta = p.sample(np.random.default_rng(seed), 1)[0]
     _, vel = p.reference(theta, np.linspace(0, 1.5, 3001))
     assert np.max(np.abs(vel)) <= p.max_speed * (1 + 1e-9)
 
 
 def test_tight_constraint_reaches_the_speed_limit() -> None:
-    p = policy(smoothing=1e-6)
+    p = policy(smoothing=1e-6, speed_factor=1.5)
     delta = 0.9
     t_wp = 1.5 * np.hypot(delta, 1e-6) / p.max_speed
     theta = np.array([NOMINAL[0] + delta, NOMINAL[1], t_wp, 2 * t_wp])
@@ -105,8 +105,15 @@ def test_constraint_jacobian_matches_finite_differences(seed: int) -> None:
 
 
 def test_min_time_is_the_peak_speed_bound() -> None:
-    d, _ = min_times(np.array([1.2, -0.7, 0.5, 1.0]), NOMINAL, 2.0, 0.0)
+    d, _ = min_times(np.array([1.2, -0.7, 0.5, 1.0]), NOMINAL, 2.0, 0.0, factor=1.5)
     np.testing.assert_allclose(d, 1.5 * np.abs(np.array([1.0, -0.6])) / 2.0)
+
+
+def test_default_is_the_thesis_minimum_time_and_admits_its_learned_policies() -> None:
+    p = get_policy_class("spline")(CubicSpline.default_bounds)
+    d, _ = min_times(np.array([-0.681, 0.681, 0.174, 1.5]), [0.0, 0.0], p.max_speed, 0.0)
+    np.testing.assert_allclose(d, 0.681 / (5 * np.pi / 4))
+    assert p.violation(np.array([-0.681, 0.681, 0.174, 1.5])) == ""  # θ_low of thesis 3.4
 
 
 def test_violation_names_the_constraint_and_samples_are_feasible() -> None:

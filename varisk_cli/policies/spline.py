@@ -8,13 +8,17 @@ zero velocity at every knot::
 
     nominal (t = 0)  →  waypoint (t = t_wp)  →  nominal (t = t_f),   then hold the nominal pose.
 
-A cubic with zero end velocities moving by Δα in time Δt peaks at speed 1.5·|Δα|/Δt (at its
-midpoint), so the least time d of eqs 3.8-3.9 under the joint speed limit v is 1.5·|Δα|/v for the
-slower joint. The constraints are written per joint with |Δα| smoothed to sqrt(Δα² + δ²) so that
-they are differentiable everywhere; this is conservative by at most 1.5·δ/v seconds::
+The thesis defines d(α) of eqs 3.8-3.9 as "the minimum time required to move to the waypoint
+positions given the uBot's maximum joint velocity", i.e. d = |Δα|/v for the slower joint; its
+learned θ_low = [-0.681, 0.681, 0.174, 1.5] sits on exactly that boundary (0.681/(5π/4) = 0.173 s).
+That is the default (``speed_factor`` k = 1). A cubic with zero end velocities moving by Δα in Δt
+peaks at 1.5·|Δα|/Δt, so with k = 1 the *reference* may ask for up to 1.5 v and the motors (whose
+back-EMF caps the speed) lag behind it; k = 1.5 makes every reference respect the limit. The
+constraints are written per joint with |Δα| smoothed to sqrt(Δα² + δ²) so that they are
+differentiable everywhere; this is conservative by at most k·δ/v seconds::
 
-    c_{wp,j} = 1.5·sqrt(Δα_j² + δ²)/v − t_wp          <= 0   (eq. 3.8), j ∈ {shoulder, elbow}
-    c_{f,j}  = 1.5·sqrt(Δα_j² + δ²)/v − (t_f − t_wp)  <= 0   (eq. 3.9)
+    c_{wp,j} = k·sqrt(Δα_j² + δ²)/v − t_wp          <= 0   (eq. 3.8), j ∈ {shoulder, elbow}
+    c_{f,j}  = k·sqrt(Δα_j² + δ²)/v − (t_f − t_wp)  <= 0   (eq. 3.9)
 """
 
 from __future__ import annotations
@@ -92,13 +96,15 @@ def reference(theta: Array, t: Array | float, nominal: Array | Sequence[float] =
     return np.where(moving, pos, home), np.where(moving, vel, 0.0)
 
 
-def min_times(theta: Array, nominal: Array | Sequence[float], max_speed: float, smoothing: float) -> tuple[Array, Array]:
+def min_times(theta: Array, nominal: Array | Sequence[float], max_speed: float, smoothing: float,
+              factor: float = 1.0) -> tuple[Array, Array]:
     """Smoothed least time per joint to move between the nominal pose and the waypoint.
 
-    d_j = 1.5·sqrt(Δα_j² + δ²)/v with Δα_j = α_j − nominal_j (j = shoulder, elbow).
+    d_j = k·sqrt(Δα_j² + δ²)/v with Δα_j = α_j − nominal_j (j = shoulder, elbow).
 
     Args:
         theta: shape (..., 4). nominal: shape (2,). max_speed: v (rad/s). smoothing: δ (rad).
+        factor: k: 1 for the thesis' d = |Δα|/v, `PEAK_FACTOR` for a cubic whose peak respects v.
 
     Returns:
         (d, ∂d/∂α), both of shape (..., 2).
@@ -106,7 +112,7 @@ def min_times(theta: Array, nominal: Array | Sequence[float], max_speed: float, 
     theta = np.asarray(theta, dtype=float)
     delta = theta[..., 0:2] - np.asarray(nominal, dtype=float)
     root = np.sqrt(delta**2 + smoothing**2)
-    return PEAK_FACTOR * root / max_speed, PEAK_FACTOR * delta / (root * max_speed)
+    return factor * root / max_speed, factor * delta / (root * max_speed)
 
 
 @register_policy
@@ -124,6 +130,7 @@ class CubicSpline(Policy):
         "nominal_elbow": (0.0, "elbow-pitch angle of the start and end pose (rad)"),
         "max_speed": (5 * np.pi / 4, "joint speed limit v of eqs 3.8-3.9 (rad/s); uBot-5: 5π/4"),
         "smoothing": (0.01, "δ (rad) in the smoothed |Δα| ≈ sqrt(Δα² + δ²) of the speed constraints"),
+        "speed_factor": (1.0, "k in d = k·|Δα|/v: 1 = the thesis' minimum time at full speed; 1.5 = the cubic's peak speed never exceeds v"),
     }
     #: Eqs 3.6-3.9 as a box; t_wp's lower limit d(α) is enforced by the constraints instead.
     default_bounds: ClassVar[dict[str, tuple[float, float]]] = {
@@ -136,12 +143,13 @@ class CubicSpline(Policy):
             raise UserError("policy.bounds", f"spline needs parameters {list(self.required_names)} in this order",
                             "name the bounds alpha_shoulder, alpha_elbow, t_wp, t_f", value=list(self.names))
         merged = {k: self.settings.get(k, default) for k, (default, _) in self.settings_doc.items()}
-        for key in ("max_speed", "smoothing"):
+        for key in ("max_speed", "smoothing", "speed_factor"):
             if not float(merged[key]) > 0:
                 raise UserError(f"policy.settings.{key}", "must be positive", value=merged[key])
         self.nominal = np.array([float(merged["nominal_shoulder"]), float(merged["nominal_elbow"])])
         self.max_speed = float(merged["max_speed"])
         self.smoothing = float(merged["smoothing"])
+        self.speed_factor = float(merged["speed_factor"])
 
     @property
     def n_constraints(self) -> int:
@@ -154,7 +162,7 @@ class CubicSpline(Policy):
     def constraints(self, theta: Array) -> tuple[Array, Array]:
         """c (4,) = [d_s − t_wp, d_e − t_wp, d_s − (t_f − t_wp), d_e − (t_f − t_wp)], dc (4, 4)."""
         theta = np.asarray(theta, dtype=float)
-        d, dd = min_times(theta, self.nominal, self.max_speed, self.smoothing)
+        d, dd = min_times(theta, self.nominal, self.max_speed, self.smoothing, self.speed_factor)
         t_wp, t_f = theta[2], theta[3]
         c = np.array([d[0] - t_wp, d[1] - t_wp, d[0] - (t_f - t_wp), d[1] - (t_f - t_wp)])
         dc = np.array([
