@@ -12,7 +12,7 @@ random restarts, then maximise EI (eq. 4.20, 45 Gauss-Hermite nodes) with 25 sta
 `varisk_cli.optim.optimize`; "fit", "ei" and "proposal" (their sum) lines are printed.
 
     python experiments/bench_models.py [--sizes 25 50 100] [--restarts 10] [--blas-threads 1]
-    python experiments/bench_models.py --proposal [--proposal-restarts 2]
+    python experiments/bench_models.py --proposal [--proposal-restarts 10]
 
 ``--blas-threads`` (default 1) sets OPENBLAS_NUM_THREADS/OMP_NUM_THREADS/MKL_NUM_THREADS before
 numpy loads: the models' matrices are at most 1000×1000, where BLAS threads help little and, on a
@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--blas-threads", type=int, default=1)
     parser.add_argument("--skip-gp", action="store_true", help="only the VHGP")
     parser.add_argument("--proposal", action="store_true", help="time VBO proposals at N = 50, 200")
-    parser.add_argument("--proposal-restarts", type=int, default=2)
+    parser.add_argument("--proposal-restarts", type=int, default=10)
     args = parser.parse_args(argv)
     if args.blas_threads > 0:
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
