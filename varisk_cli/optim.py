@@ -153,6 +153,8 @@ def _local_run(prob: _Problem, fun: Objective, x_start: Array, sign: float, meth
     errors: list[BaseException] = []
 
     def objective(x: Array, grad: Array) -> float:
+        if not np.all(np.isfinite(x)):
+            raise nlopt.ForcedStop  # SLSQP stepped to NaN; the run's best point so far is kept
         try:
             f, g = fun(x)
         except Exception as err:  # re-raised below: NLOPT would otherwise report a generic failure
@@ -161,10 +163,13 @@ def _local_run(prob: _Problem, fun: Objective, x_start: Array, sign: float, meth
         f = sign * float(f)
         if not math.isfinite(f):
             raise nlopt.ForcedStop
-        if grad.size > 0:
-            grad[:] = sign * np.asarray(g, dtype=float)
         trace_f.append(f)
         trace_x.append(x.copy())
+        if grad.size > 0:
+            g = sign * np.asarray(g, dtype=float)
+            if not np.all(np.isfinite(g)):
+                raise nlopt.ForcedStop  # a non-finite gradient would send the next step to NaN
+            grad[:] = g
         return f
 
     opt.set_min_objective(objective)
