@@ -205,3 +205,12 @@ def test_maximises_expected_improvement_built_from_moments():
     r = optimize(fun, np.zeros(3), np.ones(3), rng=np.random.default_rng(0), maximize=True,
                  batch_fun=lambda X: expected_improvement(moments(X, False), 0.1, 0.05)[0])
     np.testing.assert_allclose(r.x, [0.3] * 3, atol=1e-4)
+
+
+def test_non_finite_gradient_ends_the_local_run_not_the_optimisation() -> None:
+    def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
+        g = 2 * (x - 0.3)
+        return float(np.sum((x - 0.3) ** 2)), np.full_like(x, np.nan) if x[0] > 0.6 else g
+
+    res = optimize(fun, np.zeros(1), np.ones(1), starts=6, rng=np.random.default_rng(0))
+    assert res.feasible and np.all(np.isfinite(res.x)) and 0.0 <= res.x[0] <= 1.0

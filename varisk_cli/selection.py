@@ -108,12 +108,13 @@ def refit_or_rebuild(history: History, policy: Policy, model_settings: Mapping[s
         raise UserError("run", f"only {y.size} trial(s) have a finite cost; a model needs at least {MIN_DATA}",
                         "run more trials (or check why the trials failed) before selecting offline")
     X = unit_box(policy).to_unit(theta)
-    if snapshot is not None and state_matches(snapshot, X, y):
+    same_kind = snapshot is not None and str(snapshot.get("kind", "")) == str(model_settings.get("kind", "vhgp"))
+    if snapshot is not None and same_kind and state_matches(snapshot, X, y):
         try:
             return model_from_state(dict(snapshot))
         except (ModelError, KeyError, ValueError):
             pass
-    return fit_model(X, y, model_settings, rng=rng, warm_start=snapshot)
+    return fit_model(X, y, model_settings, rng=rng, warm_start=snapshot if same_kind else None)
 
 
 def _default_center(history: History, cost: Array) -> Array:

@@ -151,8 +151,8 @@ def simulate(theta: Array, tau_max: Array, params: PendulumParams, *, record: bo
     reached = np.zeros(batch, dtype=bool)
 
     n_rec = n_steps // per_sample + 1 if record else 0
-    rec_phi = np.empty((n_rec, batch))
-    rec_omega = np.empty((n_rec, batch))
+    rec_phi = np.full((n_rec, batch), np.nan)  # after an episode ends: NaN, never read
+    rec_omega = np.full((n_rec, batch), np.nan)
     if record:
         rec_phi[0] = phi
         rec_omega[0] = omega
@@ -262,7 +262,8 @@ class NoisyPendulum(Task):
         traj = simulate(thetas, tau, p, record=True)
         phi = np.ascontiguousarray(traj.phi.T)
         omega = np.ascontiguousarray(traj.omega.T)
-        alpha = angle_from_upright(phi)
+        with np.errstate(invalid="ignore"):  # samples after an episode's end are NaN and cut below
+            alpha = angle_from_upright(phi)
         u = np.asarray(bang_bang.torque(thetas, traj.t, tau))
         out = []
         for b in range(len(rngs)):
