@@ -70,11 +70,11 @@ def test_missing_file(tmp_path: Path) -> None:
     ({"algorithm": {"name": "random", "phases": [{"criterion": "random", "trials": 0}]}}, "algorithm.phases.0.trials"),
     ({"algorithm": {"name": "random", "phases": [{"criterion": "random", "trials": -3}]}}, "algorithm.phases.0.trials"),
     ({"algorithm": {"name": "random", "phases": []}}, "algorithm.phases"),
-    ({"task": {"name": "nosuch"}}, "known tasks:"),
-    ({"policy": {"kind": "nosuch", "bounds": {"x": [0, 1]}}}, "known policy kinds:"),
+    ({"task": {"name": "nosuch"}}, "Known tasks:"),
+    ({"policy": {"kind": "nosuch", "bounds": {"x": [0, 1]}}}, "Known policy kinds:"),
     ({"policy": {"kind": "bang_bang"}}, "cannot execute 'bang_bang'"),
-    ({"algorithm": {"name": "nosuch", "phases": [{"criterion": "random", "trials": 1}]}}, "known algorithms:"),
-    ({"algorithm": {"name": "random", "phases": [{"criterion": "nosuch", "trials": 1}]}}, "known criteria:"),
+    ({"algorithm": {"name": "nosuch", "phases": [{"criterion": "random", "trials": 1}]}}, "Known algorithms:"),
+    ({"algorithm": {"name": "random", "phases": [{"criterion": "nosuch", "trials": 1}]}}, "Known criteria:"),
     ({"algorithm": {"name": "random", "phases": [{"criterion": "random", "trials": 1, "bogus": 2}]}}, "algorithm.phases.0.bogus: unknown key"),
     ({"cost": {"weights": {"nosuch": 1.0}}}, "cost.weights.nosuch"),
     ({"cost": {"weights": {"cost": float("nan")}}}, "finite"),
@@ -104,3 +104,18 @@ def test_top_level_must_be_mapping(tmp_path: Path) -> None:
 def test_apply_overrides_leaves_input_unchanged() -> None:
     d = {"a": {"b": 1}}
     assert apply_overrides(d, ["a.b=2"]) == {"a": {"b": 2}} and d == {"a": {"b": 1}}
+
+
+@pytest.mark.parametrize("phase,field", [
+    ({"criterion": "grid", "trials": 4, "points": 0, "repeats": 1}, "algorithm.phases.0.points"),
+    ({"criterion": "grid", "trials": 4, "points": 2, "repeats": 0}, "algorithm.phases.0.repeats"),
+    ({"criterion": "grid", "trials": 4, "points": 2, "repeats": -2}, "algorithm.phases.0.repeats"),
+    ({"criterion": "grid", "trials": 9, "points": 2, "repeats": 1}, "algorithm.phases.0.trials"),
+])
+def test_algorithm_checks_surface_at_validation(tmp_path: Path, phase: dict, field: str) -> None:
+    assert field in _err(write_config(tmp_path, algorithm={"name": "grid", "phases": [phase]}))
+
+
+def test_unimportable_user_function_is_a_config_error(tmp_path: Path) -> None:
+    p = write_config(tmp_path, task={"name": "python", "params": {"function": "no_such_module_xyz:f"}})
+    assert "task.params.function" in _err(p)

@@ -89,3 +89,20 @@ def test_sigkill_then_resume(tmp_path: Path) -> None:
         final = _table(run)
         assert len(final["trial"]) == 30
         _rows_equal(reference, final, 30)
+
+
+@pytest.mark.slow
+def test_ctrl_c_exits_130_and_the_run_resumes(tmp_path: Path) -> None:
+    cfg = _config(tmp_path)
+    run = tmp_path / "results" / "kill"
+    proc = _varisk("run", str(cfg), "-q")
+    deadline = time.time() + 60
+    while time.time() < deadline and len(list((run / "shards").glob("shard_*.h5"))) < 3:
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=60) == 130
+    assert proc.stderr is not None and b"--resume" in proc.stderr.read()
+    assert not (run / ".lock").exists()
+    resumed = _varisk("run", str(cfg), "-q", "--resume")
+    assert resumed.wait(timeout=120) == 0
+    assert RunStore.open(run).n_trials == 30

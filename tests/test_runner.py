@@ -140,10 +140,17 @@ def test_python_task_with_several_terms_and_weights(tmp_path: Path) -> None:
     np.testing.assert_allclose(store.history(weights={"cost": 1.0, "energy": 0.0}).cost, h.terms[:, 0])
 
 
-def test_unknown_user_function_is_a_user_error(tmp_path: Path) -> None:
-    cfg = load_config(write_config(tmp_path, task={"name": "python", "params": {"function": "userfuncs:nosuch"}}))
+def test_unknown_user_function_is_a_user_error_and_nothing_is_written(tmp_path: Path) -> None:
     with pytest.raises(UserError, match="no callable 'nosuch'"):
+        load_config(write_config(tmp_path, task={"name": "python", "params": {"function": "userfuncs:nosuch"}}))
+    assert not (tmp_path / "results").exists()
+
+
+def test_an_unreachable_dask_scheduler_writes_nothing(tmp_path: Path) -> None:
+    cfg = load_config(write_config(tmp_path), ["executor.kind=dask", "executor.address=tcp://127.0.0.1:9"])
+    with pytest.raises(UserError, match="cannot reach a Dask scheduler"):
         execute(cfg, run_dir_for(cfg))
+    assert not run_dir_for(cfg).exists()
 
 
 @pytest.mark.slow

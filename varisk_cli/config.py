@@ -459,9 +459,26 @@ def resolve(cfg: ExperimentConfig) -> ExperimentConfig:
     if problems:
         raise ConfigError(problems)
     try:
-        return ExperimentConfig.model_validate(data)
+        resolved = ExperimentConfig.model_validate(data)
     except ValidationError as err:
         raise ConfigError(_problems_from(err)) from None
+    _construct(resolved)
+    return resolved
+
+
+def _construct(cfg: ExperimentConfig) -> None:
+    """Build the policy, task and algorithm once, so their own checks (a grid with zero repeats, a
+    user function that does not import, settings out of range) are reported at validation time."""
+    from varisk_cli.factory import build_task, make_algorithm, make_policy, task_spec
+
+    try:
+        policy = make_policy(cfg.to_dict()["policy"])
+        build_task(task_spec(cfg))
+        make_algorithm(cfg, policy)
+    except ConfigError:
+        raise
+    except UserError as err:
+        raise ConfigError([err]) from None
 
 
 def field_docs(model: type[BaseModel] = ExperimentConfig, prefix: str = "") -> list[tuple[str, str, str]]:

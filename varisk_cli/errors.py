@@ -29,7 +29,9 @@ class UserError(Exception):
         if self.value is not None:
             text += f" (got {self.value!r})"
         if self.fix:
-            text += f". {self.fix}"
+            text += f". {self.fix[0].upper()}{self.fix[1:]}"
+            if not text.endswith((".", "!", "?", ")")):
+                text += "."
         return text
 
 

@@ -142,18 +142,32 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
     """Run (or resume) the experiment into ``run_dir``. Raises UserError for bad targets."""
     started = time.time()
     _check_target(cfg, run_dir, resume, force)
+    # Everything that can still reject the input is built before anything touches the disk.
+    spec = task_spec(cfg)
+    task = build_task(spec)
+    policy = make_policy(cfg.to_dict()["policy"])
+    algorithm = make_algorithm(cfg, policy)
+    weights = dict(cfg.cost.weights or {})
+    term_names = list(weights)
+    own = executor is None
+    ex = executor or make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
+    try:
+        return _execute(cfg, run_dir, resume, force, ex, spec, task, policy, algorithm, weights, term_names,
+                        progress, started)
+    finally:
+        if own:
+            ex.close()
+
+
+def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex: Executor, spec: Any,
+             task: Any, policy: Any, algorithm: Algorithm, weights: dict[str, float], term_names: list[str],
+             progress: Progress | None, started: float) -> RunResult:
     run_dir.mkdir(parents=True, exist_ok=True)
     with RunLock(run_dir / LOCK):
         if force:
             for child in run_dir.iterdir():
                 if child.name != LOCK:
                     shutil.rmtree(child) if child.is_dir() else child.unlink()
-        spec = task_spec(cfg)
-        task = build_task(spec)
-        policy = make_policy(cfg.to_dict()["policy"])
-        algorithm = make_algorithm(cfg, policy)
-        weights = dict(cfg.cost.weights or {})
-        term_names = list(weights)
         if resume:
             store = RunStore.open(run_dir)
             resumed_from = store.rebuild_index()
@@ -164,14 +178,8 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
                 term_names=term_names, weights=weights, provenance=provenance(task.provenance()),
             )
             resumed_from = 0
-        own = executor is None
-        ex = executor or make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
-        try:
-            _loop(cfg, store, algorithm, spec, policy, ex, weights, term_names, progress)
-            selections = _finish(cfg, store, algorithm, ex, spec, progress)
-        finally:
-            if own:
-                ex.close()
+        _loop(cfg, store, algorithm, spec, policy, ex, weights, term_names, progress)
+        selections = _finish(cfg, store, algorithm, ex, spec, progress)
         store.set_status("complete")
     return RunResult(run_dir, store.n_trials, resumed_from, selections, time.time() - started)
 

@@ -44,7 +44,7 @@ def test_validate_prints_resolved_config(cfg_path: Path) -> None:
 
 def test_validate_bad_config_exits_2_without_traceback(tmp_path: Path) -> None:
     code, out = _run("validate", str(write_config(tmp_path, task={"name": "nosuch"})))
-    assert code == 2 and "known tasks" in out and "Traceback" not in out
+    assert code == 2 and "Known tasks" in out and "Traceback" not in out
 
 
 def test_run_show_ls_report_json(run_dir: Path, tmp_path: Path) -> None:
@@ -124,3 +124,18 @@ def test_evaluate_bad_input(run_dir: Path) -> None:
 def test_tasks_json() -> None:
     code, out = _run("tasks", "--json")
     assert code == 0 and {"synthetic_two_minima", "python"} <= {t["name"] for t in json.loads(out)}
+
+
+def test_reselect_without_model_capable_data_or_neighbours(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path, name="one", algorithm={"name": "random", "phases": [{"criterion": "random", "trials": 1}]})
+    code, out = _run("run", str(cfg), "-q")
+    assert code == 0, out
+    code, out = _run("reselect", str(tmp_path / "results" / "one"), "--kappa", "1")
+    assert code == 2 and "a model needs at least" in out
+
+
+def test_reselect_local_with_no_data_near_the_centre(run_dir: Path) -> None:
+    before = (run_dir / "run.h5").read_bytes()
+    code, out = _run("reselect", str(run_dir), "--kappa", "1", "--local", "--center", "0.999", "--radius", "0.0001")
+    assert code == 2 and "within unit distance" in out, out
+    assert (run_dir / "run.h5").read_bytes() == before

@@ -66,13 +66,18 @@ class Grid(Algorithm):
         for ph in phases:
             if ph.criterion != "grid":
                 continue
+            for key in ("points", "repeats"):
+                value = ph.settings.get(key, 1)
+                if not isinstance(value, int) or value < 1:
+                    raise UserError(f"algorithm.phases.{ph.index}.{key}", "must be a whole number of at least 1",
+                                    "e.g. points: 20, repeats: 100 (thesis Fig. 4.4a)", value)
             nodes = self._grid(ph)
             total = nodes.shape[0] * int(ph.settings.get("repeats", 1))
             if total == 0:
-                raise UserError(f"algorithm.phases[{ph.index}].points", "no grid node satisfies the "
+                raise UserError(f"algorithm.phases.{ph.index}.points", "no grid node satisfies the "
                                 "policy's constraints", "use more points or relax the constraints")
             if ph.trials > total:
-                raise UserError(f"algorithm.phases[{ph.index}].trials",
+                raise UserError(f"algorithm.phases.{ph.index}.trials",
                                 f"the grid has only {nodes.shape[0]} feasible nodes x "
                                 f"{int(ph.settings.get('repeats', 1))} repeats = {total} trials",
                                 f"set trials to at most {total} or raise points/repeats", ph.trials)
