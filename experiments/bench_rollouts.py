@@ -1,12 +1,17 @@
 """Throughput of the uBot-5 simulation, in physics steps per second (one JSON line per measurement).
 
 (i)   ``mj_step`` on the uBot model, no control, one thread;
-(ii)  open-loop ``mujoco.rollout`` of a batch, all cores, one call;
+(ii)  open-loop ``mujoco.rollout`` of a batch, all cores, one call, zero controls (the robot
+      falls over and lies on the floor);
+(ii') open-loop ``mujoco.rollout`` of the *same* episodes as (iii): the controls the closed loop
+      produced, recorded and replayed in one call from the same initial states — identical physics,
+      no Python between the steps, so (iii)/(ii') is the cost of closing the loop;
 (iii) the varisk closed-loop engine (`simulate_batch`): a batch of impact episodes, the LQR, the
       detectors and the arm controller evaluated every control tick, all cores;
 (iv)  the naive per-step Python loop (`simulate_reference`).
-Target: (iii) ≥ 0.8 × (ii). Each measurement is the best of ``--repeats`` runs, (ii) and (iii)
-alternating (the machine may be shared).
+Target: (iii) ≥ 0.8 × (ii). A balancing robot with its wheels and arms driven costs MuJoCo more per
+step than a fallen one with zero controls, which is why (ii') is reported too. Each measurement
+is the best of ``--repeats`` runs, (ii), (ii') and (iii) alternating (the machine may be shared).
 
     python experiments/bench_rollouts.py --batch 64 --horizon 2.0
 """
@@ -44,6 +49,34 @@ def emit(name: str, steps: int, seconds: float, **extra: object) -> float:
     return rate
 
 
+def record_closed_loop(p: UbotParams, batch: int, horizon: float) -> tuple[np.ndarray, np.ndarray]:
+    """Initial states (B, nstate) and per-step controls (B, T, nu) of the closed-loop episodes that
+    (iii) simulates, captured by wrapping the engine's control callback (benchmark instrumentation)."""
+    from varisk_cli.sim import engine
+
+    captured: list[np.ndarray] = []
+    starts: list[np.ndarray] = []
+    original_controls, original_setup = engine._Loop.controls, engine._setup
+
+    def controls(self: engine._Loop, tick: int, state: np.ndarray, sens: np.ndarray) -> np.ndarray:
+        ctrl = original_controls(self, tick, state, sens)
+        captured.append(ctrl.copy())
+        return ctrl
+
+    def setup(*a: object, **k: object) -> tuple:  # type: ignore[type-arg]
+        out = original_setup(*a, **k)  # type: ignore[arg-type]
+        starts.append(out[3].copy())
+        return out
+
+    engine._Loop.controls, engine._setup = controls, setup  # type: ignore[method-assign, assignment]
+    try:
+        simulate_batch(p, HoldArms(p), 6.7, [np.random.default_rng(i) for i in range(batch)], horizon)
+    finally:
+        engine._Loop.controls, engine._setup = original_controls, original_setup  # type: ignore[method-assign]
+    per_tick = np.stack(captured, axis=1)  # (B, ticks, nu)
+    return starts[0], np.repeat(per_tick, p.control_substeps, axis=1)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batch", type=int, default=64)
@@ -74,13 +107,19 @@ def main() -> None:
     def closed_loop() -> None:
         simulate_batch(p, HoldArms(p), 6.7, [np.random.default_rng(i) for i in range(args.batch)], args.horizon)
 
+    replay_states, replay_ctrl = record_closed_loop(p, args.batch, args.horizon)
+
     # (ii) and (iii) alternate, so a busy machine slows both alike; the best of each is reported
-    t_open, t_closed = float("inf"), float("inf")
+    t_open, t_closed, t_replay = float("inf"), float("inf"), float("inf")
+    m_replay = build_model(p, "pd")
+    datas_replay = [mujoco.MjData(m_replay) for _ in range(nthread)]
     with mujoco.rollout.Rollout(nthread=nthread) as pool:
         for _ in range(args.repeats):
             t_open = min(t_open, best_time(lambda: pool.rollout(m, datas, states, ctrl), 1))
             t_closed = min(t_closed, best_time(closed_loop, 1))
+            t_replay = min(t_replay, best_time(lambda: pool.rollout(m_replay, datas_replay, replay_states, replay_ctrl), 1))
     open_loop = emit("ii_rollout_open_loop", args.batch * n_steps, t_open, threads=nthread)
+    replay = emit("ii_prime_rollout_replay_of_closed_loop", args.batch * n_steps, t_replay, threads=nthread)
     closed = emit("iii_varisk_closed_loop", args.batch * n_steps, t_closed, threads=nthread,
                   control_hz=round(1.0 / p.control_dt), includes="episode setup and LQR")
 
@@ -91,7 +130,8 @@ def main() -> None:
 
     emit("iv_python_per_step_loop", k * n_steps, best_time(reference, 1), threads=1)
 
-    print(json.dumps({"closed_over_open_loop": round(closed / open_loop, 3), "target": 0.8}))
+    print(json.dumps({"closed_over_open_loop": round(closed / open_loop, 3),
+                      "closed_over_replay": round(closed / replay, 3), "target": 0.8}))
 
 
 if __name__ == "__main__":

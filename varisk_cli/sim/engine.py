@@ -212,7 +212,12 @@ class _Loop:
         values (B, k, nsensordata) of each of the k steps. Flags divergence, integrates energy."""
         p, ix = self.p, self.ix
         t_end = (tick + 1) * p.control_dt
-        finite = np.all(np.isfinite(states), axis=(1, 2)) & np.all(np.isfinite(sens), axis=(1, 2))
+        current = motor_current(sens[:, :, ix.frc_sensor], ix.motorconst)
+        per_motor = p.supply_voltage * ordered_sum(np.abs(current), axis=1) * p.timestep
+        # A NaN/Inf inside the period persists to its last state (MuJoCo steps on from it) or, for the
+        # sensors, into the integrated energy; MuJoCo's own instability reset rewinds time. Checking
+        # those instead of every substep keeps this O(B) per tick.
+        finite = np.all(np.isfinite(states[:, -1]), axis=1) & np.all(np.isfinite(per_motor), axis=1)
         reset = np.abs(states[:, -1, 0] - t_end) > 1e-6
         bad = (~finite | reset) & ~self.diverged
         for i in np.flatnonzero(bad):
@@ -220,8 +225,6 @@ class _Loop:
                                f"ctrl, qpos, qvel or qacc); episode stopped"
                                if finite[i] else f"non-finite state near t={t_end:.3f} s")
         self.diverged |= bad
-        current = motor_current(sens[:, :, ix.frc_sensor], ix.motorconst)
-        per_motor = p.supply_voltage * ordered_sum(np.abs(current), axis=1) * p.timestep
         per_motor[self.diverged] = np.nan
         self.motor_energy += per_motor
         step_energy = ordered_sum(per_motor, axis=1)
@@ -258,9 +261,9 @@ def _setup(params: UbotParams, controller: ArmController, impact_momentum: float
     return m, ix, loop, state0, n_ticks
 
 
-def _initial_sensors(m: mujoco.MjModel, state: Array) -> Array:
-    """Sensor values (nsensordata,) at a state, as the control of tick 0 sees them."""
-    d = mujoco.MjData(m)
+def _initial_sensors(m: mujoco.MjModel, state: Array, d: mujoco.MjData | None = None) -> Array:
+    """Sensor values (nsensordata,) at a state, as the control of tick 0 sees them (``d``: scratch)."""
+    d = mujoco.MjData(m) if d is None else d
     mujoco.mj_setState(m, d, state, _FULL)
     mujoco.mj_forward(m, d)
     return d.sensordata.copy()
@@ -295,7 +298,7 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
     chunk = max(1, math.ceil(b / max(nthread, 1)))
     models = [m] * b
     datas = [mujoco.MjData(m) for _ in range(max(nthread, 1))]
-    sens = np.stack([_initial_sensors(m, s) for s in state])
+    sens = np.stack([_initial_sensors(m, s, datas[0]) for s in state])
     states = np.empty((b, k, ix.nstate))
     sensors = np.empty((b, k, m.nsensordata))
     control = np.empty((b, k, ix.nu))
