@@ -21,6 +21,9 @@ from varisk_cli.store.run import RunStore
 from varisk_cli.tasks.base import total_cost
 
 DEFAULT_MODEL = {"kind": "vhgp", "restarts": 10}
+#: A GP/VHGP fit costs O(N³) time and O(N²) memory: 2000 trials take about a minute and 32 MB per
+#: matrix; a ground-truth grid of 40,000 would need 13 GB per matrix.
+MAX_MODEL_TRIALS = 2000
 
 
 def stored_config(store: RunStore) -> ExperimentConfig:
@@ -66,6 +69,11 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
     full_w = check_weights(store, weights)
     policy = make_policy(cfg.to_dict()["policy"])
     history = store.history(weights=full_w)
+    n_usable = int(history.usable().sum())
+    if n_usable > MAX_MODEL_TRIALS and not local:
+        raise UserError("RUN", f"the run has {n_usable} trials; a cost model on more than {MAX_MODEL_TRIALS} is too "
+                        "slow to fit (O(N³))", "select locally (--local --center ... --radius ...), or read the "
+                        "per-point sample statistics of a grid run with `varisk report`")
     settings = dict(model) if model else model_settings(cfg)
     snap = None if (full_w or local) else store.latest_snapshot()
     sid_next = len(store.selection_ids())
