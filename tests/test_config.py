@@ -119,3 +119,9 @@ def test_algorithm_checks_surface_at_validation(tmp_path: Path, phase: dict, fie
 def test_unimportable_user_function_is_a_config_error(tmp_path: Path) -> None:
     p = write_config(tmp_path, task={"name": "python", "params": {"function": "no_such_module_xyz:f"}})
     assert "task.params.function" in _err(p)
+
+
+def test_bad_model_block_is_reported_at_validation(tmp_path: Path) -> None:
+    alg = {"name": "vbo", "model": {"kind": "vhgp", "optimizer": "bfgs"},
+           "phases": [{"criterion": "random", "trials": 2}]}
+    assert "algorithm.model" in _err(write_config(tmp_path, algorithm=alg))

@@ -398,3 +398,52 @@ def minimize_local(fun: Objective, center: Array, lower: Array, upper: Array, ra
                      starts=starts, rng=rng, x0=c[None, :], batch_fun=batch_fun, maximize=maximize,
                      method=method, max_evals=max_evals, xtol_rel=xtol_rel, n_candidates=None,
                      feas_tol=feas_tol, sampler=in_ball)
+
+
+def minimize_box(fun: Objective, x0: Array, lower: Array, upper: Array, *, method: str = "mma",
+                 max_evals: int = 200, ftol_rel: float = 1e-6) -> tuple[Array, float, int]:
+    """One local nlopt minimisation (MMA or SLSQP, analytic gradients) of fun(x) -> (f, df/dx)
+    within the box [lower, upper], from x0 (clipped in); no multi-start, no constraints.
+
+    This is the nlopt path of the models' hyperparameter fits (`varisk_cli.models._numerics`).
+    A non-finite value or gradient, or an exception from ``fun`` (e.g. a failed Cholesky far from
+    the optimum), ends the solve; the best point seen is kept.
+
+    Returns:
+        (best x (n,), its f, evaluations used); f is inf when no evaluation succeeded.
+    """
+    if method not in _METHODS:
+        raise ValueError(f"method must be one of {sorted(_METHODS)}, got {method!r}")
+    lo, hi = _as_box(lower, upper)
+    x_start = np.clip(np.asarray(x0, dtype=float), lo, hi)
+    best_x, best_f, n = x_start.copy(), math.inf, 0
+    opt = nlopt.opt(_METHODS[method], x_start.size)
+    opt.set_lower_bounds(lo)
+    opt.set_upper_bounds(hi)
+
+    def objective(x: Array, grad: Array) -> float:
+        nonlocal best_x, best_f, n
+        if not np.all(np.isfinite(x)):
+            raise nlopt.ForcedStop
+        n += 1
+        try:
+            f, g = fun(x)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+            raise nlopt.ForcedStop from None
+        g = np.asarray(g, dtype=float)
+        if not (math.isfinite(float(f)) and np.all(np.isfinite(g))):
+            raise nlopt.ForcedStop
+        if f < best_f:
+            best_x, best_f = x.copy(), float(f)
+        if grad.size > 0:
+            grad[:] = g
+        return float(f)
+
+    opt.set_min_objective(objective)
+    opt.set_maxeval(int(max_evals))
+    opt.set_ftol_rel(float(ftol_rel))
+    try:
+        opt.optimize(x_start)
+    except _NLOPT_STOPS:
+        pass
+    return best_x, best_f, n

@@ -154,3 +154,20 @@ def test_make_model_and_model_from_state_dispatch_on_kind():
         make_model("sparse")
     with pytest.raises(ModelError, match="unknown model kind"):
         model_from_state({"kind": "nope"})
+
+
+@pytest.mark.parametrize("optimizer", ["mma", "slsqp"])
+def test_nlopt_optimizers_reach_the_lbfgsb_optimum(optimizer: str) -> None:
+    rng = np.random.default_rng(5)
+    X = rng.uniform(size=(25, 2))
+    y = np.sin(4 * X[:, 0]) + X[:, 1] + 0.05 * rng.standard_normal(25)
+    ref = GP(restarts=3, random_state=1).fit(X, y)
+    alt = GP(restarts=3, random_state=1, optimizer=optimizer).fit(X, y)
+    assert np.isfinite(alt.log_posterior_)
+    assert alt.log_posterior_ >= ref.log_posterior_ - 0.05 * abs(ref.log_posterior_)
+    assert GP.from_state(alt.state()).optimizer == optimizer
+
+
+def test_unknown_optimizer_is_rejected() -> None:
+    with pytest.raises(ModelError, match="optimizer"):
+        GP(optimizer="bfgs")

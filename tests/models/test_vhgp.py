@@ -181,3 +181,14 @@ def test_non_finite_costs_raise_model_error(bad):
     y[1] = bad
     with pytest.raises(ModelError, match="NaN or inf"):
         VHGP(restarts=1).fit(X, y)
+
+
+def test_vhgp_with_nlopt_slsqp_fits() -> None:
+    rng = np.random.default_rng(2)
+    X = rng.uniform(size=(30, 1))
+    y = np.cos(5 * X[:, 0]) + (0.05 + 0.3 * X[:, 0]) * rng.standard_normal(30)
+    ref = VHGP(restarts=2, random_state=0).fit(X, y)
+    alt = VHGP(restarts=2, random_state=0, optimizer="slsqp").fit(X, y)
+    assert np.isfinite(alt.bound_)
+    assert alt.bound_ >= ref.bound_ - 0.1 * abs(ref.bound_)
+    assert np.all(np.isfinite(alt.predict(X)[1]))

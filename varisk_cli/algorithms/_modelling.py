@@ -94,23 +94,36 @@ def fit_model(X_unit: Array, y: Array, settings: Mapping[str, Any], *, rng: np.r
     Raises:
         UserError: an unknown kind or a setting the model does not take.
     """
+    kind = str(settings.get("kind", "vhgp"))
+    model = build_model(settings, rng)
+    if warm_start is not None and str(warm_start.get("kind", kind)) == kind:
+        try:
+            return model.fit(X_unit, y, warm_start=warm_start)
+        except (ModelError, KeyError, ValueError):
+            model = build_model(settings, rng)
+    return model.fit(X_unit, y)
+
+
+def build_model(settings: Mapping[str, Any], rng: np.random.Generator | None = None) -> Any:
+    """The unfitted model of an algorithm's ``model`` block (see `fit_model`).
+
+    Algorithms call it at construction too, so a bad ``model`` block is reported when the config
+    is validated, not in the middle of a run.
+
+    Raises:
+        UserError: an unknown kind or a setting the model does not take.
+    """
     from varisk_cli.models import make_model
 
     opts = {k: tuple(v) if k.endswith("_prior") and isinstance(v, list) else v
             for k, v in settings.items() if k != "kind"}
     kind = str(settings.get("kind", "vhgp"))
     try:
-        model = make_model(kind, **opts, random_state=rng)
-    except (ModelError, TypeError) as err:
+        return make_model(kind, **opts, random_state=rng)
+    except (ModelError, TypeError, ValueError) as err:
         raise UserError("algorithm.model", f"cannot build the {kind!r} model: {err}",
-                        "use kind gp or vhgp with that model's settings (restarts, log_ls_prior, ...)",
+                        "use kind gp or vhgp with that model's settings (restarts, log_ls_prior, optimizer, ...)",
                         dict(settings)) from err
-    if warm_start is not None and str(warm_start.get("kind", kind)) == kind:
-        try:
-            return model.fit(X_unit, y, warm_start=warm_start)
-        except (ModelError, KeyError, ValueError):
-            model = make_model(kind, **opts, random_state=rng)
-    return model.fit(X_unit, y)
 
 
 def state_matches(state: Mapping[str, Any], X_unit: Array, y: Array) -> bool:

@@ -15,6 +15,7 @@ import cma
 import numpy as np
 
 from varisk_cli.algorithms._modelling import (
+    build_model,
     fit_model,
     project_feasible,
     to_feasible_theta,
@@ -186,6 +187,7 @@ class MeanVarianceBO(Algorithm):
         super().__init__(policy, settings, phases)
         s = self.settings
         self.model_settings = {"kind": "gp", "restarts": 10, **dict(s.get("model") or {})}
+        build_model(self.model_settings)
         self.repeats = max(1, int(s.get("repeats", 5)))
         self.alpha = float(s.get("alpha", 1.0))
         self.beta = float(s.get("beta", 2.0))

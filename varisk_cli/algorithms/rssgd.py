@@ -37,6 +37,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from varisk_cli.algorithms._modelling import (
+    build_model,
     fit_model,
     predictive,
     project_feasible,
@@ -90,6 +91,7 @@ class RSSGD(Algorithm):
         super().__init__(policy, settings, phases)
         s = self.settings
         self.model_settings = {"kind": "vhgp", "restarts": 10, **dict(s.get("model") or {})}
+        build_model(self.model_settings)
         self.eta = float(s.get("eta", 0.5))
         self.sigma = float(s.get("sigma", 0.075))
         self.epsilon = float(s.get("epsilon_factor", 3.5)) * self.sigma

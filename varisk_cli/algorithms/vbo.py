@@ -25,6 +25,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from varisk_cli.algorithms._modelling import (
+    build_model,
     criterion_params,
     fit_model,
     optimize_criterion,
@@ -59,6 +60,7 @@ class ModelBased(Algorithm):
         super().__init__(policy, settings, phases)
         self._state: dict[str, Any] | None = None
         self.model_settings = {**self.default_model, **dict(self.settings.get("model") or {})}
+        build_model(self.model_settings)
         self.starts = int(self.settings.get("starts", self.default_starts))
         known = set(self.phase_doc)
         for ph in phases:

@@ -57,6 +57,10 @@ def cho_inverse(L: Array) -> Array:
     return full
 
 
+#: Local solvers of the hyperparameter fits: scipy's L-BFGS-B, nlopt's MMA and SLSQP.
+OPTIMIZERS = ("lbfgsb", "mma", "slsqp")
+
+
 class _Stop(Exception):
     """Raised inside the objective to end a local solve (failed factorisation, non-finite value)."""
 
@@ -69,8 +73,15 @@ def minimize_bounded(
     *,
     max_evals: int,
     ftol_rel: float,
+    method: str = "lbfgsb",
 ) -> tuple[Array, float, int]:
-    """Local minimisation of fun(x) -> (f, df/dx) within [lower, upper] by L-BFGS-B (scipy).
+    """Local minimisation of fun(x) -> (f, df/dx) within [lower, upper].
+
+    ``method`` "lbfgsb" (default) is scipy's bounded L-BFGS-B; "mma" and "slsqp" are nlopt's
+    (through `varisk_cli.optim.minimize_box`, the one module that imports nlopt). L-BFGS-B is the
+    default because on the VHGP bound (N + 2D + 3 variables) MMA overflowed on its first steps and
+    SLSQP took ~7× longer at N = 100, and a 10-restart GP fit at N = 1000 took 163 s with MMA
+    against 30 s.
 
     Args:
         fun: objective and gradient, x (n,) -> (float, (n,)).
@@ -83,6 +94,12 @@ def minimize_bounded(
         positive definite far from the optimum, a non-finite value) ends the solve keeping the best
         point seen, as does any abnormal stop of the line search.
     """
+    if method in ("mma", "slsqp"):
+        from varisk_cli.optim import minimize_box
+
+        return minimize_box(fun, x0, lower, upper, method=method, max_evals=max_evals, ftol_rel=ftol_rel)
+    if method != "lbfgsb":
+        raise ValueError(f"optimizer must be 'lbfgsb', 'mma' or 'slsqp', got {method!r}")
     best_x, best_f, n_evals = np.clip(x0, lower, upper), np.inf, 0
 
     def objective(x: Array) -> tuple[float, Array]:

@@ -32,6 +32,7 @@ from scipy.linalg import cho_solve, solve_triangular
 
 from varisk_cli.errors import ModelError
 from varisk_cli.models._numerics import (
+    OPTIMIZERS,
     as_query,
     cho_inverse,
     cholesky_jitter,
@@ -104,8 +105,10 @@ class GP:
         log_sf_prior: (mean, sd) of log σ_f in standardised cost units, None for flat.
         log_sn_prior: (mean, sd) of log σ_n in standardised cost units, None for flat.
         random_state: seed or Generator for the restarts (never global state).
-        max_evals: evaluation cap of each local solve (L-BFGS-B, see `_numerics.minimize_bounded`).
+        max_evals: evaluation cap of each local solve (see `_numerics.minimize_bounded`).
         ftol_rel: relative tolerance on the objective of each local solve.
+        optimizer: local solver: "lbfgsb" (scipy, default), or nlopt's "mma" / "slsqp" (thesis 3.3.3
+            used MMA; slower here, see `_numerics.minimize_bounded`).
 
     Fitted attributes: X_ (N, D), y_ (N,), lengthscales_ (D,), signal_sd_ and noise_sd_ (cost
     units), mean_ (cost units), log_posterior_ (MAP log posterior as a density of y in cost units),
@@ -124,6 +127,7 @@ class GP:
         random_state: int | np.random.Generator | None = None,
         max_evals: int = 200,
         ftol_rel: float = 1e-6,
+        optimizer: str = "lbfgsb",
     ) -> None:
         self.restarts = restarts
         self.log_ls_prior = log_ls_prior
@@ -132,6 +136,9 @@ class GP:
         self.random_state = random_state
         self.max_evals = max_evals
         self.ftol_rel = ftol_rel
+        self.optimizer = optimizer
+        if optimizer not in OPTIMIZERS:
+            raise ModelError(f"optimizer must be one of {OPTIMIZERS}, got {optimizer!r}")
 
     def _priors(self) -> tuple[LogNormalPrior | None, LogNormalPrior | None, LogNormalPrior | None]:
         return (
@@ -190,6 +197,7 @@ class GP:
                 hi,
                 max_evals=self.max_evals,
                 ftol_rel=self.ftol_rel,
+                method=self.optimizer,
             )
             if f < best_f:
                 best_p, best_f = p, f
@@ -289,6 +297,7 @@ class GP:
             "restarts": int(self.restarts),
             "max_evals": int(self.max_evals),
             "ftol_rel": float(self.ftol_rel),
+            "optimizer": str(self.optimizer),
         }
 
     @classmethod
@@ -303,6 +312,7 @@ class GP:
             restarts=int(state["restarts"]),
             max_evals=int(state["max_evals"]),
             ftol_rel=float(state["ftol_rel"]),
+            optimizer=str(state.get("optimizer", "lbfgsb")),
         )
         X = np.asarray(state["X"], dtype=float)
         y = np.asarray(state["y"], dtype=float)

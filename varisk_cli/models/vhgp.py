@@ -58,6 +58,7 @@ from scipy.linalg import cho_solve, solve_triangular
 
 from varisk_cli.errors import ModelError
 from varisk_cli.models._numerics import (
+    OPTIMIZERS,
     as_query,
     cho_inverse,
     cholesky_jitter,
@@ -199,6 +200,8 @@ class VHGP:
         max_evals: evaluation cap of each local solve (bounded L-BFGS-B on all N + 2D + 3 variables,
             see `_numerics.minimize_bounded`).
         ftol_rel: relative tolerance on F̂ of each local solve.
+        optimizer: local solver: "lbfgsb" (scipy, default), or nlopt's "mma" / "slsqp" (slower or
+            less stable on the VHGP bound here, see `_numerics.minimize_bounded`).
         restart_subset: subset size for restarts on large data sets (see ``restarts``).
         screen_evals: when N <= ``restart_subset``, each random restart first runs this many
             evaluations; only the best screened start is then solved to convergence (with the warm
@@ -231,6 +234,7 @@ class VHGP:
         restart_subset: int = 100,
         refine_evals: int = 60,
         screen_evals: int = 40,
+        optimizer: str = "lbfgsb",
     ) -> None:
         self.restarts = restarts
         self.log_ls_prior = log_ls_prior
@@ -244,6 +248,9 @@ class VHGP:
         self.restart_subset = restart_subset
         self.refine_evals = refine_evals
         self.screen_evals = screen_evals
+        self.optimizer = optimizer
+        if optimizer not in OPTIMIZERS:
+            raise ModelError(f"optimizer must be one of {OPTIMIZERS}, got {optimizer!r}")
 
     _PRIOR_NAMES = ("log_sf_prior", "log_ls_prior", "log_sg_prior", "log_ls_g_prior", "mu0_prior")
 
@@ -302,7 +309,8 @@ class VHGP:
             v, g, _ = vhgp_bound(x, X, z, priors)
             return -v, -g
 
-        x, f, _ = minimize_bounded(negative, x0, lo, hi, max_evals=max_evals, ftol_rel=self.ftol_rel)
+        x, f, _ = minimize_bounded(negative, x0, lo, hi, max_evals=max_evals, ftol_rel=self.ftol_rel,
+                                   method=self.optimizer)
         return x, f
 
     def fit(self, X: Array, y: Array, *, warm_start: Mapping[str, Any] | None = None) -> VHGP:
@@ -486,6 +494,7 @@ class VHGP:
             "restart_subset": int(self.restart_subset),
             "refine_evals": int(self.refine_evals),
             "screen_evals": int(self.screen_evals),
+            "optimizer": str(self.optimizer),
         }
         for name in self._PRIOR_NAMES:
             st[name] = prior_to_array(getattr(self, name))
@@ -503,6 +512,7 @@ class VHGP:
             restart_subset=int(state["restart_subset"]),
             refine_evals=int(state["refine_evals"]),
             screen_evals=int(state.get("screen_evals", 40)),
+            optimizer=str(state.get("optimizer", "lbfgsb")),
             log_ls_prior=prior_from_array(state["log_ls_prior"]),
             log_ls_g_prior=prior_from_array(state["log_ls_g_prior"]),
             log_sf_prior=prior_from_array(state["log_sf_prior"]),
