@@ -25,9 +25,10 @@ def _err_console() -> Any:
 
 
 def console() -> Any:
+    """Standard output; when it is not a terminal (a pipe, a log), wide enough not to cut names."""
     from rich.console import Console
 
-    return Console(highlight=False)
+    return Console(highlight=False, width=None if sys.stdout.isatty() else 160)
 
 
 def guarded(fn: F) -> F:
