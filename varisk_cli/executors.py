@@ -20,6 +20,13 @@ from varisk_cli.seeding import rng_from_seed
 from varisk_cli.tasks.base import Rollout
 
 
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which stops the run after the shard in flight."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_chunk(spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]:
     """Evaluate one chunk in this process (the function worker processes run)."""
     task = build_task(spec)
@@ -58,7 +65,8 @@ class ProcessExecutor:
         from concurrent.futures import ProcessPoolExecutor
 
         self.workers = workers
-        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                         initializer=_ignore_sigint)
 
     def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]:
         futs = [self._pool.submit(run_chunk, spec, thetas[s], list(seeds[s])) for s in _chunks(len(seeds), self.workers)]

@@ -15,8 +15,11 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import signal
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,6 +39,44 @@ from varisk_cli.store.schema import LOCK
 from varisk_cli.tasks.base import Rollout, total_cost
 
 Progress = Callable[[int, int, str], None]
+
+
+class _StopRequest:
+    """Ctrl-C during a run: finish the shard being written, then stop with KeyboardInterrupt.
+
+    A SIGINT that lands inside an HDF5 call can be swallowed by h5py (the run then carried on to
+    the end); so the first Ctrl-C only sets a flag that the loop checks after every shard, and a
+    second one interrupts at once. Installed only in the main thread of the process.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def _handler(self, signum: int, frame: object) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def check(self) -> None:
+        if self.requested:
+            self.requested = False
+            raise KeyboardInterrupt
+
+    @contextmanager
+    def installed(self) -> Iterator[None]:
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        self.requested = False
+        previous = signal.signal(signal.SIGINT, self._handler)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            self.requested = False
+
+
+_STOP = _StopRequest()
 
 
 @dataclass
@@ -163,7 +204,7 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
              task: Any, policy: Any, algorithm: Algorithm, weights: dict[str, float], term_names: list[str],
              progress: Progress | None, started: float) -> RunResult:
     run_dir.mkdir(parents=True, exist_ok=True)
-    with RunLock(run_dir / LOCK):
+    with RunLock(run_dir / LOCK), _STOP.installed():
         if force:
             for child in run_dir.iterdir():
                 if child.name != LOCK:
@@ -234,6 +275,7 @@ def _loop(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, spec: An
             done = decision + stop
             if progress:
                 progress(done, total, f"phase {phase.index} ({phase.criterion})")
+            _STOP.check()
 
 
 def _finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Executor, spec: Any,
@@ -252,6 +294,7 @@ def _finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Ex
         sid = reselect_run(store, kappas=list(cfg.evaluation.kappas), criterion=cfg.evaluation.criterion,
                            label="evaluation", seed=cfg.seed)
         out.append(sid)
+        _STOP.check()
         if cfg.evaluation.repeats > 0:
             if progress:
                 progress(store.n_trials, store.n_trials, f"evaluating {len(cfg.evaluation.kappas)} policies")
