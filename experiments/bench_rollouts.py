@@ -70,7 +70,8 @@ def record_closed_loop(p: UbotParams, batch: int, horizon: float) -> tuple[np.nd
 
     engine._Loop.controls, engine._setup = controls, setup  # type: ignore[method-assign, assignment]
     try:
-        simulate_batch(p, HoldArms(p), 6.7, [np.random.default_rng(i) for i in range(batch)], horizon)
+        # one group (nthread=1), so the wrapped callback sees the whole batch in order
+        simulate_batch(p, HoldArms(p), 6.7, [np.random.default_rng(i) for i in range(batch)], horizon, nthread=1)
     finally:
         engine._Loop.controls, engine._setup = original_controls, original_setup  # type: ignore[method-assign]
     per_tick = np.stack(captured, axis=1)  # (B, ticks, nu)

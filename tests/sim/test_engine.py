@@ -167,3 +167,19 @@ def test_back_emf_enforces_the_joint_speed_limit() -> None:
     assert speed.max() > 0.8 * P.joint_speed_limit
     # current limited by the driver while accelerating
     assert np.abs(r.current[0, :, 3:]).max() <= P.arm_current_limit * (1 + 1e-9)
+
+
+def test_thread_groups_equal_one_group_and_the_reference() -> None:
+    """A controller with ``take`` runs as one group per thread; the result must not change."""
+    from varisk_cli.sim.policy_controllers import SplineArms
+
+    thetas = np.array([[-0.5, 0.5, 0.15, 0.3], [0.0, 0.0, 0.5, 1.0], [-0.3, -0.3, 0.2, 0.4]])
+    ctrl = SplineArms(thetas, P, [0.0, 0.0])
+    moms = [6.7, 5.6, 6.7]
+    grouped = simulate_batch(P, ctrl, moms, rngs([3, 4, 5]), 1.0, nthread=2)
+    single = simulate_batch(P, ctrl, moms, rngs([3, 4, 5]), 1.0, nthread=1)
+    assert_same(grouped, single)
+    for i, seed in enumerate([3, 4, 5]):  # the reference runs one episode at a time: its own θ
+        slow = simulate_reference(P, ctrl.take(np.array([i])), [moms[i]], rngs([seed]), 1.0)
+        np.testing.assert_array_equal(grouped.pitch[i], slow.pitch[0])
+        np.testing.assert_array_equal(grouped.energy[i], slow.energy[0])

@@ -43,6 +43,10 @@ class ArmController(Protocol):
     references (rad/s) in ``[:, 1]``, tracked by the fixed joint PD controllers in the motor drivers.
     ``mode == "power"``: return (B, 8) commanded motor power as a signed fraction of the supply voltage
     in [-1, 1] (clipped), applied as terminal voltage (sec. 4.4.3).
+
+    A controller may also define ``take(idx) -> controller``: the same controller for the episodes
+    ``idx`` (int array) alone, in that order. The engine then splits a batch into one group per
+    thread (`varisk_cli.sim.engine.simulate_batch`); without it the batch runs as one group.
     """
 
     mode: ArmMode
@@ -57,6 +61,9 @@ class HoldArms:
 
     def __init__(self, params: UbotParams) -> None:
         self.params = params
+
+    def take(self, idx: Array) -> HoldArms:
+        return self  # the same for every episode
 
     def __call__(self, obs: ArmObs) -> Array:
         ref = np.zeros((obs.q.shape[0], 2, 8))

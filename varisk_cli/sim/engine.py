@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import mujoco
@@ -288,11 +289,30 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
     Returns:
         `BatchResult`; numerically diverged episodes are flagged with a warning, never raised.
     """
+    b = len(rngs)
+    nthread = min(os.cpu_count() or 1, b) if nthread is None else nthread
+    take = getattr(controller, "take", None)
+    if nthread > 1 and b > 1 and take is not None:
+        # One group of episodes per thread, each with its own single-threaded rollout pool:
+        # ``mujoco.rollout`` releases the GIL, so one group's numpy control tick overlaps the other
+        # groups' physics instead of leaving the cores idle between ticks. Episodes are independent
+        # (each draws only from its own rng), so the result equals the one-group run.
+        groups = [g for g in np.array_split(np.arange(b), nthread) if g.size]
+        target = np.broadcast_to(np.asarray(impact_momentum, dtype=float), (b,))
+        with ThreadPoolExecutor(max_workers=len(groups)) as ex:
+            parts = list(ex.map(lambda g: _simulate_group(
+                params, take(g), target[g].tolist(), [rngs[i] for i in g], horizon, record_hz, 1), groups))
+        return _concat(parts)
+    return _simulate_group(params, controller, impact_momentum, rngs, horizon, record_hz, nthread)
+
+
+def _simulate_group(params: UbotParams, controller: ArmController, impact_momentum: float | Sequence[float],
+                    rngs: Sequence[np.random.Generator], horizon: float, record_hz: float, nthread: int) -> BatchResult:
+    """`simulate_batch` of one group of episodes on ``nthread`` rollout threads."""
     m, ix, loop, state, n_ticks = _setup(params, controller, impact_momentum, rngs, horizon, record_hz)
     b, k = state.shape[0], params.control_substeps
     if b == 0:
         return loop.result()
-    nthread = min(os.cpu_count() or 1, b) if nthread is None else nthread
     # one chunk of episodes per thread: a control period is only k steps, so the pool's default of
     # ~10 small chunks per thread spends a large share of each call on dispatch
     chunk = max(1, math.ceil(b / max(nthread, 1)))

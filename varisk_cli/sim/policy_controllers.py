@@ -18,6 +18,7 @@ whatever other episodes share its batch (the task's ``rollout_batch == rollout``
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -71,6 +72,11 @@ class SplineArms:
         self.nominal = np.asarray(nominal, dtype=float)
         self.hold = np.asarray(params.arm_initial, dtype=float)
 
+    def take(self, idx: Array) -> SplineArms:
+        out = copy.copy(self)
+        out.thetas = self.thetas[np.asarray(idx, dtype=int)]
+        return out
+
     def _pitch(self, idx: Array, t: float) -> Array:
         pos, vel = spline.reference(self.thetas[idx], t, self.nominal)  # (n, 2) each
         return np.stack([pos, vel], axis=1)  # (n, 2 [pos, vel], 2 [shoulder, elbow])
@@ -108,6 +114,11 @@ class ExponentialArms:
         self.direction = np.asarray(direction, dtype=float)
         self.retract_below = float(retract_below)
         self.nominal = np.asarray(params.arm_initial, dtype=float)
+
+    def take(self, idx: Array) -> ExponentialArms:
+        out = copy.copy(self)
+        out.thetas = self.thetas[np.asarray(idx, dtype=int)]
+        return out
 
     def _power(self, idx: Array, t: float) -> Array:
         return exponential.power(self.thetas[idx], t)  # (n, 3)
