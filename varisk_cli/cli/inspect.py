@@ -85,7 +85,13 @@ def show(
     if trial is not None:
         series = store.rollout(trial)
         t = store.trials()
-        row = {k: (v[trial].tolist() if isinstance(v[trial], np.ndarray) else v[trial]) for k, v in t.items()}
+        row = {k: (v[trial].tolist() if isinstance(v[trial], np.ndarray) else
+                   v[trial].item() if isinstance(v[trial], np.generic) else v[trial]) for k, v in t.items()}
+        row["theta"] = dict(zip(store.theta_names, row["theta"], strict=True))
+        row["terms"] = dict(zip(store.term_names, row["terms"], strict=True))
+        row["failed"], row["diverged"] = bool(row["failed"]), bool(row["diverged"])
+        for key in ("info", "rollout_info"):
+            row[key] = json.loads(row[key]) if row[key] else {}
         row["series"] = {k: {"shape": list(v.shape), "min": float(np.min(v)) if v.size else None,
                              "max": float(np.max(v)) if v.size else None} for k, v in series.items()}
         if as_json:
