@@ -9,6 +9,8 @@ from varisk_cli.errors import ModelError
 from varisk_cli.models.gp import GP, gp_log_posterior
 from varisk_cli.models.priors import LogNormalPrior
 
+from helpers import ROBUST_CASES, robust_case
+
 
 def _data(N=30, D=2, seed=0, noise=0.1):
     rng = np.random.default_rng(seed)
@@ -100,25 +102,11 @@ def test_warm_start_only_runs_one_solve_and_is_deterministic():
     assert again.log_posterior_ == same.log_posterior_
 
 
-@pytest.mark.parametrize("case", ["N1", "N2", "N3", "duplicates", "constant", "tiny", "huge", "D10"])
+@pytest.mark.parametrize("case", ROBUST_CASES)
 def test_robust_fits_give_finite_predictions(case):
     rng = np.random.default_rng(0)
     X, y = _data(N=12)
-    if case in ("N1", "N2", "N3"):
-        n = int(case[1])
-        X, y = X[:n], y[:n]
-    elif case == "duplicates":
-        X = np.vstack([X, X[:4], X[:4]])
-        y = np.concatenate([y, y[:4] + 0.01, y[:4] - 0.01])
-    elif case == "constant":
-        y = np.full_like(y, 3.0)
-    elif case == "tiny":
-        y = 1e-6 * y
-    elif case == "huge":
-        y = 1e8 * y
-    elif case == "D10":
-        X = rng.uniform(size=(20, 10))
-        y = X.sum(axis=1) + 0.1 * rng.normal(size=20)
+    X, y = robust_case(case, X, y, rng)
     m = GP(restarts=2, random_state=0).fit(X, y)
     mean, var = m.predict(rng.uniform(size=(5, X.shape[1])))
     assert np.all(np.isfinite(mean)) and np.all(np.isfinite(var)) and np.all(var > 0)

@@ -10,6 +10,8 @@ from varisk_cli.errors import ModelError
 from varisk_cli.models.gp import GP
 from varisk_cli.models.vhgp import VHGP, vhgp_bound
 
+from helpers import ROBUST_CASES, robust_case
+
 
 def _rel_err(a, b):
     return np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-3 * np.max(np.abs(b)) + 1e-12))
@@ -140,26 +142,12 @@ def test_restarts_on_subsets_for_large_data():
     assert np.all(np.isfinite(m.predict(X)[1]))
 
 
-@pytest.mark.parametrize("case", ["N1", "N2", "N3", "duplicates", "constant", "tiny", "huge", "D10"])
+@pytest.mark.parametrize("case", ROBUST_CASES)
 def test_robust_fits_give_finite_predictions(case):
     rng = np.random.default_rng(0)
     X = rng.uniform(size=(12, 2))
     y = np.sin(6 * X[:, 0]) + X[:, 1] + 0.1 * rng.normal(size=12)
-    if case in ("N1", "N2", "N3"):
-        n = int(case[1])
-        X, y = X[:n], y[:n]
-    elif case == "duplicates":
-        X = np.vstack([X, X[:4], X[:4]])
-        y = np.concatenate([y, y[:4] + 0.01, y[:4] - 0.01])
-    elif case == "constant":
-        y = np.full_like(y, 3.0)
-    elif case == "tiny":
-        y = 1e-6 * y
-    elif case == "huge":
-        y = 1e8 * y
-    elif case == "D10":
-        X = rng.uniform(size=(20, 10))
-        y = X.sum(axis=1) + 0.1 * rng.normal(size=20)
+    X, y = robust_case(case, X, y, rng)
     m = VHGP(restarts=1, random_state=0).fit(X, y)
     Xs = rng.uniform(size=(5, X.shape[1]))
     mo = m.moments(Xs, grad=True)
