@@ -124,53 +124,65 @@ class _Loop:
         self.fail_time = np.full(b, np.nan)
         self.diverged = np.zeros(b, dtype=bool)
         self.warning = [""] * b
+        self.any_diverged = False  # ``diverged.any()``, kept so the common case skips masked writes
         self.prev_x = np.zeros(b)
-        self.energy = np.zeros(b)
-        self.motor_energy = np.zeros((b, len(ix.frc_sensor)))
-        self.energy_after_failure = np.zeros(b)
+        n_motor = len(ix.frc_sensor)
+        self.motor_energy = np.zeros((b, n_motor))
+        self.motor_energy_after_failure = np.zeros((b, n_motor))
+        # index arrays as slices where they are contiguous: views instead of gathers every tick
+        self.frc, self.vel = _as_slice(ix.frc_sensor), _as_slice(ix.vel_sensor)
+        self.arm_q, self.arm_v = _as_slice(ix.arm_q), _as_slice(ix.arm_v)
+        self.wheel_q, self.wheel_v = _as_slice(ix.wheel_q), _as_slice(ix.wheel_v)
+        self.ctrl = np.zeros((b, ix.nu))
+        self.t_batch = np.empty(b)
         n_rec = (n_ticks - 1) // ticks_per_record + 1
         self.ticks_per_record = ticks_per_record
+        # raw samples; currents, voltages and power are derived from them once, in `result`
         self.rec = {name: np.full((b, n_rec, *shape), np.nan) for name, shape in (
             ("pitch", ()), ("pitch_rate", ()), ("wheel_x", ()), ("wheel_v", ()), ("arm_q", (8,)),
-            ("arm_qd", (8,)), ("current", (11,)), ("voltage", (11,)), ("power", ()))}
+            ("arm_qd", (8,)), ("frc", (n_motor,)), ("vel", (n_motor,)))}
         self.t_rec = np.arange(n_rec) * ticks_per_record * p.control_dt
 
     def controls(self, tick: int, state: Array, sens: Array) -> Array:
         """Controls (B, nu) for the coming control period from the state (B, nstate) reached and the
-        sensor values (B, nsensordata) of the last physics step."""
+        sensor values (B, nsensordata) of the last physics step. The returned array is reused by the
+        next call."""
         p, ix, lq = self.p, self.ix, self.lqr
         t = tick * p.control_dt
-        quat = sens[:, ix.quat_sensor:ix.quat_sensor + 4]
-        w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
+        qs = ix.quat_sensor
+        w, x, y, z = sens[:, qs], sens[:, qs + 1], sens[:, qs + 2], sens[:, qs + 3]
         pitch = np.arctan2(2.0 * (w * y - x * z), 1.0 - 2.0 * (x * x + y * y))
-        gyro = sens[:, ix.gyro_sensor:ix.gyro_sensor + 3]
-        acc_x = sens[:, ix.acc_sensor]
+        rate = sens[:, ix.gyro_sensor + 1]
         noise = self.noise[:, tick]
 
         newly_failed = ~self.failed & (np.abs(pitch) > p.fail_pitch)
-        self.fail_time[newly_failed] = t
-        self.failed |= newly_failed
-        hit = ~np.isfinite(self.detect_time) & (acc_x + p.accel_noise * noise[:, 2] > p.impact_accel_threshold)
-        self.detect_time[hit] = t
+        if newly_failed.any():
+            self.fail_time[newly_failed] = t
+            self.failed |= newly_failed
+        hit = np.isinf(self.detect_time) & (sens[:, ix.acc_sensor] + p.accel_noise * noise[:, 2]
+                                            > p.impact_accel_threshold)
+        if hit.any():
+            self.detect_time[hit] = t
 
         sway = p.sway_amplitude * np.sin(2.0 * math.pi * p.sway_frequency * t + self.sway_phase)
         pitch_m = pitch + p.pitch_noise * noise[:, 0] + sway
-        rate_m = gyro[:, 1] + p.gyro_noise * noise[:, 1]
-        enc = np.round(state[:, ix.wheel_q] / p.encoder_resolution) * p.encoder_resolution
+        rate_m = rate + p.gyro_noise * noise[:, 1]
+        enc = np.round(state[:, self.wheel_q] / p.encoder_resolution) * p.encoder_resolution
         x_m = p.wheel_radius * (0.5 * (enc[:, 0] + enc[:, 1]) + pitch_m)
         v_m = (x_m - self.prev_x) / p.control_dt if tick > 0 else np.zeros_like(x_m)
         self.prev_x = x_m
         k = lq.K
         u = -(k[0] * pitch_m + k[1] * rate_m + k[2] * x_m + k[3] * v_m)
-        turn = p.yaw_damping * gyro[:, 2]
+        turn = p.yaw_damping * sens[:, ix.gyro_sensor + 2]
 
-        ctrl = np.zeros((state.shape[0], ix.nu))
+        ctrl = self.ctrl
         ctrl[:, ix.wheel_ctrl[0]] = u + turn
         ctrl[:, ix.wheel_ctrl[1]] = u - turn
-        q = state[:, ix.arm_q]
-        qd = state[:, ix.arm_v]
+        q = state[:, self.arm_q]
+        qd = state[:, self.arm_v]
+        self.t_batch.fill(t)
         t_resp = t - (self.detect_time + p.response_delay)
-        cmd = np.asarray(self.controller(ArmObs(t=np.full(q.shape[0], t), t_response=t_resp, q=q, qd=qd)))
+        cmd = np.asarray(self.controller(ArmObs(t=self.t_batch, t_response=t_resp, q=q, qd=qd)))
         if self.controller.mode == "pd":
             ctrl[:, ix.arm_ctrl[:, 0]] = cmd[:, 0] * p.arm_gear
             ctrl[:, ix.arm_ctrl[:, 1]] = cmd[:, 1] * p.arm_gear
@@ -179,70 +191,92 @@ class _Loop:
         caught = t >= self.detect_time + p.catch_delay
         ctrl[:, ix.bob_ctrl] = np.where(caught, -p.catch_damping * state[:, ix.bob_v], 0.0)
 
-        bad = ~np.all(np.isfinite(ctrl), axis=1) & ~self.diverged
-        for i in np.flatnonzero(bad):
-            self.warning[i] = f"non-finite control at t={t:.3f} s (arm controller output or sensor)"
-        self.diverged |= bad
-        ctrl[self.diverged] = 0.0
+        bad = ~np.isfinite(ctrl).all(axis=1) & ~self.diverged
+        if bad.any():
+            for i in np.flatnonzero(bad):
+                self.warning[i] = f"non-finite control at t={t:.3f} s (arm controller output or sensor)"
+            self.diverged |= bad
+            self.any_diverged = True
+        if self.any_diverged:
+            ctrl[self.diverged] = 0.0
 
         if tick % self.ticks_per_record == 0:
-            self._record(tick // self.ticks_per_record, state, sens, pitch, gyro[:, 1])
+            self._record(tick // self.ticks_per_record, state, sens, pitch, rate)
         return ctrl
 
     def _record(self, j: int, state: Array, sens: Array, pitch: Array, rate: Array) -> None:
-        p, ix, rec = self.p, self.ix, self.rec
-        ok = ~self.diverged
-        wq, wv = state[:, ix.wheel_q], state[:, ix.wheel_v]
-        cur = motor_current(sens[:, ix.frc_sensor], ix.motorconst)
+        p, rec = self.p, self.rec
+        wq, wv = state[:, self.wheel_q], state[:, self.wheel_v]
         values = {
             "pitch": pitch,
             "pitch_rate": rate,
             "wheel_x": p.wheel_radius * (0.5 * (wq[:, 0] + wq[:, 1]) + pitch),
             "wheel_v": p.wheel_radius * (0.5 * (wv[:, 0] + wv[:, 1]) + rate),
-            "arm_q": state[:, ix.arm_q],
-            "arm_qd": state[:, ix.arm_v],
-            "current": cur,
-            "voltage": terminal_voltage(cur, sens[:, ix.vel_sensor], ix.motorconst, ix.resistance),
-            "power": supply_power(cur, p.supply_voltage),
+            "arm_q": state[:, self.arm_q],
+            "arm_qd": state[:, self.arm_v],
+            "frc": sens[:, self.frc],
+            "vel": sens[:, self.vel],
         }
-        for name, v in values.items():
-            rec[name][ok, j] = v[ok]
+        if self.any_diverged:  # a diverged episode's samples stay NaN
+            ok = ~self.diverged
+            for name, v in values.items():
+                rec[name][ok, j] = v[ok]
+        else:
+            for name, v in values.items():
+                rec[name][:, j] = v
 
     def advance(self, tick: int, states: Array, sens: Array) -> None:
         """Account for the physics steps of one control period: states (B, k, nstate) and sensor
         values (B, k, nsensordata) of each of the k steps. Flags divergence, integrates energy."""
         p, ix = self.p, self.ix
         t_end = (tick + 1) * p.control_dt
-        current = motor_current(sens[:, :, ix.frc_sensor], ix.motorconst)
-        per_motor = p.supply_voltage * ordered_sum(np.abs(current), axis=1) * p.timestep
+        # V · Σ_steps |i| · dt per motor, the k steps summed in time order
+        frc = sens[:, :, self.frc]
+        total = np.abs(frc[:, 0])
+        for j in range(1, frc.shape[1]):
+            total += np.abs(frc[:, j])
+        per_motor = motor_current(total, ix.motorconst) * (p.supply_voltage * p.timestep)
         # A NaN/Inf inside the period persists to its last state (MuJoCo steps on from it) or, for the
         # sensors, into the integrated energy; MuJoCo's own instability reset rewinds time. Checking
         # those instead of every substep keeps this O(B) per tick.
-        finite = np.all(np.isfinite(states[:, -1]), axis=1) & np.all(np.isfinite(per_motor), axis=1)
-        reset = np.abs(states[:, -1, 0] - t_end) > 1e-6
-        bad = (~finite | reset) & ~self.diverged
-        for i in np.flatnonzero(bad):
-            self.warning[i] = (f"MuJoCo warning near t={t_end:.3f} s: unstable simulation (NaN, Inf or huge "
-                               f"ctrl, qpos, qvel or qacc); episode stopped"
-                               if finite[i] else f"non-finite state near t={t_end:.3f} s")
-        self.diverged |= bad
-        per_motor[self.diverged] = np.nan
+        last = states[:, -1]
+        finite = np.isfinite(last).all(axis=1) & np.isfinite(per_motor).all(axis=1)
+        bad = (~finite | (np.abs(last[:, 0] - t_end) > 1e-6)) & ~self.diverged
+        if bad.any():
+            for i in np.flatnonzero(bad):
+                self.warning[i] = (f"MuJoCo warning near t={t_end:.3f} s: unstable simulation (NaN, Inf or "
+                                   f"huge ctrl, qpos, qvel or qacc); episode stopped"
+                                   if finite[i] else f"non-finite state near t={t_end:.3f} s")
+            self.diverged |= bad
+            self.any_diverged = True
+        if self.any_diverged:
+            per_motor[self.diverged] = np.nan
         self.motor_energy += per_motor
-        step_energy = ordered_sum(per_motor, axis=1)
-        self.energy += step_energy
-        self.energy_after_failure += np.where(self.failed, step_energy, 0.0)
+        if self.failed.any():
+            self.motor_energy_after_failure += np.where(self.failed[:, None], per_motor, 0.0)
 
     def result(self) -> BatchResult:
-        rec = self.rec
+        rec, p, ix = self.rec, self.p, self.ix
         detect = np.where(np.isfinite(self.detect_time), self.detect_time, np.nan)
+        current = motor_current(rec["frc"], ix.motorconst)
         return BatchResult(
             t=self.t_rec, pitch=rec["pitch"], pitch_rate=rec["pitch_rate"], wheel_x=rec["wheel_x"],
-            wheel_v=rec["wheel_v"], arm_q=rec["arm_q"], arm_qd=rec["arm_qd"], current=rec["current"],
-            voltage=rec["voltage"], power=rec["power"], energy=self.energy, motor_energy=self.motor_energy,
-            energy_after_failure=self.energy_after_failure, failed=self.failed.copy(),
+            wheel_v=rec["wheel_v"], arm_q=rec["arm_q"], arm_qd=rec["arm_qd"], current=current,
+            voltage=terminal_voltage(current, rec["vel"], ix.motorconst, ix.resistance),
+            power=supply_power(current, p.supply_voltage), energy=ordered_sum(self.motor_energy, axis=1),
+            motor_energy=self.motor_energy,
+            energy_after_failure=ordered_sum(self.motor_energy_after_failure, axis=1), failed=self.failed.copy(),
             fail_time=self.fail_time, impact_time=detect, momentum=self.momentum,
             sway_phase=self.sway_phase, diverged=self.diverged.copy(), warning=list(self.warning),
         )
+
+
+def _as_slice(idx: Array) -> slice | Array:
+    """``idx`` as an equivalent slice when it is a contiguous ascending run, else ``idx`` itself."""
+    idx = np.asarray(idx)
+    if idx.ndim == 1 and idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
 
 
 def _setup(params: UbotParams, controller: ArmController, impact_momentum: float | Sequence[float],
@@ -330,8 +364,11 @@ def _simulate_group(params: UbotParams, controller: ArmController, impact_moment
                          skip_checks=True, control_spec=mujoco.mjtState.mjSTATE_CTRL.value,
                          initial_warmstart=None, chunk_size=chunk)
             loop.advance(tick, states, sensors)
-            state = np.where(loop.diverged[:, None], state0, states[:, -1])
-            sens = np.where(loop.diverged[:, None], 0.0, sensors[:, -1])
+            if loop.any_diverged:  # a diverged episode restarts from its initial state, frozen
+                state = np.where(loop.diverged[:, None], state0, states[:, -1])
+                sens = np.where(loop.diverged[:, None], 0.0, sensors[:, -1])
+            else:
+                state, sens = states[:, -1].copy(), sensors[:, -1].copy()
     return loop.result()
 
 
