@@ -11,7 +11,8 @@
 (iv)  the naive per-step Python loop (`simulate_reference`).
 Target: (iii) ≥ 0.8 × (ii). A balancing robot with its wheels and arms driven costs MuJoCo more per
 step than a fallen one with zero controls, which is why (ii') is reported too. Each measurement
-is the best of ``--repeats`` runs, (ii), (ii') and (iii) alternating (the machine may be shared).
+is the best of ``--repeats`` rounds of (ii), (iii) and (ii') in turn (the machine may be shared); the
+ratios are given for the best times and as the median of the per-round ratios.
 
     python experiments/bench_rollouts.py --batch 64 --horizon 2.0
 """
@@ -111,14 +112,21 @@ def main() -> None:
     replay_states, replay_ctrl = record_closed_loop(p, args.batch, args.horizon)
 
     # (ii) and (iii) alternate, so a busy machine slows both alike; the best of each is reported
-    t_open, t_closed, t_replay = float("inf"), float("inf"), float("inf")
+    runs_open: list[float] = []
+    runs_closed: list[float] = []
+    runs_replay: list[float] = []
     m_replay = build_model(p, "pd")
     datas_replay = [mujoco.MjData(m_replay) for _ in range(nthread)]
     with mujoco.rollout.Rollout(nthread=nthread) as pool:
         for _ in range(args.repeats):
-            t_open = min(t_open, best_time(lambda: pool.rollout(m, datas, states, ctrl), 1))
-            t_closed = min(t_closed, best_time(closed_loop, 1))
-            t_replay = min(t_replay, best_time(lambda: pool.rollout(m_replay, datas_replay, replay_states, replay_ctrl), 1))
+            runs_open.append(best_time(lambda: pool.rollout(m, datas, states, ctrl), 1))
+            runs_closed.append(best_time(closed_loop, 1))
+            runs_replay.append(best_time(lambda: pool.rollout(m_replay, datas_replay, replay_states, replay_ctrl), 1))
+    # per-round ratios: each round's three runs are seconds apart, so a shared machine's slow
+    # phases affect them alike; their median is steadier than the ratio of the best times
+    pair_open = float(np.median(np.array(runs_open) / np.array(runs_closed)))
+    pair_replay = float(np.median(np.array(runs_replay) / np.array(runs_closed)))
+    t_open, t_closed, t_replay = min(runs_open), min(runs_closed), min(runs_replay)
     open_loop = emit("ii_rollout_open_loop", args.batch * n_steps, t_open, threads=nthread)
     replay = emit("ii_prime_rollout_replay_of_closed_loop", args.batch * n_steps, t_replay, threads=nthread)
     closed = emit("iii_varisk_closed_loop", args.batch * n_steps, t_closed, threads=nthread,
@@ -132,7 +140,9 @@ def main() -> None:
     emit("iv_python_per_step_loop", k * n_steps, best_time(reference, 1), threads=1)
 
     print(json.dumps({"closed_over_open_loop": round(closed / open_loop, 3),
-                      "closed_over_replay": round(closed / replay, 3), "target": 0.8}))
+                      "closed_over_replay": round(closed / replay, 3),
+                      "median_round_closed_over_open_loop": round(pair_open, 3),
+                      "median_round_closed_over_replay": round(pair_replay, 3), "target": 0.8}))
 
 
 if __name__ == "__main__":

@@ -111,13 +111,16 @@ class _Loop:
         self.p, self.lqr, self.ix, self.controller = p, lqr, ix, controller
         self.momentum = np.empty(b)
         self.sway_phase = np.empty(b)
-        self.noise = np.empty((b, n_ticks, _N_NOISE))
+        noise = np.empty((b, n_ticks, _N_NOISE))
         for i, rng in enumerate(rngs):
             target = float(momentum_target[i])
             offset = rng.uniform(-p.momentum_spread, p.momentum_spread)
             self.momentum[i] = max(target + offset, 0.0) if target > 0.0 else 0.0
             self.sway_phase[i] = rng.uniform(0.0, 2.0 * math.pi)
-            self.noise[i] = rng.standard_normal((n_ticks, _N_NOISE))
+            noise[i] = rng.standard_normal((n_ticks, _N_NOISE))
+        # (ticks, 3, B), scaled: one contiguous row per signal and tick
+        scale = np.array([p.pitch_noise, p.gyro_noise, p.accel_noise])
+        self.noise = np.ascontiguousarray(np.transpose(noise * scale, (1, 2, 0)))
         self.bob_angle = np.array([release_angle(p, mom) for mom in self.momentum])
         self.detect_time = np.full(b, np.inf)
         self.failed = np.zeros(b, dtype=bool)
@@ -134,6 +137,7 @@ class _Loop:
         self.arm_q, self.arm_v = _as_slice(ix.arm_q), _as_slice(ix.arm_v)
         self.wheel_q, self.wheel_v = _as_slice(ix.wheel_q), _as_slice(ix.wheel_v)
         self.ctrl = np.zeros((b, ix.nu))
+        self.arm_pd_ctrl = ix.arm_ctrl.T.ravel()  # position refs of the 8 joints, then velocity refs
         self.t_batch = np.empty(b)
         n_rec = (n_ticks - 1) // ticks_per_record + 1
         self.ticks_per_record = ticks_per_record
@@ -153,20 +157,19 @@ class _Loop:
         w, x, y, z = sens[:, qs], sens[:, qs + 1], sens[:, qs + 2], sens[:, qs + 3]
         pitch = np.arctan2(2.0 * (w * y - x * z), 1.0 - 2.0 * (x * x + y * y))
         rate = sens[:, ix.gyro_sensor + 1]
-        noise = self.noise[:, tick]
+        noise = self.noise[tick]
 
         newly_failed = ~self.failed & (np.abs(pitch) > p.fail_pitch)
         if newly_failed.any():
             self.fail_time[newly_failed] = t
             self.failed |= newly_failed
-        hit = np.isinf(self.detect_time) & (sens[:, ix.acc_sensor] + p.accel_noise * noise[:, 2]
-                                            > p.impact_accel_threshold)
+        hit = np.isinf(self.detect_time) & (sens[:, ix.acc_sensor] + noise[2] > p.impact_accel_threshold)
         if hit.any():
             self.detect_time[hit] = t
 
         sway = p.sway_amplitude * np.sin(2.0 * math.pi * p.sway_frequency * t + self.sway_phase)
-        pitch_m = pitch + p.pitch_noise * noise[:, 0] + sway
-        rate_m = rate + p.gyro_noise * noise[:, 1]
+        pitch_m = pitch + noise[0] + sway
+        rate_m = rate + noise[1]
         enc = np.round(state[:, self.wheel_q] / p.encoder_resolution) * p.encoder_resolution
         x_m = p.wheel_radius * (0.5 * (enc[:, 0] + enc[:, 1]) + pitch_m)
         v_m = (x_m - self.prev_x) / p.control_dt if tick > 0 else np.zeros_like(x_m)
@@ -184,15 +187,14 @@ class _Loop:
         t_resp = t - (self.detect_time + p.response_delay)
         cmd = np.asarray(self.controller(ArmObs(t=self.t_batch, t_response=t_resp, q=q, qd=qd)))
         if self.controller.mode == "pd":
-            ctrl[:, ix.arm_ctrl[:, 0]] = cmd[:, 0] * p.arm_gear
-            ctrl[:, ix.arm_ctrl[:, 1]] = cmd[:, 1] * p.arm_gear
+            ctrl[:, self.arm_pd_ctrl] = (cmd * p.arm_gear).reshape(cmd.shape[0], -1)
         else:
             ctrl[:, ix.arm_ctrl[:, 0]] = np.clip(cmd, -1.0, 1.0) * p.supply_voltage
         caught = t >= self.detect_time + p.catch_delay
         ctrl[:, ix.bob_ctrl] = np.where(caught, -p.catch_damping * state[:, ix.bob_v], 0.0)
 
-        bad = ~np.isfinite(ctrl).all(axis=1) & ~self.diverged
-        if bad.any():
+        if not np.isfinite(ctrl).all():
+            bad = ~np.isfinite(ctrl).all(axis=1) & ~self.diverged
             for i in np.flatnonzero(bad):
                 self.warning[i] = f"non-finite control at t={t:.3f} s (arm controller output or sensor)"
             self.diverged |= bad
@@ -240,9 +242,10 @@ class _Loop:
         # sensors, into the integrated energy; MuJoCo's own instability reset rewinds time. Checking
         # those instead of every substep keeps this O(B) per tick.
         last = states[:, -1]
-        finite = np.isfinite(last).all(axis=1) & np.isfinite(per_motor).all(axis=1)
-        bad = (~finite | (np.abs(last[:, 0] - t_end) > 1e-6)) & ~self.diverged
-        if bad.any():
+        if not (np.isfinite(last).all() and np.isfinite(per_motor).all()
+                and (np.abs(last[:, 0] - t_end) <= 1e-6).all()):
+            finite = np.isfinite(last).all(axis=1) & np.isfinite(per_motor).all(axis=1)
+            bad = (~finite | ~(np.abs(last[:, 0] - t_end) <= 1e-6)) & ~self.diverged
             for i in np.flatnonzero(bad):
                 self.warning[i] = (f"MuJoCo warning near t={t_end:.3f} s: unstable simulation (NaN, Inf or "
                                    f"huge ctrl, qpos, qvel or qacc); episode stopped"
@@ -357,7 +360,8 @@ def _simulate_group(params: UbotParams, controller: ArmController, impact_moment
     sensors = np.empty((b, k, m.nsensordata))
     control = np.empty((b, k, ix.nu))
     state0 = state.copy()
-    with mujoco.rollout.Rollout(nthread=nthread) as pool:
+    # nthread=0: no pool, the steps run on this thread (saves a hand-off to a pool thread per tick)
+    with mujoco.rollout.Rollout(nthread=nthread if nthread > 1 else 0) as pool:
         for tick in range(n_ticks):
             control[:] = loop.controls(tick, state, sens)[:, None, :]
             pool.rollout(models, datas, state, control, nstep=k, state=states, sensordata=sensors,
