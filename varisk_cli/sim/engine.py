@@ -6,10 +6,11 @@ torso's back ~0.5 s later; the IMU detects the impact and, `response_delay` late
 takes over the arms (sec. 3.3.2). A failure detector (|pitch| > `fail_pitch`, latched) stands in for
 the safety rig; the bob is caught `catch_delay` after the impact so it does not strike twice.
 
-`simulate_batch` steps all episodes together in C (``mujoco.rollout`` with a persistent thread pool,
-`control_substeps` physics steps per control tick) and evaluates the sensors, the LQR, the failure
-and impact detectors and the arm controller for the whole batch as a fixed number of numpy
-operations per tick. `simulate_reference` runs one episode at a time with ``mj_step`` in a plain
+`simulate_batch` steps the episodes together in C (``mujoco.rollout``, `control_substeps` physics
+steps per control tick) and evaluates the sensors, the LQR, the failure and impact detectors and the
+arm controller for a whole group of episodes as a fixed number of numpy operations per tick. The
+batch is split into one group per core, each stepped on its own thread (``mujoco.rollout`` releases
+the GIL), so one group's numpy tick overlaps the other groups' physics. `simulate_reference` runs one episode at a time with ``mj_step`` in a plain
 Python loop and gives bit-identical results (tested).
 
 Randomness: each episode draws everything from its own ``np.random.Generator`` at the start, in a
@@ -330,9 +331,9 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
     nthread = min(os.cpu_count() or 1, b) if nthread is None else nthread
     take = getattr(controller, "take", None)
     if nthread > 1 and b > 1 and take is not None:
-        # One group of episodes per thread, each with its own single-threaded rollout pool:
-        # ``mujoco.rollout`` releases the GIL, so one group's numpy control tick overlaps the other
-        # groups' physics instead of leaving the cores idle between ticks. Episodes are independent
+        # One group of episodes per thread, each stepping on its own thread: ``mujoco.rollout``
+        # releases the GIL, so one group's numpy control tick overlaps the other groups' physics
+        # instead of leaving the cores idle between ticks. Episodes are independent
         # (each draws only from its own rng), so the result equals the one-group run.
         groups = [g for g in np.array_split(np.arange(b), nthread) if g.size]
         target = np.broadcast_to(np.asarray(impact_momentum, dtype=float), (b,))
