@@ -8,9 +8,10 @@ each policy's predicted mean and sd next to its sample mean, sd and failures, an
 tests of every κ against κ = 2.
 
 ``--scan`` first rolls out fixed arms and a few hand-picked θ at ``--scan-momentum`` (the thesis'
-9.9 Ns) to show how the simulated robot fares at the thesis' impact.
+9.9 Ns) to show how the simulated robot fares at the thesis' impact; ``--authority`` repeats that
+at the first of them with stronger, faster and heavier arms than the calibrated ones (`AUTHORITY`).
 
-    python experiments/ubot_variable_risk/run.py --momentum 7.0 --seeds 0,1,2 --scan --readme
+    python experiments/ubot_variable_risk/run.py --momentum 7.0,6.4 --seeds 0,1,2 --scan --readme
 """
 
 from __future__ import annotations
@@ -45,10 +46,28 @@ def fixed_spec(cfg: object) -> object:
     return replace(spec, params_json=json.dumps({**params, "fixed_arms": True}, sort_keys=True))
 
 
-def scan(momentum: float, episodes: int, seed: int) -> str:
-    """Fixed arms and the SCAN policies at ``momentum``: failures and mean ± sd cost, a markdown table."""
-    cfg = load_config(CONFIG, [f"task.params.momentum={momentum}"])
-    lines = [f"| policy at {momentum} Ns | failed | cost mean ± sd |", "|---|---|---|"]
+#: More arm authority than the calibrated robot has (``task.params.sim`` overrides): does any
+#: exponential policy then recover at the thesis' impact?
+AUTHORITY = {
+    "calibrated (4 A, 5π/4 rad/s, arms 1.6 kg)": {},
+    "arm current limit ×2 (8 A)": {"arm_current_limit": 8.0},
+    "arm current limit ×3 (12 A)": {"arm_current_limit": 12.0},
+    "arm no-load speed ×2 and current ×2": {"joint_speed_limit": 2.5 * np.pi, "arm_current_limit": 8.0},
+    "arm no-load speed ×3 and current ×3": {"joint_speed_limit": 3.75 * np.pi, "arm_current_limit": 12.0},
+    "speed ×2, current ×2, arms 2.45 kg": {"joint_speed_limit": 2.5 * np.pi, "arm_current_limit": 8.0,
+                                            "upper_arm_mass": 1.4, "forearm_mass": 0.9},
+}
+
+
+def scan_rollouts(momentum: float, episodes: int, seed: int, sim: dict[str, float] | None = None
+                  ) -> list[tuple[str, list[bool], np.ndarray]]:
+    """Fixed arms and the SCAN policies at ``momentum`` (``sim``: UbotParams overrides): per policy its
+    label, failures and costs over ``episodes`` seeded rollouts."""
+    overrides = [f"task.params.momentum={momentum}"]
+    if sim:
+        overrides.append("task.params.sim={" + ", ".join(f"{k}: {v!r}" for k, v in sim.items()) + "}")
+    cfg = load_config(CONFIG, overrides)
+    out = []
     for label, spec, thetas in (("fixed arms", fixed_spec(cfg), SCAN[:1]), (None, task_spec(cfg), SCAN)):
         task = build_task(spec)  # type: ignore[arg-type]
         batch = np.repeat(thetas, episodes, axis=0)
@@ -56,8 +75,28 @@ def scan(momentum: float, episodes: int, seed: int) -> str:
         for k, th in enumerate(thetas):
             part = rs[k * episodes:(k + 1) * episodes]
             c = np.array([total_cost(r.terms, task.default_weights) for r in part])
-            name = label or "λ = [" + ", ".join(f"{v:g}" for v in th) + "]"
-            lines.append(f"| {name} | {sum(r.failed for r in part)}/{episodes} | {c.mean():.2f} ± {c.std(ddof=1):.2f} |")
+            out.append((label or "λ = [" + ", ".join(f"{v:g}" for v in th) + "]", [r.failed for r in part], c))
+    return out
+
+
+def scan(momentum: float, episodes: int, seed: int) -> str:
+    """Fixed arms and the SCAN policies at ``momentum``: failures and mean ± sd cost, a markdown table."""
+    lines = [f"| policy at {momentum} Ns | failed | cost mean ± sd |", "|---|---|---|"]
+    for name, failed, c in scan_rollouts(momentum, episodes, seed):
+        lines.append(f"| {name} | {sum(failed)}/{episodes} | {c.mean():.2f} ± {c.std(ddof=1):.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def authority_scan(momentum: float, episodes: int, seed: int) -> str:
+    """For each AUTHORITY variant: fixed-arm failures and the best SCAN policy's, a markdown table."""
+    lines = [f"| arm variant at {momentum} Ns | fixed arms failed | exponential policies failed (best … worst) "
+             "| best policy |", "|---|---|---|---|"]
+    for variant, sim in AUTHORITY.items():
+        rows = scan_rollouts(momentum, episodes, seed, sim)
+        fails = [sum(f) for _, f, _ in rows[1:]]
+        best = int(np.argmin(fails))
+        lines.append(f"| {variant} | {sum(rows[0][1])}/{episodes} | {min(fails)} … {max(fails)} of {episodes} "
+                     f"| {rows[1 + best][0] if min(fails) < episodes else 'none recovers'} |")
     return "\n".join(lines) + "\n"
 
 
@@ -98,44 +137,57 @@ def study(momentum: float, phases: list[int], repeats: int, seed: int, out: Path
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--momentum", type=float, default=9.9, help="impact momentum of the VBO study (thesis: 9.9 Ns)")
+    ap.add_argument("--momentum", default="9.9",
+                    help="impact momentum of the VBO study, or a comma-separated list of studies (thesis: 9.9 Ns)")
     ap.add_argument("--phases", default="15,15,15", help="trials of the random, EI and rCB phases (thesis: 15,15,15)")
     ap.add_argument("--repeats", type=int, default=10, help="evaluation rollouts per policy (thesis: 10)")
     ap.add_argument("--seeds", default="0", help="comma-separated run seeds; the first one gets the full table")
     ap.add_argument("--scan", action="store_true", help="first scan fixed arms and a few θ at --scan-momentum")
-    ap.add_argument("--scan-momentum", type=float, default=9.9)
+    ap.add_argument("--scan-momentum", default="9.9", help="comma-separated momenta of the scans (Ns)")
     ap.add_argument("--scan-episodes", type=int, default=6)
+    ap.add_argument("--authority", action="store_true",
+                    help="also scan the policies at --scan-momentum with more arm authority (AUTHORITY)")
     ap.add_argument("--out", type=Path, default=REPO / "results" / "ubot_variable_risk")
     ap.add_argument("--readme", action="store_true", help="write the tables into this folder's README.md")
     args = ap.parse_args()
     t0 = time.time()
     parts = []
     if args.scan:
-        parts.append(scan(args.scan_momentum, args.scan_episodes, int(args.seeds.split(",")[0])))
+        for mom in args.scan_momentum.split(","):
+            parts.append(scan(float(mom), args.scan_episodes, int(args.seeds.split(",")[0])))
+            print(parts[-1])
+    if args.authority:
+        mom = float(args.scan_momentum.split(",")[0])
+        parts.append(authority_scan(mom, args.scan_episodes, int(args.seeds.split(",")[0])))
         print(parts[-1])
     phases = [int(n) for n in args.phases.split(",")]
     seeds = [int(x) for x in args.seeds.split(",")]
-    summaries = []
-    for seed in seeds:
-        text, summary = study(args.momentum, phases, args.repeats, seed, args.out / f"seed{seed}")
-        summaries.append(summary)
-        if seed == seeds[0]:
-            parts.append(f"VBO at {args.momentum} Ns (seed {seed}), {summary['trials']} trials ({summary['failed_trials']} "
-                         f"failed, {summary['diverged_trials']} diverged), CB selections evaluated {args.repeats}× each:"
-                         f"\n\n{text}")
+    momenta = [float(x) for x in args.momentum.split(",")]
+    first: dict = {}
+    for momentum in momenta:
+        summaries = []
+        for seed in seeds:
+            text, summary = study(momentum, phases, args.repeats, seed, args.out / f"{momentum:g}Ns" / f"seed{seed}")
+            summaries.append(summary)
+            first = first or summary
+            if seed == seeds[0]:
+                parts.append(f"VBO at {momentum:g} Ns (seed {seed}), {summary['trials']} trials "
+                             f"({summary['failed_trials']} failed, {summary['diverged_trials']} diverged), CB "
+                             f"selections evaluated {args.repeats}× each:\n\n{text}")
+                print(parts[-1])
+        if len(seeds) > 1:
+            head = "| seed | " + " | ".join(summaries[0]["labels"]) + " | fixed arms |"
+            rows = [head, "|" + "---|" * (len(summaries[0]["labels"]) + 2)]
+            rows += [f"| {s['seed']} | " + " | ".join(s["compact"]) + f" | {s['fixed']} |" for s in summaries]
+            parts.append(f"All seeds at {momentum:g} Ns, per policy: predicted E[J] ± s → sample mean ± sd "
+                         "(failed):\n\n" + "\n".join(rows) + "\n")
             print(parts[-1])
-    if len(seeds) > 1:
-        head = "| seed | " + " | ".join(summaries[0]["labels"]) + " | fixed arms |"
-        rows = [head, "|" + "---|" * (len(summaries[0]["labels"]) + 2)]
-        rows += [f"| {s['seed']} | " + " | ".join(s["compact"]) + f" | {s['fixed']} |" for s in summaries]
-        parts.append("All seeds, per policy: predicted E[J] ± s → sample mean ± sd (failed):\n\n" + "\n".join(rows) + "\n")
-        print(parts[-1])
     wall = time.time() - t0
-    summary = summaries[0]
+    summary = first
     cmd = (f"python experiments/ubot_variable_risk/run.py --momentum {args.momentum} --phases {args.phases} "
            f"--repeats {args.repeats} "
            f"--seeds {args.seeds}" + (f" --scan --scan-momentum {args.scan_momentum} --scan-episodes {args.scan_episodes}"
-                                    if args.scan else ""))
+                                    if args.scan else "") + (" --authority" if args.authority else ""))
     print(json.dumps({**summary, "wall_s": round(wall, 1), "command": cmd}))
     if args.readme:
         readme = HERE / "README.md"
