@@ -25,9 +25,12 @@ import numpy as np
 from varisk_cli.config import load_config
 from varisk_cli.evaluation import welch_test
 from varisk_cli.executors import SerialExecutor
+from varisk_cli.factory import build_task, make_policy, task_spec
 from varisk_cli.offline import evaluate_thetas
 from varisk_cli.runner import execute
+from varisk_cli.seeding import rng_from_seed
 from varisk_cli.store.run import RunStore
+from varisk_cli.tasks.base import total_cost
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -67,6 +70,48 @@ def study(case: str, trials: int, n0: int, restarts: int, starts: int, repeats: 
         "welch_energy_ok_p": welch_test(ok_energy[0], ok_energy[1]).p_value if min(e.size for e in ok_energy) > 1 else float("nan"),
         "repeats": repeats, "evaluation": eid,
     }
+
+
+def landscape(case: str, n_theta: int, repeats: int, seed: int) -> dict:
+    """What the cost landscape offers: ``n_theta`` feasible θ drawn uniformly (rejection sampling,
+    as BO's random phase draws them), the fixed arms and the HAND policies, each rolled out
+    ``repeats`` times on the same seeded impacts (common random numbers)."""
+    cfg = load_config(REPO / "configs" / f"ubot_impact_{case}.yaml", [])
+    task = build_task(task_spec(cfg))
+    policy = make_policy(cfg.policy.model_dump())
+    thetas = np.vstack([FIXED, *map(np.asarray, HAND.values()), policy.sample(np.random.default_rng(seed), n_theta)])
+    batch = np.repeat(thetas, repeats, axis=0)
+    rs = task.rollout_batch(batch, [rng_from_seed(10**6 * (seed + 1) + i % repeats) for i in range(len(batch))])
+    cost = np.array([total_cost(r.terms, task.default_weights) for r in rs]).reshape(len(thetas), repeats)
+    failed = np.array([r.failed for r in rs]).reshape(len(thetas), repeats).sum(axis=1)
+    mean = cost.mean(axis=1)
+    change = mean / mean[0] - 1.0
+    k = 1 + len(HAND)
+    best = k + int(np.argmin(mean[k:]))
+    return {"case": case, "n_theta": n_theta, "repeats": repeats, "fixed_mean": float(mean[0]),
+            "fixed_failed": int(failed[0]), "hand": {lab: (float(change[1 + i]), int(failed[1 + i]))
+                                                      for i, lab in enumerate(HAND)},
+            "quantiles": [float(q) for q in np.quantile(change[k:], [0.1, 0.5, 0.9])],
+            "share_below": {t: float(np.mean(change[k:] <= -t)) for t in (0.171, 0.3, 0.616)},
+            "best_theta": [round(float(v), 3) for v in thetas[best]], "best_change": float(change[best]),
+            "best_failed": int(failed[best]), "best_se": float(cost[best].std(ddof=1) / np.sqrt(repeats) / mean[0])}
+
+
+def landscape_table(rows: list[dict]) -> str:
+    r0 = rows[0]
+    lines = [f"{r0['n_theta']} random feasible θ and the fixed and hand policies, each on the same {r0['repeats']} "
+             "seeded impacts (mean cost change against the fixed arms):", "",
+             "| impact | fixed arms: mean cost, failed | random θ: 10 / 50 / 90 % quantile of the change | share of random θ "
+             "at ≤ −17.1 % / ≤ −30 % / ≤ −61.6 % | best random θ | its change ± se, failed | hand policies: change, failed |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        q = " / ".join(f"{v:+.0%}" for v in r["quantiles"])
+        sh = " / ".join(f"{v:.0%}" for v in r["share_below"].values())
+        hand = "; ".join(f"{lab.removeprefix('hand: ')} {c:+.0%}, {f}" for lab, (c, f) in r["hand"].items())
+        lines.append(f"| {r['case']} | {r['fixed_mean']:.3f}, {r['fixed_failed']}/{r['repeats']} | {q} | {sh} | "
+                     f"{', '.join(f'{v:g}' for v in r['best_theta'])} | {r['best_change']:+.0%} ± {r['best_se']:.0%}, "
+                     f"{r['best_failed']}/{r['repeats']} | {hand} |")
+    return "\n".join(lines) + "\n"
 
 
 def table(rows: list[dict]) -> str:
@@ -109,10 +154,14 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=10, help="evaluation rollouts per policy (thesis: 10)")
     ap.add_argument("--seeds", default="0", help="comma-separated run seeds; the first one gets the full table")
     ap.add_argument("--out", type=Path, default=REPO / "results" / "ubot_impact_recovery")
+    ap.add_argument("--landscape", type=int, default=0, metavar="N",
+                    help="also roll out N random feasible θ per impact on common seeds (what BO could find)")
+    ap.add_argument("--landscape-repeats", type=int, default=8)
     ap.add_argument("--readme", action="store_true", help="write the table into this folder's README.md")
     args = ap.parse_args()
     t0 = time.time()
     rows, crashed = [], []
+    scape = [landscape(case, args.landscape, args.landscape_repeats, 0) for case in ("low", "high")] if args.landscape else []
     for seed in (int(x) for x in args.seeds.split(",")):
         for case, trials in (("low", args.low_trials), ("high", args.high_trials)):
             try:
@@ -125,8 +174,11 @@ def main() -> None:
     wall = time.time() - t0
     text = table(rows[:2]) + ("\nAll seeds (10 new rollouts per policy each):\n\n" + seed_table(rows) if len(rows) > 2 else "")
     text += "".join(f"\nNot measured: {c}\n" for c in crashed)
+    if scape:
+        text += "\n" + landscape_table(scape)
     cmd = (f"python experiments/ubot_impact_recovery/run.py --low-trials {args.low_trials} --high-trials {args.high_trials} "
-           f"--n0 {args.n0} --restarts {args.restarts} --starts {args.starts} --repeats {args.repeats} --seeds {args.seeds}")
+           f"--n0 {args.n0} --restarts {args.restarts} --starts {args.starts} --repeats {args.repeats} --seeds {args.seeds}"
+           + (f" --landscape {args.landscape} --landscape-repeats {args.landscape_repeats}" if args.landscape else ""))
     print(text)
     for r in rows:
         print(json.dumps(r))
