@@ -42,9 +42,14 @@ THESIS = {"low": "−17.1 % (1554.59 → 1288.34); energy 194.03 → 176.37 J, p
           "high": "−61.6 % (4507.36 → 1728.64); fixed arms 5/10 recover, learned 10/10; energy 242.16* → 215.67 J, p = 0.0046"}
 
 
-def study(case: str, trials: int, n0: int, restarts: int, starts: int, repeats: int, seed: int, out: Path) -> dict:
+def spread_override(spread: float | None) -> list[str]:
+    return [] if spread is None else [f"task.params.momentum_spread={spread}"]
+
+
+def study(case: str, trials: int, n0: int, restarts: int, starts: int, repeats: int, seed: int, out: Path,
+          spread: float | None = None) -> dict:
     cfg = load_config(REPO / "configs" / f"ubot_impact_{case}.yaml", [
-        f"seed={seed}", f"algorithm.phases.0.trials={n0}", f"algorithm.phases.1.trials={trials - n0}",
+        *spread_override(spread), f"seed={seed}", f"algorithm.phases.0.trials={n0}", f"algorithm.phases.1.trials={trials - n0}",
         f"algorithm.model.restarts={restarts}", f"algorithm.starts={starts}"])
     run_dir = out / f"ubot-impact-{case}"
     execute(cfg, run_dir, force=run_dir.exists())
@@ -72,11 +77,11 @@ def study(case: str, trials: int, n0: int, restarts: int, starts: int, repeats: 
     }
 
 
-def landscape(case: str, n_theta: int, repeats: int, seed: int) -> dict:
+def landscape(case: str, n_theta: int, repeats: int, seed: int, spread: float | None = None) -> dict:
     """What the cost landscape offers: ``n_theta`` feasible θ drawn uniformly (rejection sampling,
     as BO's random phase draws them), the fixed arms and the HAND policies, each rolled out
     ``repeats`` times on the same seeded impacts (common random numbers)."""
-    cfg = load_config(REPO / "configs" / f"ubot_impact_{case}.yaml", [])
+    cfg = load_config(REPO / "configs" / f"ubot_impact_{case}.yaml", spread_override(spread))
     task = build_task(task_spec(cfg))
     policy = make_policy(cfg.policy.model_dump())
     thetas = np.vstack([FIXED, *map(np.asarray, HAND.values()), policy.sample(np.random.default_rng(seed), n_theta)])
@@ -157,18 +162,23 @@ def main() -> None:
     ap.add_argument("--landscape", type=int, default=0, metavar="N",
                     help="also roll out N random feasible θ per impact on common seeds (what BO could find)")
     ap.add_argument("--landscape-repeats", type=int, default=8)
+    ap.add_argument("--spread", type=float, default=None,
+                    help="override the momentum spread of both impacts (Ns; configs: 0.8 and 1.0); the tables "
+                         "then go to the README's 'narrow spread' block")
     ap.add_argument("--readme", action="store_true", help="write the table into this folder's README.md")
     args = ap.parse_args()
     t0 = time.time()
     rows, crashed = [], []
-    scape = [landscape(case, args.landscape, args.landscape_repeats, 0) for case in ("low", "high")] if args.landscape else []
+    out = args.out if args.spread is None else args.out / f"spread{args.spread:g}"
+    scape = ([landscape(case, args.landscape, args.landscape_repeats, 0, args.spread) for case in ("low", "high")]
+             if args.landscape else [])
     for seed in (int(x) for x in args.seeds.split(",")):
         for case, trials in (("low", args.low_trials), ("high", args.high_trials)):
             try:
                 rows.append(study(case, trials, args.n0, args.restarts, args.starts, args.repeats, seed,
-                                  args.out / f"seed{seed}"))
+                                  out / f"seed{seed}", args.spread))
             except Exception as err:  # a learning run that crashes is reported, the others still count
-                n = RunStore.open(args.out / f"seed{seed}" / f"ubot-impact-{case}").n_trials
+                n = RunStore.open(out / f"seed{seed}" / f"ubot-impact-{case}").n_trials
                 crashed.append(f"seed {seed}, {case}: BO stopped after {n} trials with {type(err).__module__}."
                                f"{type(err).__name__}: {err}")
     wall = time.time() - t0
@@ -178,15 +188,17 @@ def main() -> None:
         text += "\n" + landscape_table(scape)
     cmd = (f"python experiments/ubot_impact_recovery/run.py --low-trials {args.low_trials} --high-trials {args.high_trials} "
            f"--n0 {args.n0} --restarts {args.restarts} --starts {args.starts} --repeats {args.repeats} --seeds {args.seeds}"
-           + (f" --landscape {args.landscape} --landscape-repeats {args.landscape_repeats}" if args.landscape else ""))
+           + (f" --landscape {args.landscape} --landscape-repeats {args.landscape_repeats}" if args.landscape else "")
+           + (f" --spread {args.spread:g}" if args.spread is not None else ""))
     print(text)
     for r in rows:
         print(json.dumps(r))
     print(json.dumps({"wall_s": round(wall, 1), "command": cmd}))
     if args.readme:
         readme = HERE / "README.md"
-        block = f"<!-- measured:start -->\n`{cmd}` ({wall / 60:.1f} min)\n\n{text}<!-- measured:end -->"
-        readme.write_text(re.sub(r"<!-- measured:start -->.*<!-- measured:end -->", lambda _: block,
+        tag = "measured" if args.spread is None else "measured-narrow-spread"
+        block = f"<!-- {tag}:start -->\n`{cmd}` ({wall / 60:.1f} min)\n\n{text}<!-- {tag}:end -->"
+        readme.write_text(re.sub(rf"<!-- {tag}:start -->.*<!-- {tag}:end -->", lambda _: block,
                                  readme.read_text(), flags=re.S))
 
 
