@@ -100,8 +100,9 @@ def authority_scan(momentum: float, episodes: int, seed: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def study(momentum: float, phases: list[int], repeats: int, seed: int, out: Path) -> tuple[str, dict]:
-    cfg = load_config(CONFIG, [f"seed={seed}", f"task.params.momentum={momentum}", f"evaluation.repeats={repeats}",
+def study(momentum: float, phases: list[int], repeats: int, seed: int, out: Path,
+          spread: float | None = None) -> tuple[str, dict]:
+    cfg = load_config(CONFIG, [*([] if spread is None else [f"task.params.momentum_spread={spread}"]), f"seed={seed}", f"task.params.momentum={momentum}", f"evaluation.repeats={repeats}",
                                *(f"algorithm.phases.{i}.trials={n}" for i, n in enumerate(phases))])
     run_dir = out / "ubot-variable-risk"
     execute(cfg, run_dir, force=run_dir.exists())
@@ -148,6 +149,9 @@ def main() -> None:
     ap.add_argument("--authority", action="store_true",
                     help="also scan the policies at --scan-momentum with more arm authority (AUTHORITY)")
     ap.add_argument("--out", type=Path, default=REPO / "results" / "ubot_variable_risk")
+    ap.add_argument("--spread", type=float, default=None,
+                    help="override the momentum spread of the VBO studies (Ns; config: 0.8); the tables then go "
+                         "to the README's 'narrow spread' block")
     ap.add_argument("--readme", action="store_true", help="write the tables into this folder's README.md")
     args = ap.parse_args()
     t0 = time.time()
@@ -167,7 +171,8 @@ def main() -> None:
     for momentum in momenta:
         summaries = []
         for seed in seeds:
-            text, summary = study(momentum, phases, args.repeats, seed, args.out / f"{momentum:g}Ns" / f"seed{seed}")
+            sub = f"{momentum:g}Ns" if args.spread is None else f"{momentum:g}Ns-spread{args.spread:g}"
+            text, summary = study(momentum, phases, args.repeats, seed, args.out / sub / f"seed{seed}", args.spread)
             summaries.append(summary)
             first = first or summary
             if seed == seeds[0]:
@@ -187,12 +192,14 @@ def main() -> None:
     cmd = (f"python experiments/ubot_variable_risk/run.py --momentum {args.momentum} --phases {args.phases} "
            f"--repeats {args.repeats} "
            f"--seeds {args.seeds}" + (f" --scan --scan-momentum {args.scan_momentum} --scan-episodes {args.scan_episodes}"
-                                    if args.scan else "") + (" --authority" if args.authority else ""))
+                                    if args.scan else "") + (" --authority" if args.authority else "")
+           + (f" --spread {args.spread:g}" if args.spread is not None else ""))
     print(json.dumps({**summary, "wall_s": round(wall, 1), "command": cmd}))
     if args.readme:
         readme = HERE / "README.md"
-        block = f"<!-- measured:start -->\n`{cmd}` ({wall / 60:.1f} min)\n\n" + "\n".join(parts) + "<!-- measured:end -->"
-        readme.write_text(re.sub(r"<!-- measured:start -->.*<!-- measured:end -->", lambda _: block,
+        tag = "measured" if args.spread is None else "measured-narrow-spread"
+        block = f"<!-- {tag}:start -->\n`{cmd}` ({wall / 60:.1f} min)\n\n" + "\n".join(parts) + f"<!-- {tag}:end -->"
+        readme.write_text(re.sub(rf"<!-- {tag}:start -->.*<!-- {tag}:end -->", lambda _: block,
                                  readme.read_text(), flags=re.S))
 
 
