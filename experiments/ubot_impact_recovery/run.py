@@ -9,6 +9,7 @@ energy (all rollouts; and only the recovered ones, as Table 3.1 does for the fix
 (Behrens-Fisher) tests on cost and energy.
 
     python experiments/ubot_impact_recovery/run.py --seeds 0,1,2 --readme        # thesis budget, 3 learning runs
+    python experiments/ubot_impact_recovery/run.py --seeds 0,1,2 --landscape 150 --spread 0.1
     python experiments/ubot_impact_recovery/run.py --low-trials 20 --high-trials 20 --restarts 10 --starts 20
 """
 
