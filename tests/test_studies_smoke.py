@@ -73,3 +73,20 @@ def test_comparison_rows_regret_and_mvbo_own_pick(tmp_path: Path) -> None:
     reg = cmp.regrets(rows, ref)
     assert all(v >= 0 for d in reg.values() for vs in d.values() for v in vs)
     assert "| mvbo-own | 1 |" in cmp.format_table(cmp.summarize(reg), ref)
+
+
+def test_impact_recovery_landscape_shares_the_seeds_of_every_policy() -> None:
+    ch3 = study("ubot_impact_recovery")
+    rows = [ch3.landscape("high", n_theta=2, repeats=2, seed=0, spread=0.1)]
+    r = rows[0]
+    assert r["n_theta"] == 2 and r["repeats"] == 2 and 0 <= r["fixed_failed"] <= 2 and r["best_se"] >= 0
+    assert set(r["hand"]) == set(ch3.HAND)
+    assert r["quantiles"] == sorted(r["quantiles"])
+    assert "| high |" in ch3.landscape_table(rows)
+
+
+def test_variable_risk_scans_fixed_arms_and_every_policy() -> None:
+    vr = study("ubot_variable_risk")
+    rows = vr.scan_rollouts(9.9, 1, 0, sim={"arm_current_limit": 8.0})
+    assert rows[0][0] == "fixed arms" and len(rows) == 1 + len(vr.SCAN)
+    assert all(len(failed) == 1 and np.all(np.isfinite(c)) for _, failed, c in rows)

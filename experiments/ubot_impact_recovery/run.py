@@ -100,7 +100,7 @@ def landscape(case: str, n_theta: int, repeats: int, seed: int, spread: float | 
             "quantiles": [float(q) for q in np.quantile(change[k:], [0.1, 0.5, 0.9])],
             "share_below": {t: float(np.mean(change[k:] <= -t)) for t in (0.171, 0.3, 0.616)},
             "best_theta": [round(float(v), 3) for v in thetas[best]], "best_change": float(change[best]),
-            "best_failed": int(failed[best]), "best_se": float(cost[best].std(ddof=1) / np.sqrt(repeats) / mean[0])}
+            "best_failed": int(failed[best]), "best_se": float(cost[best].std(ddof=1) / np.sqrt(repeats) / mean[0]) if repeats > 1 else float("nan")}
 
 
 def landscape_table(rows: list[dict]) -> str:
