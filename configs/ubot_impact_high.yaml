@@ -7,6 +7,9 @@
 # Fixed arms: θ = [0, 0, 0.5, 1.0].
 #   varisk run configs/ubot_impact_high.yaml
 #   varisk evaluate results/ubot-impact-high --theta <learned> --theta 0,0,0.5,1.0 --repeats 10
+# The momentum is drawn uniformly in ± momentum_spread, which then decides most trials; the thesis
+# saw the pendulum vary very little (3.4.2). task.params.momentum_spread=0.1 narrows it: BO then
+# learns the thesis' fast back swings (experiments/ubot_impact_recovery/README.md).
 name: ubot-impact-high
 seed: 0
 task: {name: ubot_impact, params: {momentum: 6.7, momentum_spread: 1.0}}

@@ -6,6 +6,9 @@
 # policy by probability of improvement (eq. 3.11). Fixed arms: θ = [0, 0, 0.5, 1.0].
 #   varisk run configs/ubot_impact_low.yaml
 #   varisk evaluate results/ubot-impact-low --theta <learned> --theta 0,0,0.5,1.0 --repeats 10
+# The momentum is drawn uniformly in ± momentum_spread, which then decides most trials; the thesis
+# saw the pendulum vary very little (3.4.2). task.params.momentum_spread=0.1 narrows it: BO then
+# learns the thesis' fast back swings (experiments/ubot_impact_recovery/README.md).
 name: ubot-impact-low
 seed: 0
 task: {name: ubot_impact, params: {momentum: 5.6}}

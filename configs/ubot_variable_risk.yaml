@@ -6,6 +6,8 @@
 # κ = 2, 0, -1.5, -2 are evaluated 10 times each.
 #   varisk run configs/ubot_variable_risk.yaml
 #   varisk report results/ubot-variable-risk
+# In this simulator no arm policy recovers at 9.9 Ns; the study runs at 7.0 and 6.4 Ns, and at 7.0 Ns
+# with task.params.momentum_spread=0.1 (experiments/ubot_variable_risk/README.md).
 name: ubot-variable-risk
 seed: 0
 task: {name: ubot_variable_risk, params: {momentum: 9.9}}
