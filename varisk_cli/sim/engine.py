@@ -10,8 +10,9 @@ the safety rig; the bob is caught `catch_delay` after the impact so it does not 
 steps per control tick) and evaluates the sensors, the LQR, the failure and impact detectors and the
 arm controller for a whole group of episodes as a fixed number of numpy operations per tick. The
 batch is split into one group per core, each stepped on its own thread (``mujoco.rollout`` releases
-the GIL), so one group's numpy tick overlaps the other groups' physics. `simulate_reference` runs one episode at a time with ``mj_step`` in a plain
-Python loop and gives bit-identical results (tested).
+the GIL), so one group's numpy tick overlaps the other groups' physics. `simulate_reference` runs
+one episode at a time with ``mj_step`` in a plain Python loop and gives bit-identical results
+(tested).
 
 Randomness: each episode draws everything from its own ``np.random.Generator`` at the start, in a
 fixed order (momentum, sway phase, sensor noise for every tick), so an episode's trajectory does not
