@@ -170,7 +170,7 @@ def test_back_emf_enforces_the_joint_speed_limit() -> None:
 
 
 def test_thread_groups_equal_one_group_and_the_reference() -> None:
-    """A controller with ``take`` runs as one group per thread; the result must not change."""
+    """A controller with ``take`` runs as groups stepped by worker threads; the result must not change."""
     from varisk_cli.sim.policy_controllers import SplineArms
 
     thetas = np.array([[-0.5, 0.5, 0.15, 0.3], [0.0, 0.0, 0.5, 1.0], [-0.3, -0.3, 0.2, 0.4]])
@@ -183,3 +183,24 @@ def test_thread_groups_equal_one_group_and_the_reference() -> None:
         slow = simulate_reference(P, ctrl.take(np.array([i])), [moms[i]], rngs([seed]), 1.0)
         np.testing.assert_array_equal(grouped.pitch[i], slow.pitch[0])
         np.testing.assert_array_equal(grouped.energy[i], slow.energy[0])
+
+
+class FailsLate(HoldArms):
+    """Holds the arms, then raises at t >= 0.2 s in the group holding episode 1."""
+
+    def __init__(self, params: UbotParams, rows: np.ndarray | None = None) -> None:
+        super().__init__(params)
+        self.rows = np.arange(3) if rows is None else rows
+
+    def take(self, idx: np.ndarray) -> FailsLate:
+        return FailsLate(self.params, self.rows[np.asarray(idx)])
+
+    def __call__(self, obs: ArmObs) -> np.ndarray:
+        if 1 in self.rows and obs.t[0] >= 0.2:
+            raise RuntimeError("controller broke")
+        return super().__call__(obs)
+
+
+def test_an_error_in_one_thread_group_is_raised_not_hung() -> None:
+    with pytest.raises(RuntimeError, match="controller broke"):
+        simulate_batch(P, FailsLate(P), 5.6, rngs([1, 2, 3]), 0.5, nthread=2)

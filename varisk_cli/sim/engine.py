@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import mujoco
@@ -332,50 +332,126 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
     nthread = min(os.cpu_count() or 1, b) if nthread is None else nthread
     take = getattr(controller, "take", None)
     if nthread > 1 and b > 1 and take is not None:
-        # One group of episodes per thread, each stepping on its own thread: ``mujoco.rollout``
-        # releases the GIL, so one group's numpy control tick overlaps the other groups' physics
-        # instead of leaving the cores idle between ticks. Episodes are independent
-        # (each draws only from its own rng), so the result equals the one-group run.
-        groups = [g for g in np.array_split(np.arange(b), nthread) if g.size]
+        # Groups of episodes stepped by ``nthread`` worker threads: ``mujoco.rollout`` releases the
+        # GIL, so one group's numpy control tick overlaps the other groups' physics. One group more
+        # than workers, each worker advancing whichever free group is furthest behind by one tick,
+        # keeps every core busy to the end even when one core or one group is slower (a shared
+        # machine, episodes that fall cost less). Episodes are independent (each draws only from its
+        # own rng) and a group computes the same whichever thread steps it, so the result equals
+        # the one-group run.
+        n_groups = min(b, nthread + 1)
         target = np.broadcast_to(np.asarray(impact_momentum, dtype=float), (b,))
-        with ThreadPoolExecutor(max_workers=len(groups)) as ex:
-            parts = list(ex.map(lambda g: _simulate_group(
-                params, take(g), target[g].tolist(), [rngs[i] for i in g], horizon, record_hz, 1), groups))
-        return _concat(parts)
-    return _simulate_group(params, controller, impact_momentum, rngs, horizon, record_hz, nthread)
+        groups = [_Group(params, take(g), target[g].tolist(), [rngs[i] for i in g], horizon, record_hz, 1)
+                  for g in np.array_split(np.arange(b), n_groups)]
+        _step_all(groups, nthread)
+        return _concat([g.loop.result() for g in groups])
+    group = _Group(params, controller, impact_momentum, rngs, horizon, record_hz, nthread)
+    while group.tick < group.n_ticks:
+        group.step()
+    group.close()
+    return group.loop.result()
 
 
-def _simulate_group(params: UbotParams, controller: ArmController, impact_momentum: float | Sequence[float],
-                    rngs: Sequence[np.random.Generator], horizon: float, record_hz: float, nthread: int) -> BatchResult:
-    """`simulate_batch` of one group of episodes on ``nthread`` rollout threads."""
-    m, ix, loop, state, n_ticks = _setup(params, controller, impact_momentum, rngs, horizon, record_hz)
-    b, k = state.shape[0], params.control_substeps
-    if b == 0:
-        return loop.result()
-    # one chunk of episodes per thread: a control period is only k steps, so the pool's default of
-    # ~10 small chunks per thread spends a large share of each call on dispatch
-    chunk = max(1, math.ceil(b / max(nthread, 1)))
-    models = [m] * b
-    datas = [mujoco.MjData(m) for _ in range(max(nthread, 1))]
-    sens = np.stack([_initial_sensors(m, s, datas[0]) for s in state])
-    states = np.empty((b, k, ix.nstate))
-    sensors = np.empty((b, k, m.nsensordata))
-    control = np.empty((b, k, ix.nu))
-    state0 = state.copy()
-    # nthread=0: no pool, the steps run on this thread (saves a hand-off to a pool thread per tick)
-    with mujoco.rollout.Rollout(nthread=nthread if nthread > 1 else 0) as pool:
-        for tick in range(n_ticks):
-            control[:] = loop.controls(tick, state, sens)[:, None, :]
-            pool.rollout(models, datas, state, control, nstep=k, state=states, sensordata=sensors,
-                         skip_checks=True, control_spec=mujoco.mjtState.mjSTATE_CTRL.value,
-                         initial_warmstart=None, chunk_size=chunk)
-            loop.advance(tick, states, sensors)
-            if loop.any_diverged:  # a diverged episode restarts from its initial state, frozen
-                state = np.where(loop.diverged[:, None], state0, states[:, -1])
-                sens = np.where(loop.diverged[:, None], 0.0, sensors[:, -1])
-            else:
-                state, sens = states[:, -1].copy(), sensors[:, -1].copy()
-    return loop.result()
+class _Group:
+    """Episodes simulated together, advanced one control tick per `step`, on ``nthread`` rollout
+    threads (1: on the calling thread)."""
+
+    def __init__(self, params: UbotParams, controller: ArmController, impact_momentum: float | Sequence[float],
+                 rngs: Sequence[np.random.Generator], horizon: float, record_hz: float, nthread: int) -> None:
+        m, ix, self.loop, state, self.n_ticks = _setup(params, controller, impact_momentum, rngs, horizon, record_hz)
+        b, k = state.shape[0], params.control_substeps
+        self.tick = 0
+        if b == 0:
+            self.n_ticks = 0
+        # one chunk of episodes per thread: a control period is only k steps, so the pool's default
+        # of ~10 small chunks per thread spends a large share of each call on dispatch
+        self.chunk = max(1, math.ceil(b / max(nthread, 1)))
+        self.k, self.models = k, [m] * b
+        self.datas = [mujoco.MjData(m) for _ in range(max(nthread, 1))]
+        self.state, self.state0 = state, state.copy()
+        self.sens = np.stack([_initial_sensors(m, s, self.datas[0]) for s in state]) if b else np.empty((0, m.nsensordata))
+        self.states = np.empty((b, k, ix.nstate))
+        self.sensors = np.empty((b, k, m.nsensordata))
+        self.control = np.empty((b, k, ix.nu))
+        # nthread=1 → no pool, the steps run on the calling thread (no hand-off to a pool thread per tick)
+        self.pool: mujoco.rollout.Rollout | None = mujoco.rollout.Rollout(nthread=nthread if nthread > 1 else 0)
+
+    def step(self) -> None:
+        """Simulate the next control period of every episode; closes the rollout pool after the last."""
+        loop, tick, states, sensors = self.loop, self.tick, self.states, self.sensors
+        assert self.pool is not None
+        self.control[:] = loop.controls(tick, self.state, self.sens)[:, None, :]
+        self.pool.rollout(self.models, self.datas, self.state, self.control, nstep=self.k, state=states,
+                          sensordata=sensors, skip_checks=True, control_spec=mujoco.mjtState.mjSTATE_CTRL.value,
+                          initial_warmstart=None, chunk_size=self.chunk)
+        loop.advance(tick, states, sensors)
+        if loop.any_diverged:  # a diverged episode restarts from its initial state, frozen
+            self.state = np.where(loop.diverged[:, None], self.state0, states[:, -1])
+            self.sens = np.where(loop.diverged[:, None], 0.0, sensors[:, -1])
+        else:
+            self.state, self.sens = states[:, -1].copy(), sensors[:, -1].copy()
+        self.tick += 1
+        if self.tick >= self.n_ticks:
+            self.close()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.close()
+            self.pool = None
+
+
+def _step_all(groups: list[_Group], n_workers: int) -> None:
+    """Run every group to its last tick on ``n_workers`` threads, least-advanced free group first.
+    An exception in one step stops all workers and is raised here."""
+    cond = threading.Condition()
+    busy = [False] * len(groups)
+    errors: list[BaseException] = []
+
+    def next_group() -> int | None:
+        with cond:
+            while True:
+                if errors:
+                    return None
+                free = [i for i, g in enumerate(groups) if not busy[i] and g.tick < g.n_ticks]
+                if free:
+                    i = min(free, key=lambda j: groups[j].tick)
+                    busy[i] = True
+                    return i
+                if not any(busy):
+                    return None  # all done
+                cond.wait()
+
+    def work() -> None:
+        while (i := next_group()) is not None:
+            try:
+                groups[i].step()
+            except BaseException as err:
+                with cond:
+                    errors.append(err)
+            finally:
+                with cond:
+                    busy[i] = False
+                    cond.notify_all()
+
+    threads = [threading.Thread(target=work, daemon=True) for _ in range(min(n_workers, len(groups)))]
+    try:
+        for t in threads:
+            t.start()
+        try:
+            for t in threads:
+                t.join()
+        except BaseException as err:  # e.g. Ctrl-C: let the workers finish their step, then stop
+            with cond:
+                errors.append(err)
+                cond.notify_all()
+            for t in threads:
+                t.join()
+            raise
+    finally:
+        for g in groups:
+            g.close()
+    if errors:
+        raise errors[0]
 
 
 def simulate_reference(params: UbotParams, controller: ArmController,
