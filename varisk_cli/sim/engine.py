@@ -346,9 +346,11 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
         _step_all(groups, nthread)
         return _concat([g.loop.result() for g in groups])
     group = _Group(params, controller, impact_momentum, rngs, horizon, record_hz, nthread)
-    while group.tick < group.n_ticks:
-        group.step()
-    group.close()
+    try:
+        while group.tick < group.n_ticks:
+            group.step()
+    finally:
+        group.close()
     return group.loop.result()
 
 
