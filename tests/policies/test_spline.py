@@ -129,3 +129,17 @@ def test_bad_settings_are_user_errors() -> None:
         policy(max_speed=0.0)
     with pytest.raises(UserError, match="alpha_shoulder"):
         CubicSpline({"t_wp": (0, 1), "t_f": (0, 1)})
+
+
+def test_thesis_policies_of_section_3_4_are_feasible() -> None:
+    """θ_low and θ_high of sec. 3.4 (reported to 3 decimals, θ_high on the rounded-down boundary)."""
+    pol = CubicSpline(dict(CubicSpline.default_bounds))
+    for theta in ([-0.681, 0.681, 0.174, 1.5], [-0.562, -0.562, 0.143, 1.478]):
+        assert pol.violation(np.array(theta)) == ""
+    # beyond the rounding tolerance the speed limit still binds
+    assert pol.violation(np.array([-0.562, -0.562, 0.142, 1.478]))
+
+
+def test_spline_tolerance_must_be_small() -> None:
+    with pytest.raises(UserError, match="tolerance"):
+        CubicSpline(dict(CubicSpline.default_bounds), tolerance=0.5)

@@ -15,10 +15,12 @@ That is the default (``speed_factor`` k = 1). A cubic with zero end velocities m
 peaks at 1.5·|Δα|/Δt, so with k = 1 the *reference* may ask for up to 1.5 v and the motors (whose
 back-EMF caps the speed) lag behind it; k = 1.5 makes every reference respect the limit. The
 constraints are written per joint with |Δα| smoothed to sqrt(Δα² + δ²) so that they are
-differentiable everywhere; this is conservative by at most k·δ/v seconds::
+differentiable everywhere; this is conservative by at most k·δ/v seconds. The thesis reports its
+θ to three decimals and its θ_high = [-0.562, -0.562, 0.143, 1.478] lies on the boundary rounded
+down (0.562/(5π/4) = 0.1431 s), so the times are allowed a rounding tolerance ε (default 0.5 ms)::
 
-    c_{wp,j} = k·sqrt(Δα_j² + δ²)/v − t_wp          <= 0   (eq. 3.8), j ∈ {shoulder, elbow}
-    c_{f,j}  = k·sqrt(Δα_j² + δ²)/v − (t_f − t_wp)  <= 0   (eq. 3.9)
+    c_{wp,j} = k·sqrt(Δα_j² + δ²)/v − t_wp − ε          <= 0   (eq. 3.8), j ∈ {shoulder, elbow}
+    c_{f,j}  = k·sqrt(Δα_j² + δ²)/v − (t_f − t_wp) − ε  <= 0   (eq. 3.9)
 """
 
 from __future__ import annotations
@@ -131,6 +133,7 @@ class CubicSpline(Policy):
         "max_speed": (5 * np.pi / 4, "joint speed limit v of eqs 3.8-3.9 (rad/s); uBot-5: 5π/4"),
         "smoothing": (0.01, "δ (rad) in the smoothed |Δα| ≈ sqrt(Δα² + δ²) of the speed constraints"),
         "speed_factor": (1.0, "k in d = k·|Δα|/v: 1 = the thesis' minimum time at full speed; 1.5 = the cubic's peak speed never exceeds v"),
+        "tolerance": (0.0005, "ε (s) allowed on the time constraints: the rounding of θ reported to 3 decimals"),
     }
     #: Eqs 3.6-3.9 as a box; t_wp's lower limit d(α) is enforced by the constraints instead.
     default_bounds: ClassVar[dict[str, tuple[float, float]]] = {
@@ -146,6 +149,9 @@ class CubicSpline(Policy):
         for key in ("max_speed", "smoothing", "speed_factor"):
             if not float(merged[key]) > 0:
                 raise UserError(f"policy.settings.{key}", "must be positive", value=merged[key])
+        if not 0.0 <= float(merged["tolerance"]) <= 0.01:
+            raise UserError("policy.settings.tolerance", "must lie in [0, 0.01] s", value=merged["tolerance"])
+        self.tolerance = float(merged["tolerance"])
         self.nominal = np.array([float(merged["nominal_shoulder"]), float(merged["nominal_elbow"])])
         self.max_speed = float(merged["max_speed"])
         self.smoothing = float(merged["smoothing"])
@@ -160,11 +166,11 @@ class CubicSpline(Policy):
                 "shoulder speed back to nominal (eq. 3.9)", "elbow speed back to nominal (eq. 3.9)"]
 
     def constraints(self, theta: Array) -> tuple[Array, Array]:
-        """c (4,) = [d_s − t_wp, d_e − t_wp, d_s − (t_f − t_wp), d_e − (t_f − t_wp)], dc (4, 4)."""
+        """c (4,) = [d_s − t_wp, d_e − t_wp, d_s − (t_f − t_wp), d_e − (t_f − t_wp)] − ε, dc (4, 4)."""
         theta = np.asarray(theta, dtype=float)
         d, dd = min_times(theta, self.nominal, self.max_speed, self.smoothing, self.speed_factor)
         t_wp, t_f = theta[2], theta[3]
-        c = np.array([d[0] - t_wp, d[1] - t_wp, d[0] - (t_f - t_wp), d[1] - (t_f - t_wp)])
+        c = np.array([d[0] - t_wp, d[1] - t_wp, d[0] - (t_f - t_wp), d[1] - (t_f - t_wp)]) - self.tolerance
         dc = np.array([
             [dd[0], 0.0, -1.0, 0.0],
             [0.0, dd[1], -1.0, 0.0],
