@@ -1,4 +1,4 @@
-# uBot-5 impact recovery, high impact (thesis 3.3-3.4): a 6.7 ± 1.0 Ns pendulum strike, where the
+# uBot-5 impact recovery, high impact (thesis 3.3-3.4): a 6.7 Ns pendulum strike, where the
 # fixed-arm robot fails about half the time. Symmetric cubic-spline arm motions
 # θ = [alpha_shoulder, alpha_elbow, t_wp, t_f] under constraints 3.6-3.9, cost 3.10 (g = 0.001,
 # 0.005 after a failure). Bayesian optimisation of the expected cost with a MAP GP (log-length-scale
@@ -7,12 +7,12 @@
 # Fixed arms: θ = [0, 0, 0.5, 1.0].
 #   varisk run configs/ubot_impact_high.yaml
 #   varisk evaluate results/ubot-impact-high --theta <learned> --theta 0,0,0.5,1.0 --repeats 10
-# The momentum is drawn uniformly in ± momentum_spread, which then decides most trials; the thesis
-# saw the pendulum vary very little (3.4.2). task.params.momentum_spread=0.1 narrows it: BO then
-# learns the thesis' fast back swings (experiments/ubot_impact_recovery/README.md).
+# The momentum varies little from trial to trial (normal, s.d. 0.1 Ns: the thesis' pendulum "varied
+# very little", 3.4.2; its ± is the video estimate's measurement error); the balancing sway's phase
+# at impact is the source of variance. task.params.momentum_spread adds a uniform ± draw.
 name: ubot-impact-high
 seed: 0
-task: {name: ubot_impact, params: {momentum: 6.7, momentum_spread: 1.0}}
+task: {name: ubot_impact, params: {momentum: 6.7}}
 policy:
   kind: spline
   bounds: {alpha_shoulder: [-1.5, 1.5], alpha_elbow: [-1.0, 1.0], t_wp: [0.05, 1.0], t_f: [0.1, 1.5]}

@@ -1,4 +1,4 @@
-# uBot-5 impact recovery, low impact (thesis 3.3-3.4): a 5.6 ± 0.8 Ns pendulum strike, symmetric
+# uBot-5 impact recovery, low impact (thesis 3.3-3.4): a 5.6 Ns pendulum strike, symmetric
 # cubic-spline arm motions θ = [alpha_shoulder, alpha_elbow, t_wp, t_f] under constraints 3.6-3.9,
 # cost 3.10 (g = 0.001, 0.005 after a failure). Bayesian optimisation of the expected cost with a
 # MAP GP (log-length-scale prior N(0, 3²), 30 restarts) and EI (ξ = 0.1·σ_f, 40 restarts): 30
@@ -6,9 +6,9 @@
 # policy by probability of improvement (eq. 3.11). Fixed arms: θ = [0, 0, 0.5, 1.0].
 #   varisk run configs/ubot_impact_low.yaml
 #   varisk evaluate results/ubot-impact-low --theta <learned> --theta 0,0,0.5,1.0 --repeats 10
-# The momentum is drawn uniformly in ± momentum_spread, which then decides most trials; the thesis
-# saw the pendulum vary very little (3.4.2). task.params.momentum_spread=0.1 narrows it: BO then
-# learns the thesis' fast back swings (experiments/ubot_impact_recovery/README.md).
+# The momentum varies little from trial to trial (normal, s.d. 0.1 Ns: the thesis' pendulum "varied
+# very little", 3.4.2; its ± is the video estimate's measurement error); the balancing sway's phase
+# at impact is the source of variance. task.params.momentum_spread adds a uniform ± draw.
 name: ubot-impact-low
 seed: 0
 task: {name: ubot_impact, params: {momentum: 5.6}}

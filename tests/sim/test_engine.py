@@ -118,7 +118,9 @@ def test_small_impact_is_detected_and_recovered() -> None:
     r = simulate_batch(P, HoldArms(P), 5.6, rngs([6]), 3.0)
     assert not r.failed[0]
     assert 0.4 < r.impact_time[0] < 0.7
-    assert np.max(r.pitch[0]) > 0.05
+    after = r.t > r.impact_time[0]
+    assert np.max(r.pitch[0][after]) > 0.02  # the strike pitches the robot forward, the LQR catches it
+    assert np.max(r.pitch_rate[0][after]) > 1.0
 
 
 def test_non_finite_control_is_flagged_not_raised() -> None:
@@ -204,3 +206,52 @@ class FailsLate(HoldArms):
 def test_an_error_in_one_thread_group_is_raised_not_hung() -> None:
     with pytest.raises(RuntimeError, match="controller broke"):
         simulate_batch(P, FailsLate(P), 5.6, rngs([1, 2, 3]), 0.5, nthread=2)
+
+
+def test_reference_runs_each_episodes_own_theta() -> None:
+    """Given a multi-θ controller, the reference runs episode i with θ_i (via ``take``), as the batch does."""
+    from varisk_cli.sim.policy_controllers import SplineArms
+
+    thetas = np.array([[-0.5, 0.5, 0.15, 0.3], [0.0, 0.0, 0.5, 1.0]])
+    ctrl = SplineArms(thetas, P, [0.0, 0.0])
+    fast = simulate_batch(P, ctrl, 6.7, rngs([8, 9]), 1.0)
+    slow = simulate_reference(P, ctrl, 6.7, rngs([8, 9]), 1.0)
+    np.testing.assert_array_equal(fast.arm_q, slow.arm_q)
+    assert not np.array_equal(slow.arm_q[0], slow.arm_q[1])
+
+
+class ThetasWithoutTake:
+    """Carries one policy per episode but cannot select them: the reference must refuse it."""
+
+    mode: ArmMode = "pd"
+    thetas = np.zeros((2, 4))
+
+    def __call__(self, obs: ArmObs) -> np.ndarray:
+        return np.zeros((obs.q.shape[0], 2, 8))
+
+
+def test_reference_refuses_a_multi_theta_controller_without_take() -> None:
+    with pytest.raises(ValueError, match="take"):
+        simulate_reference(P, ThetasWithoutTake(), 5.6, rngs([1, 2]), 0.1)
+
+
+def test_terminal_voltage_and_power_follow_the_motor_equation() -> None:
+    """v = i·R + K·G·q̇ for every arm motor (q̇ from the state, not from the actuator), and the eq. 4.43
+    integrand is Σ |v|·|i|."""
+    from varisk_cli.sim.model import ARM_JOINTS, MOTORS
+
+    r = simulate_batch(P, PowerPulse(), 6.7, rngs([4]), 1.0)
+    cols = [MOTORS.index(j) for j in ARM_JOINTS]
+    expect = r.current[..., cols] * P.arm_motor_resistance + P.arm_motorconst * P.arm_gear * r.arm_qd
+    np.testing.assert_allclose(r.voltage[..., cols], expect, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(r.terminal_power, np.sum(np.abs(r.voltage) * np.abs(r.current), axis=-1),
+                               rtol=1e-12)
+
+
+def test_momentum_varies_little_from_trial_to_trial() -> None:
+    """Default momentum draw: normal with s.d. `momentum_sd` (0.1 Ns), no uniform spread."""
+    draws = np.array([6.7 + P.momentum_sd * g.standard_normal() + g.uniform(-P.momentum_spread, P.momentum_spread)
+                      for g in rngs(list(range(400)))])
+    r = simulate_batch(P, HoldArms(P), 6.7, rngs(list(range(400))), 0.005)
+    np.testing.assert_allclose(r.momentum, draws)
+    assert abs(np.std(r.momentum) - 0.1) < 0.015 and P.momentum_spread == 0.0

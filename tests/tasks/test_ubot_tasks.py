@@ -110,7 +110,8 @@ def test_weights_reproduce_g_of_eq_3_10_after_a_failure() -> None:
     s, dt = r.series, 0.01
     w = s["in_window"].astype(bool)
     g = np.where(s["failure"].astype(bool), 0.005, 0.001)
-    direct = np.sum((s["wheel_x"] ** 2 + s["wheel_v"] ** 2 + g * s["power"])[w]) * dt
+    # the wheel term is in cm (WHEEL_UNIT = 1e4 per m²), the energy in J
+    direct = np.sum((1e4 * (s["wheel_x"] ** 2 + s["wheel_v"] ** 2) + g * s["power"])[w]) * dt
     assert total_cost(r.terms, task.default_weights) == pytest.approx(direct, rel=1e-12)
     assert 0 < r.terms["energy_failed"] < r.terms["energy"]
 
@@ -118,6 +119,10 @@ def test_weights_reproduce_g_of_eq_3_10_after_a_failure() -> None:
     rv = vr.rollout(POWERS[0], np.random.default_rng(1))
     assert rv.failed and rv.terms["failure"] == 1.0
     assert total_cost(rv.terms, vr.default_weights) == pytest.approx(5.0 + 0.1 * rv.terms["energy"])
+    # eq. 4.43 integrates each motor's own V(t)·|I(t)|, not the 13.1 V supply times the current
+    wv = rv.series["in_window"].astype(bool)
+    assert rv.terms["energy"] == pytest.approx(np.sum(rv.series["terminal_power"][wv]) * dt, rel=1e-12)
+    assert rv.terms["energy"] != pytest.approx(np.sum(rv.series["power"][wv]) * dt, rel=1e-3)
 
 
 def test_no_failure_without_the_detector_firing() -> None:

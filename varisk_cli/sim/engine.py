@@ -34,7 +34,7 @@ import numpy as np
 from varisk_cli.sim.arms import ArmController, ArmObs
 from varisk_cli.sim.lqr import BalanceLqr, design_lqr
 from varisk_cli.sim.model import UbotIndex, build_model, initial_state, model_index, release_angle
-from varisk_cli.sim.motors import motor_current, ordered_sum, supply_power, terminal_voltage
+from varisk_cli.sim.motors import motor_current, ordered_sum, supply_power, terminal_power, terminal_voltage
 from varisk_cli.sim.params import UbotParams
 
 Array = np.ndarray
@@ -58,7 +58,8 @@ class BatchResult:
         arm_q, arm_qd: (B, T, 8) arm joint angles (rad) and velocities (rad/s), `ARM_JOINTS` order.
         current: (B, T, 11) motor currents (A), `MOTORS` order.
         voltage: (B, T, 11) motor terminal voltages (V).
-        power: (B, T) supply power V·Σ|I| (W), the integrand of eqs. 3.10 and 4.43.
+        power: (B, T) supply power V·Σ|I| (W), the integrand of eq. 3.10.
+        terminal_power: (B, T) Σ_motors |v|·|i| with each motor's terminal voltage (W), eq. 4.43.
         energy: (B,) ∫ V·Σ|I| dt over the episode (J), integrated at the physics rate.
         motor_energy: (B, 11) the same per motor (J).
         energy_after_failure: (B,) the part of ``energy`` drawn after the failure (J), for g(x) in 3.10.
@@ -81,6 +82,7 @@ class BatchResult:
     current: Array
     voltage: Array
     power: Array
+    terminal_power: Array
     energy: Array
     motor_energy: Array
     energy_after_failure: Array
@@ -116,7 +118,7 @@ class _Loop:
         noise = np.empty((b, n_ticks, _N_NOISE))
         for i, rng in enumerate(rngs):
             target = float(momentum_target[i])
-            offset = rng.uniform(-p.momentum_spread, p.momentum_spread)
+            offset = p.momentum_sd * rng.standard_normal() + rng.uniform(-p.momentum_spread, p.momentum_spread)
             self.momentum[i] = max(target + offset, 0.0) if target > 0.0 else 0.0
             self.sway_phase[i] = rng.uniform(0.0, 2.0 * math.pi)
             noise[i] = rng.standard_normal((n_ticks, _N_NOISE))
@@ -264,11 +266,12 @@ class _Loop:
         rec, p, ix = self.rec, self.p, self.ix
         detect = np.where(np.isfinite(self.detect_time), self.detect_time, np.nan)
         current = motor_current(rec["frc"], ix.motorconst)
+        voltage = terminal_voltage(current, rec["vel"], ix.motorconst, ix.resistance)
         return BatchResult(
             t=self.t_rec, pitch=rec["pitch"], pitch_rate=rec["pitch_rate"], wheel_x=rec["wheel_x"],
             wheel_v=rec["wheel_v"], arm_q=rec["arm_q"], arm_qd=rec["arm_qd"], current=current,
-            voltage=terminal_voltage(current, rec["vel"], ix.motorconst, ix.resistance),
-            power=supply_power(current, p.supply_voltage), energy=ordered_sum(self.motor_energy, axis=1),
+            voltage=voltage, power=supply_power(current, p.supply_voltage),
+            terminal_power=terminal_power(current, voltage), energy=ordered_sum(self.motor_energy, axis=1),
             motor_energy=self.motor_energy,
             energy_after_failure=ordered_sum(self.motor_energy_after_failure, axis=1), failed=self.failed.copy(),
             fail_time=self.fail_time, impact_time=detect, momentum=self.momentum,
@@ -318,8 +321,9 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
         params: simulation parameters.
         controller: arm controller evaluated for the whole batch each control tick; its ``mode``
             ("pd" or "power") selects the arm actuation.
-        impact_momentum: target bob momentum (Ns), scalar or (B,); the drawn momentum is uniform within
-            ± `momentum_spread`. 0 means no impact (the bob hangs at rest).
+        impact_momentum: target bob momentum (Ns), scalar or (B,); the drawn momentum adds a normal
+            offset of s.d. `momentum_sd` and a uniform one within ± `momentum_spread`. 0 means no
+            impact (the bob hangs at rest).
         rngs: one Generator per episode; its only source of randomness.
         horizon: episode length from the bob's release (s).
         record_hz: sampling rate of the returned series (must divide the control rate).
@@ -460,13 +464,24 @@ def simulate_reference(params: UbotParams, controller: ArmController,
                        impact_momentum: float | Sequence[float], rngs: Sequence[np.random.Generator],
                        horizon: float, *, record_hz: float = 100.0) -> BatchResult:
     """The slow reference for `simulate_batch`: each episode alone, one ``mj_step`` per Python
-    iteration. Same arguments and result."""
+    iteration. Same arguments and result.
+
+    Episode i is run with ``controller.take([i])`` (its own θ). A controller without ``take`` must
+    command every episode alike; one that carries per-episode policies (a ``thetas`` array) but no
+    ``take`` is refused rather than run with the first episode's θ for all.
+    """
     n = len(rngs)
     target = np.broadcast_to(np.asarray(impact_momentum, dtype=float), (n,))
+    take = getattr(controller, "take", None)
+    thetas = getattr(controller, "thetas", None)
+    if take is None and thetas is not None and n > 1:
+        raise ValueError("simulate_reference: the controller carries one policy per episode but has no take(idx); "
+                         "give it take() or simulate one episode at a time")
     parts = []
     n_warn = len(mujoco.mjtWarning.__members__) - 1
     for i in range(n):
-        m, ix, loop, state, n_ticks = _setup(params, controller, [float(target[i])], rngs[i:i + 1], horizon,
+        ctl = take(np.array([i])) if take is not None else controller
+        m, ix, loop, state, n_ticks = _setup(params, ctl, [float(target[i])], rngs[i:i + 1], horizon,
                                              record_hz)
         k = params.control_substeps
         d = mujoco.MjData(m)

@@ -102,6 +102,7 @@ def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd") -> str:
     wheel_armature = p.wheel_rotor_inertia * p.wheel_gear**2
     shoulder_y = wy / 2.0 + 0.04
     ts, td = p.bob_timeconst, p.bob_dampratio
+    mu = p.tyre_friction
     return f"""<mujoco model="ubot5">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{p.timestep:.9g}" integrator="implicitfast">
@@ -118,11 +119,11 @@ def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd") -> str:
       <geom name="base" type="box" size="0.07 0.13 0.05" pos="0 0 0.02" mass="{p.base_mass:.9g}"/>
       <body name="wheel_l" pos="0 {p.wheel_track / 2:.9g} 0">
         <joint name="wheel_l" axis="0 1 0" damping="0" armature="{wheel_armature:.9g}"/>
-        <geom name="wheel_l" type="sphere" size="{r:.9g}" mass="{p.wheel_mass:.9g}"/>
+        <geom name="wheel_l" type="sphere" size="{r:.9g}" mass="{p.wheel_mass:.9g}" friction="{mu:.9g} 0.01 0.001"/>
       </body>
       <body name="wheel_r" pos="0 {-p.wheel_track / 2:.9g} 0">
         <joint name="wheel_r" axis="0 1 0" damping="0" armature="{wheel_armature:.9g}"/>
-        <geom name="wheel_r" type="sphere" size="{r:.9g}" mass="{p.wheel_mass:.9g}"/>
+        <geom name="wheel_r" type="sphere" size="{r:.9g}" mass="{p.wheel_mass:.9g}" friction="{mu:.9g} 0.01 0.001"/>
       </body>
       <body name="torso" pos="0 0 {p.trunk_height:.9g}">
         <joint name="trunk_yaw" axis="0 0 1" range="-1.5 1.5"/>

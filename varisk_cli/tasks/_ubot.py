@@ -1,7 +1,9 @@
 """What the two uBot-5 impact tasks share: parameters, the batched rollout, the cost window.
 
 An episode (`varisk_cli.sim.engine`): the robot balances on its fixed LQR, the pendulum bob is
-released at t = 0 with a momentum drawn uniformly in ``momentum ± momentum_spread`` and strikes the
+released at t = 0 with a momentum drawn around ``momentum`` (normal, s.d. `UbotParams.momentum_sd` =
+0.1 Ns: the thesis' pendulum "varied very little between trials"; plus an optional uniform
+± ``momentum_spread``) and strikes the
 torso's back ~0.55 s later; the IMU detects the impact at t_d and the arm controller takes over
 `UbotParams.response_delay` (~50 ms, sec. 3.3.2) later. The simulation runs ``pre_impact + horizon``
 seconds and is sampled at ``record_hz`` (thesis: 100 Hz).
@@ -71,7 +73,9 @@ class UbotTaskParams:
     momentum: float = field(default=5.6, metadata={
         "doc": "target impact momentum of the pendulum bob (Ns); thesis: 5.6 (low), 6.7 (high), 9.9 (4.4.3)"})
     momentum_spread: float | None = field(default=None, metadata={
-        "doc": "half-width of the uniform momentum draw (Ns); null: UbotParams.momentum_spread (0.8, thesis ±0.8)"})
+        "doc": "half-width of a uniform momentum draw added to the normal one of s.d. UbotParams.momentum_sd "
+               "(0.1 Ns) (Ns); null: UbotParams.momentum_spread (0). The thesis' ±0.8/±1.0 Ns is the video "
+               "estimate's measurement error, not a trial-to-trial spread"})
     horizon: float = field(default=3.5, metadata={"doc": "cost window T after the detected impact (s); thesis: 3.5"})
     pre_impact: float = field(default=0.6, metadata={
         "doc": "simulated time from the bob's release to the start of the nominal window (s); "
@@ -96,6 +100,7 @@ class Window:
     wheel: Array
     energy: Array
     energy_failed: Array
+    energy_terminal: Array
     failed: Array
 
 
@@ -103,8 +108,9 @@ def window_integrals(res: BatchResult, horizon: float, pre_impact: float, record
     """Rectangle-rule integrals over the cost window (module docstring) of every episode of ``res``.
 
     wheel = Σ_W (x_wheel² + ẋ_wheel²)/f (m²·s + m²/s), energy = Σ_W V·Σ|I| / f (J),
-    energy_failed = the part of energy with t_k >= t_fail (J); failed = the detector latched
-    inside W. NaN samples (after a divergence) count as 0.
+    energy_failed = the part of energy with t_k >= t_fail (J), energy_terminal = Σ_W Σ_motors |v|·|i| / f
+    with each motor's terminal voltage (J, eq. 4.43); failed = the detector latched inside W. NaN
+    samples (after a divergence) count as 0.
     """
     dt = 1.0 / record_hz
     eps = 1e-9
@@ -121,6 +127,7 @@ def window_integrals(res: BatchResult, horizon: float, pre_impact: float, record
         wheel=np.sum(square * mask, axis=1) * dt,
         energy=np.sum(power * mask, axis=1) * dt,
         energy_failed=np.sum(power * (mask & after_fail), axis=1) * dt,
+        energy_terminal=np.sum(np.nan_to_num(res.terminal_power) * mask, axis=1) * dt,
         failed=failed,
     )
 
@@ -134,7 +141,8 @@ class UbotTask(Task):
     ``rollout`` series (R samples at ``record_hz`` from the release): ``t`` (s), ``pitch`` (rad,
     positive forward), ``pitch_rate`` (rad/s), ``wheel_x`` (m), ``wheel_v`` (m/s), ``arm_q`` (R, 8)
     arm joint angles in `ARM_JOINTS` order (rad), ``current`` (R, 11) motor currents in `MOTORS`
-    order (A), ``power`` V·Σ|I| (W), ``failure`` (the latched failure bit, 0/1), ``in_window`` (0/1).
+    order (A), ``power`` V·Σ|I| (W), ``terminal_power`` Σ|v|·|i| with each motor's terminal voltage (W),
+    ``failure`` (the latched failure bit, 0/1), ``in_window`` (0/1).
     ``info``: ``momentum`` drawn (Ns), ``impact_time`` (detection, s, NaN if none), ``fail_time``
     (s, NaN if none), ``window_start`` (s), ``sway_phase`` (rad), ``energy_total`` (J over the whole
     simulation, integrated at the physics rate).
@@ -217,6 +225,7 @@ class UbotTask(Task):
             series = {
                 "t": res.t, "pitch": res.pitch[i], "pitch_rate": res.pitch_rate[i], "wheel_x": res.wheel_x[i],
                 "wheel_v": res.wheel_v[i], "arm_q": res.arm_q[i], "current": res.current[i], "power": res.power[i],
+                "terminal_power": res.terminal_power[i],
                 "failure": failure.astype(np.uint8), "in_window": w.mask[i].astype(np.uint8),
             }
             info = {"momentum": float(res.momentum[i]), "impact_time": float(res.impact_time[i]),

@@ -1,8 +1,8 @@
 """Impact recovery of the uBot-5 with cubic-spline arm motions (thesis ch. 3, sec. 3.3-3.4).
 
 The simulated robot (`varisk_cli.sim`) is struck in the back by the 3.3 kg pendulum bob with a
-momentum drawn uniformly in ``momentum ± momentum_spread`` (thesis: 5.6 ± 0.8 Ns low, 6.7 ± 1.0 Ns
-high). About 50 ms after the IMU detects the impact both arms follow the symmetric cubic spline of
+momentum drawn around ``momentum`` (thesis: 5.6 Ns low, 6.7 Ns high; normal trial-to-trial variation
+of s.d. 0.1 Ns, see `varisk_cli.tasks._ubot`). About 50 ms after the IMU detects the impact both arms follow the symmetric cubic spline of
 θ = [alpha_shoulder, alpha_elbow, t_wp, t_f] (`varisk_cli.policies.spline`, eqs. 3.1-3.5, zero
 waypoint velocities), tracked by the fixed joint PD drivers; the constraints 3.6-3.9 are checked
 before anything is simulated. The fixed-arm control policy of sec. 3.4 is any θ whose waypoint is
@@ -14,13 +14,16 @@ Cost (eq. 3.10), over the T = 3.5 s window after the impact sampled at 100 Hz (`
 
 reported as named terms so that J = Σ_k w_k·term_k with the default weights:
 
-    wheel          ∫ x_wheel² + ẋ_wheel² dt         (SI: m and m/s)      weight 1
+    wheel          ∫ x_wheel² + ẋ_wheel² dt         (x in cm, ẋ in cm/s) weight 1
     energy         ∫ I·V dt                          (J)                  weight 0.001
     energy_failed  ∫ I·V dt from the failure on      (J; 0 if none)       weight 0.004 (0.001 + 0.004 = 0.005)
     diverged       1 if the simulation diverged      (-)                  weight 100 (a finite penalty)
 
-The wheel term is in SI units; the thesis' absolute costs (~1.3e3-4.5e3) suggest another length
-unit, so compare relative changes with it (the weights are a config setting: ``cost.weights``).
+Unit convention: the wheel term is in centimetres (cm²·s + cm²/s, `WHEEL_UNIT` × the SI value) and the
+energy in joules, integrated by the rectangle rule over the 100 Hz samples. That is the convention
+that reproduces the thesis' magnitudes: its fixed-arm cost at 5.6 Ns is 1554.59 of which the energy
+term is 0.001 × 194.03 J = 0.19 (sec. 3.4, Table 3.1); in SI units the energy would instead be about
+a third of the cost and the learning would trade off something else.
 """
 
 from __future__ import annotations
@@ -42,6 +45,9 @@ from varisk_cli.tasks.registry import register_task
 
 Array = np.ndarray
 
+#: m² → cm²: the wheel term of eq. 3.10 in the thesis' magnitudes (module docstring).
+WHEEL_UNIT = 1.0e4
+
 
 @dataclass(frozen=True)
 class ImpactParams(UbotTaskParams):
@@ -58,8 +64,8 @@ class UbotImpact(UbotTask):
     name = "ubot_impact"
     summary = "uBot-5 recovers from a pendulum impact with cubic-spline arm motions (thesis ch. 3, eq. 3.10)"
     cost_terms: ClassVar[dict[str, str]] = {
-        "wheel": "∫ x_wheel² + ẋ_wheel² dt over the 3.5 s after the impact (m²·s + m²/s)",
-        "energy": "∫ I(t)·V dt, the electrical energy of all 11 motors over the window (J)",
+        "wheel": "∫ x_wheel² + ẋ_wheel² dt over the 3.5 s after the impact, x in cm and ẋ in cm/s (cm²·s + cm²/s)",
+        "energy": "∫ I(t)·V dt, all 11 motors' total absolute current at the 13.1 V system voltage, over the window (J)",
         "energy_failed": "∫ I(t)·V dt from the latched failure to the window's end (J); 0 without failure",
         "diverged": "1 if the simulation diverged (numerically unstable), else 0",
     }
@@ -87,5 +93,5 @@ class UbotImpact(UbotTask):
         return SplineArms(thetas, self.sim_params, self.nominal)
 
     def terms(self, w: Window, res: BatchResult, i: int) -> dict[str, float]:
-        return {"wheel": float(w.wheel[i]), "energy": float(w.energy[i]),
+        return {"wheel": WHEEL_UNIT * float(w.wheel[i]), "energy": float(w.energy[i]),
                 "energy_failed": float(w.energy_failed[i]), "diverged": float(res.diverged[i])}

@@ -1,6 +1,7 @@
 """Variable-risk impact recovery of the uBot-5 with exponential arm power (thesis sec. 4.4.3).
 
-The simulated robot is struck by the pendulum with 9.9 ± 0.8 Ns, which the wheel LQR alone cannot
+The simulated robot is struck by the pendulum with 9.9 Ns (the thesis' 9.9 ± 0.8 Ns; ± is its measurement
+error, here a trial-to-trial s.d. of 0.1 Ns), which the wheel LQR alone cannot
 absorb. About 50 ms after the IMU detects the impact every arm joint is driven with the commanded
 motor power τ_i(t) = e^{−λ_i t} (`varisk_cli.policies.exponential`) as a terminal-voltage fraction:
 θ = [lam_left, lam_right, lam_lateral] ∈ [1, 15]³ sets the left and right shoulder/elbow pitch
@@ -16,7 +17,7 @@ Cost (eq. 4.43), over the T = 3.5 s window after the impact sampled at 100 Hz (`
 
 as named terms (J = Σ_k w_k·term_k with the default weights):
 
-    energy     ∫ I·V dt, all 11 motors       (J)     weight 0.1
+    energy     ∫ Σ_motors |V_j(t)|·|I_j(t)| dt, each motor's terminal voltage   (J)   weight 0.1
     failure    1 if the failure detector latched   weight 5
     diverged   1 if the simulation diverged        weight 100 (a finite penalty)
 """
@@ -63,7 +64,7 @@ class UbotVariableRisk(UbotTask):
     name = "ubot_variable_risk"
     summary = "uBot-5 recovers from a 9.9 Ns impact with exponential arm power (thesis 4.4.3, eq. 4.43)"
     cost_terms: ClassVar[dict[str, str]] = {
-        "energy": "∫ I(t)·V(t) dt, the electrical energy of all 11 motors over the 3.5 s after the impact (J)",
+        "energy": "∫ Σ|V_j(t)|·|I_j(t)| dt over the 11 motors, each at its own terminal voltage, in the 3.5 s after the impact (J)",
         "failure": "h: 1 if the latched failure detector fired (the robot did not recover), else 0",
         "diverged": "1 if the simulation diverged (numerically unstable), else 0",
     }
@@ -88,4 +89,4 @@ class UbotVariableRisk(UbotTask):
         return ExponentialArms(thetas, self.sim_params, self.direction, self.retract_below)
 
     def terms(self, w: Window, res: BatchResult, i: int) -> dict[str, float]:
-        return {"energy": float(w.energy[i]), "failure": float(w.failed[i]), "diverged": float(res.diverged[i])}
+        return {"energy": float(w.energy_terminal[i]), "failure": float(w.failed[i]), "diverged": float(res.diverged[i])}

@@ -1,0 +1,32 @@
+# Joint calibration of the simulated uBot-5 (experiments/ubot_calibration): CMA-ES over the few
+# parameters the thesis and the datasheets leave free, each inside its physical range
+# (varisk_cli/sim/calibration.py: FREE), against every fact at once (TARGETS). One trial = one
+# candidate parameter set; its terms are the total loss and each fact's measured fraction, over
+# fixed seeds (common random numbers). About 45-80 s a trial on 2 cores.
+#   varisk run configs/ubot_calibration.yaml
+name: ubot-calibration
+seed: 0
+task:
+  name: python
+  params:
+    function: "varisk_cli.sim.calibration:objective"
+    terms: [loss, fixed_5.6, fixed_6.7, forward_6.7, arms_6.7, fixed_9.9, best_9.9, gamble_9.9, arms_14]
+    kwargs: {n_fixed: 12, n_policy: 5, seed: 0, horizon: 4.1}
+policy:
+  kind: scalar
+  bounds:
+    wheel_gear: [50.0, 100.0]
+    wheel_motor_resistance: [0.3, 2.0]
+    arm_mass: [1.5, 2.5]
+    arm_motor_resistance: [0.5, 2.0]
+    lqr_wheel_scale: [0.05, 1.0]
+    impact_height: [0.40, 0.50]
+cost: {weights: {loss: 1.0}}
+algorithm:
+  name: cmaes
+  sigma0: 0.15
+  popsize: 8
+  theta0: [90.0, 1.0, 2.4, 0.5, 0.3, 0.43]
+  phases:
+    - {criterion: cmaes, trials: 24}
+evaluation: {kappas: [], repeats: 0}
