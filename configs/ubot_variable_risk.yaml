@@ -1,13 +1,13 @@
-# Variable-risk impact recovery of the uBot-5 (thesis 4.4.3, Figures 4.6-4.7): a 9.9 ± 0.8 Ns
-# pendulum strike the wheel LQR alone cannot absorb; exponential arm power τ_i(t) = exp(-λ_i t),
+# Variable-risk impact recovery of the uBot-5 (thesis 4.4.3, Figures 4.6-4.7): a 9.9 Ns pendulum
+# strike (s.d. 0.1 Ns trial to trial) the wheel LQR alone cannot absorb; exponential arm power
+# τ_i(t) = exp(-λ_i t),
 # θ = [lam_left, lam_right, lam_lateral] ∈ [1, 15]³ with λ_left >= λ_right, retraction once every
 # τ_i < 0.25; cost 4.43 (energy/10 + 5 on failure). VBO: 15 random trials, 15 EI trials (ξ = 1.0,
 # ε = 0.2) and 15 randomised-CB trials (κ ~ N(0, 1)), N = 45; then the CB policies for
 # κ = 2, 0, -1.5, -2 are evaluated 10 times each.
 #   varisk run configs/ubot_variable_risk.yaml
 #   varisk report results/ubot-variable-risk
-# In this simulator no arm policy recovers at 9.9 Ns; the study runs at 7.0 and 6.4 Ns, and at 7.0 Ns
-# with task.params.momentum_spread=0.1 (experiments/ubot_variable_risk/README.md).
+# Measured over 3 seeds in experiments/ubot_variable_risk/README.md.
 name: ubot-variable-risk
 seed: 0
 task: {name: ubot_variable_risk, params: {momentum: 9.9}}

@@ -1,55 +1,31 @@
-"""Calibration of the simulated uBot-5 against the thesis' fixed-arm facts (sec. 3.3.2, 4.4.3).
+"""Verification of the jointly calibrated uBot-5 against every thesis fact (issue: arms that matter).
 
-Fixed arms (LQR only), N seeded impacts per momentum; thesis targets: 5.6 Ns ≥ 95 % recover,
-6.7 Ns 30-70 %, 9.9 Ns ≤ 5 %, 14 Ns 0 %. Then the phenomenon the learning exploits: arm motions
-after the impact change recovery at 6.7 Ns. Also reports the bob-torso contact duration (thesis:
-1/25-2/25 s). Prints a markdown table and one JSON line per row.
+The calibration itself is a varisk run: ``varisk run configs/ubot_calibration.yaml`` (CMA-ES over
+the identified parameters of `varisk_cli.sim.calibration.FREE`, each inside its physical range,
+minimising the summed distance of every fact to its target; 12-16 seeded impacts per fact). The
+chosen values are the defaults of `varisk_cli.sim.params.UbotParams`. This script re-measures every
+fact on those defaults with fresh, larger samples (``--episodes`` per fact and policy, ≥ 50), the
+direction of the fixed-arm falls, the bob contact duration, the eq. 3.10 cost magnitudes of fixed
+arms at 5.6 Ns, and — from the calibration run's stored trials, when given — the sensitivity of
+every fact to every identified parameter (least-squares slopes over the CMA-ES candidates, per
+unit of each parameter's range). Prints markdown tables and one JSON line.
 
-    python experiments/ubot_calibration/run.py --episodes 50 --seed 0
+    python experiments/ubot_calibration/run.py --episodes 50 [--run results/ubot-calibration]
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from varisk_cli.sim import HoldArms, UbotParams, simulate_batch
-from varisk_cli.sim.arms import ArmObs
-from varisk_cli.sim.model import ArmMode, build_model, initial_state, release_angle
-
-TARGETS = {5.6: "≥ 95 %", 6.7: "30-70 %", 9.9: "≤ 5 %", 14.0: "0 %"}
-HORIZON = 4.1  # release + ~0.6 s to impact + the thesis' T = 3.5 s
-
-
-class ShoulderSwing:
-    """Both shoulders (and optionally elbows) move to a waypoint at the joint speed limit after the
-    response starts, hold for ``hold`` s, and return: a crude member of the ch. 3 spline family."""
-
-    mode: ArmMode = "pd"
-
-    def __init__(self, params: UbotParams, shoulder: float, elbow: float = 0.0, hold: float = 0.2) -> None:
-        self.p, self.target, self.hold = params, np.array([shoulder, elbow]), hold
-
-    def __call__(self, obs: ArmObs) -> np.ndarray:
-        vmax = self.p.joint_speed_limit
-        t_go = np.max(np.abs(self.target)) / vmax
-        t = obs.t_response
-        up = np.clip(t / t_go, 0.0, 1.0)
-        down = np.clip((t - t_go - self.hold) / t_go, 0.0, 1.0)
-        frac = up - down
-        ref = np.zeros((obs.q.shape[0], 2, 8))
-        rate = np.where((t >= 0) & (t < t_go), 1.0, 0.0) - np.where((t >= t_go + self.hold) & (t < 2 * t_go + self.hold),
-                                                                     1.0, 0.0)
-        for col, value in ((0, self.target[0]), (3, self.target[1])):
-            for side in (0, 4):
-                ref[:, 0, side + col] = value * frac
-                ref[:, 1, side + col] = value / t_go * rate
-        return ref
+from varisk_cli.sim import UbotParams
+from varisk_cli.sim.calibration import EXPONENTIALS, FREE, SPLINES, TARGETS, measure
+from varisk_cli.sim.model import build_model, initial_state, release_angle
 
 
 def contact_duration(p: UbotParams, momentum: float) -> float:
@@ -69,70 +45,86 @@ def contact_duration(p: UbotParams, momentum: float) -> float:
     return float("nan")
 
 
-def recovery(p: UbotParams, controller: object, momentum: float, n: int, seed: int) -> dict[str, float]:
-    seeds = np.random.SeedSequence([seed, int(momentum * 10)]).spawn(n)
-    r = simulate_batch(p, controller, momentum, [np.random.default_rng(s) for s in seeds], HORIZON)  # type: ignore[arg-type]
-    ok = ~r.failed & ~r.diverged
-    fail_mom = r.momentum[r.failed]
-    return {
-        "momentum": momentum,
-        "recovered": float(ok.mean()),
-        "diverged": int(r.diverged.sum()),
-        "peak_pitch_median": float(np.nanmedian(np.nanmax(np.abs(r.pitch), axis=1))),
-        "min_failing_momentum": float(fail_mom.min()) if fail_mom.size else float("nan"),
-        "max_recovered_momentum": float(r.momentum[ok].max()) if ok.any() else float("nan"),
-        "energy_J_median": float(np.nanmedian(r.energy)),
-    }
+def cost_magnitudes(n: int, seed: int) -> dict[str, float]:
+    """Eq. 3.10 terms of fixed arms at 5.6 Ns through the ``ubot_impact`` task (the thesis: 1554.59 in
+    all, energy 194.03 J of which the cost counts 0.001×)."""
+    from varisk_cli.policies.spline import CubicSpline
+    from varisk_cli.tasks.ubot_impact import ImpactParams, UbotImpact
+
+    task = UbotImpact(ImpactParams(momentum=5.6, fixed_arms=True), CubicSpline(CubicSpline.default_bounds))
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence([seed, 310]).spawn(n)]
+    outs = task.rollout_batch(np.tile([0.0, 0.0, 0.5, 1.0], (n, 1)), rngs)
+    wheel = np.array([o.terms["wheel"] for o in outs])
+    energy = np.array([o.terms["energy"] for o in outs])
+    cost = wheel + 0.001 * energy
+    return {"cost_mean": float(cost.mean()), "wheel_mean": float(wheel.mean()), "energy_J_mean": float(energy.mean()),
+            "energy_share": float((0.001 * energy / cost).mean())}
+
+
+def sensitivities(run: Path) -> tuple[list[str], list[str], np.ndarray, dict[str, float], float] | None:
+    """Slopes d(fact)/d(parameter / its range) fitted over the calibration run's candidates."""
+    import h5py
+
+    path = run / "run.h5"
+    if not path.exists():
+        return None
+    with h5py.File(path, "r") as f:
+        theta = f["trials/theta"][()]
+        names = [str(n) for n in f["trials/theta"].attrs["names"]]
+        terms = f["trials/terms"][()]
+        term_names = [str(n) for n in f["trials/terms"].attrs["names"]]
+    ok = np.all(np.isfinite(terms), axis=1)
+    theta, terms = theta[ok], terms[ok]
+    if len(theta) < len(names) + 2:
+        return None
+    lo = np.array([FREE[n].low for n in names])
+    hi = np.array([FREE[n].high for n in names])
+    x = (theta - lo) / (hi - lo)
+    design = np.column_stack([np.ones(len(x)), x - x.mean(axis=0)])
+    coef, *_ = np.linalg.lstsq(design, terms, rcond=None)
+    best = int(np.argmin(terms[:, term_names.index("loss")]))
+    return names, term_names, coef[1:], dict(zip(names, theta[best].tolist(), strict=True)), float(
+        terms[best, term_names.index("loss")])
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--episodes", type=int, default=50)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episodes", type=int, default=50, help="seeded impacts per fact and per policy (>= 50)")
+    ap.add_argument("--seed", type=int, default=1, help="root seed of the verification (the calibration used 0)")
+    ap.add_argument("--run", type=Path, default=Path("results/ubot-calibration"), help="the calibration run")
     args = ap.parse_args()
-    p = UbotParams()
     t0 = time.time()
-    print("| momentum (Ns) | thesis target | recovered | peak pitch (median, rad) | min failing / max recovered "
-          "momentum drawn (Ns) | contact (ms) |")
-    print("|---|---|---|---|---|---|")
-    rows = []
-    for mom, target in TARGETS.items():
-        row = recovery(p, HoldArms(p), mom, args.episodes, args.seed)
-        row["contact_ms"] = 1000.0 * contact_duration(p, mom)
-        rows.append(row)
-        print(f"| {mom} | {target} | {row['recovered']:.0%} | {row['peak_pitch_median']:.3f} | "
-              f"{row['min_failing_momentum']:.2f} / {row['max_recovered_momentum']:.2f} | {row['contact_ms']:.0f} |")
-    print()
-    print("| arm response at 6.7 Ns | recovered | median energy (J) |")
-    print("|---|---|---|")
-    swings = {
-        "fixed arms": HoldArms(p),
-        "shoulders back 0.3 rad and return": ShoulderSwing(p, -0.3, 0.0, 0.0),
-        "shoulders back 0.6 rad and return": ShoulderSwing(p, -0.6, 0.0, 0.0),
-        "shoulders back 0.9 rad and return": ShoulderSwing(p, -0.9, 0.0, 0.0),
-        "shoulders back 0.6 rad, hold 0.3 s, return": ShoulderSwing(p, -0.6, 0.0, 0.3),
-        "shoulders back 0.6, elbows forward 1.0, return": ShoulderSwing(p, -0.6, 1.0, 0.0),
-        "shoulders forward 0.6 rad and return": ShoulderSwing(p, 0.6, 0.0, 0.0),
-    }
-    for name, ctl in swings.items():
-        row = recovery(p, ctl, 6.7, args.episodes, args.seed)
-        row["arms"] = name  # type: ignore[assignment]
-        rows.append(row)
-        print(f"| {name} | {row['recovered']:.0%} | {row['energy_J_median']:.0f} |")
-    print()
-    exact = dataclasses.replace(p, momentum_spread=0.0)
-    print("| momentum exactly 6.8 Ns (spread 0): only the sway phase and sensor noise vary | recovered |")
-    print("|---|---|")
-    for name in ("fixed arms", "shoulders back 0.6 rad and return"):
-        ctl = HoldArms(exact) if name == "fixed arms" else ShoulderSwing(exact, -0.6, 0.0, 0.0)
-        row = recovery(exact, ctl, 6.8, args.episodes, args.seed)
-        row["arms"] = name + ", spread 0"  # type: ignore[assignment]
-        rows.append(row)
-        print(f"| {name} | {row['recovered']:.0%} |")
-    print()
-    for row in rows:
-        print(json.dumps(row))
-    print(json.dumps({"episodes_per_row": args.episodes, "seed": args.seed, "wall_s": round(time.time() - t0, 1)}))
+    p = UbotParams()
+    m = measure(p, n_fixed=args.episodes, n_policy=args.episodes, seed=args.seed)
+    print(f"Facts on the default parameters, {args.episodes} seeded impacts per fact and policy (seed {args.seed}):\n")
+    print("| fact (thesis) | target | measured | met |")
+    print("|---|---|---|---|")
+    for k, t in TARGETS.items():
+        target = f"{t.low:.0%}" if t.low == t.high else f"{t.low:.0%}–{t.high:.0%}"
+        print(f"| {t.doc} | {target} | {m[k]:.0%} | {'yes' if t.loss(m[k]) == 0 else 'no'} |")
+    contact = {mom: 1000.0 * contact_duration(p, mom) for mom in (5.6, 6.7, 9.9, 14.0)}
+    ok = all(40.0 <= c <= 80.0 for c in contact.values())
+    print(f"| contact duration (3.3.2) | 40–80 ms | {', '.join(f'{c:.0f}' for c in contact.values())} ms "
+          f"at 5.6/6.7/9.9/14 Ns | {'yes' if ok else 'no'} |")
+    print(f"\nBest exponential policy at 9.9 Ns: λ = {list(EXPONENTIALS[int(m['best_9.9_policy'])])}; "
+          f"arm responses tried at 6.7 Ns: {[list(s) for s in SPLINES]}.")
+    mag = cost_magnitudes(10, args.seed)
+    print(f"\nEq. 3.10, fixed arms at 5.6 Ns (10 impacts): cost {mag['cost_mean']:.0f} (thesis 1554.59), of which "
+          f"energy 0.001 × {mag['energy_J_mean']:.0f} J = {100 * mag['energy_share']:.2f} % "
+          f"(thesis 0.001 × 194.03 J = 0.01 %).")
+    sens = sensitivities(args.run)
+    if sens is not None:
+        names, term_names, coef, best, loss = sens
+        print(f"\nCalibration run {args.run}: best candidate (loss {loss:.3f}): "
+              + ", ".join(f"{k} = {v:.4g}" for k, v in best.items()))
+        print("\nSensitivity: change of each measured fraction per full range of each parameter "
+              "(least squares over the CMA-ES candidates):\n")
+        print("| parameter (range) | " + " | ".join(term_names) + " |")
+        print("|---|" + "---|" * len(term_names))
+        for i, n in enumerate(names):
+            print(f"| {n} ({FREE[n].low:g}–{FREE[n].high:g}) | " + " | ".join(f"{c:+.2f}" for c in coef[i]) + " |")
+    print(json.dumps({"facts": m, "contact_ms": contact, "cost_3_10": mag, "episodes": args.episodes,
+                      "seed": args.seed, "wall_s": round(time.time() - t0, 1)}))
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ at the first of them with stronger, faster and heavier arms than the calibrated 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import re
 import time
@@ -31,6 +32,8 @@ from varisk_cli.factory import build_task, task_spec
 from varisk_cli.offline import evaluate_thetas
 from varisk_cli.runner import execute
 from varisk_cli.seeding import rng_from_seed
+from varisk_cli.sim.calibration import apply
+from varisk_cli.sim.params import UbotParams
 from varisk_cli.store.run import RunStore
 from varisk_cli.tasks.base import total_cost
 
@@ -46,16 +49,15 @@ def fixed_spec(cfg: object) -> object:
     return replace(spec, params_json=json.dumps({**params, "fixed_arms": True}, sort_keys=True))
 
 
-#: More arm authority than the calibrated robot has (``task.params.sim`` overrides): does any
-#: exponential policy then recover at the thesis' impact?
+#: Ablations of the calibrated arms (``task.params.sim`` overrides): how much of the recovery at the
+#: thesis' impact is the arms' authority?
 AUTHORITY = {
-    "calibrated (4 A, 5π/4 rad/s, arms 1.6 kg)": {},
-    "arm current limit ×2 (8 A)": {"arm_current_limit": 8.0},
-    "arm current limit ×3 (12 A)": {"arm_current_limit": 12.0},
-    "arm no-load speed ×2 and current ×2": {"joint_speed_limit": 2.5 * np.pi, "arm_current_limit": 8.0},
-    "arm no-load speed ×3 and current ×3": {"joint_speed_limit": 3.75 * np.pi, "arm_current_limit": 12.0},
-    "speed ×2, current ×2, arms 2.45 kg": {"joint_speed_limit": 2.5 * np.pi, "arm_current_limit": 8.0,
-                                            "upper_arm_mass": 1.4, "forearm_mass": 0.9},
+    "calibrated defaults": {},
+    "arm motors with 1/3 of the power (resistance ×3)": {"arm_motor_resistance": 3 * UbotParams().arm_motor_resistance},
+    "arm driver current limit 4 A (half)": {"arm_current_limit": 4.0},
+    "arms 1.5 kg each (the range's lightest)": {
+        k: v for k, v in dataclasses.asdict(apply(UbotParams(), {"arm_mass": 1.5})).items()
+        if k in ("upper_arm_mass", "forearm_mass", "hand_mass", "torso_mass")},
 }
 
 
@@ -147,11 +149,11 @@ def main() -> None:
     ap.add_argument("--scan-momentum", default="9.9", help="comma-separated momenta of the scans (Ns)")
     ap.add_argument("--scan-episodes", type=int, default=6)
     ap.add_argument("--authority", action="store_true",
-                    help="also scan the policies at --scan-momentum with more arm authority (AUTHORITY)")
+                    help="also scan the policies at --scan-momentum with weaker arms (AUTHORITY ablations)")
     ap.add_argument("--out", type=Path, default=REPO / "results" / "ubot_variable_risk")
     ap.add_argument("--spread", type=float, default=None,
-                    help="override the momentum spread of the VBO studies (Ns; config: 0.8); the tables then go "
-                         "to the README's 'narrow spread' block")
+                    help="add a uniform ± momentum spread to the VBO studies (Ns; default 0: only the normal 0.1 Ns "
+                         "variation); the tables then go to the README's 'narrow spread' block")
     ap.add_argument("--readme", action="store_true", help="write the tables into this folder's README.md")
     args = ap.parse_args()
     t0 = time.time()

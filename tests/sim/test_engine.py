@@ -120,7 +120,7 @@ def test_small_impact_is_detected_and_recovered() -> None:
     assert 0.4 < r.impact_time[0] < 0.7
     after = r.t > r.impact_time[0]
     assert np.max(r.pitch[0][after]) > 0.02  # the strike pitches the robot forward, the LQR catches it
-    assert np.max(r.pitch_rate[0][after]) > 1.0
+    assert np.max(r.pitch_rate[0][after]) > 0.3
 
 
 def test_non_finite_control_is_flagged_not_raised() -> None:
@@ -235,15 +235,20 @@ def test_reference_refuses_a_multi_theta_controller_without_take() -> None:
         simulate_reference(P, ThetasWithoutTake(), 5.6, rngs([1, 2]), 0.1)
 
 
-def test_terminal_voltage_and_power_follow_the_motor_equation() -> None:
-    """v = i·R + K·G·q̇ for every arm motor (q̇ from the state, not from the actuator), and the eq. 4.43
-    integrand is Σ |v|·|i|."""
-    from varisk_cli.sim.model import ARM_JOINTS, MOTORS
+def test_terminal_voltage_is_the_commanded_voltage_and_power_is_v_times_i() -> None:
+    """In power mode an unsaturated motor's terminal voltage i·R + K·ω_m equals the voltage the
+    controller commanded for that period (13.1 V·e^{−4 t}, PowerPulse), and the eq. 4.43 integrand is
+    Σ |v|·|i|."""
+    from varisk_cli.sim.model import MOTORS
 
     r = simulate_batch(P, PowerPulse(), 6.7, rngs([4]), 1.0)
-    cols = [MOTORS.index(j) for j in ARM_JOINTS]
-    expect = r.current[..., cols] * P.arm_motor_resistance + P.arm_motorconst * P.arm_gear * r.arm_qd
-    np.testing.assert_allclose(r.voltage[..., cols], expect, rtol=1e-9, atol=1e-9)
+    col = MOTORS.index("l_shoulder_pitch")
+    # a sample at t reports the last physics step of the period commanded at t - control_dt
+    t_resp = r.t - P.control_dt - (r.impact_time[0] + P.response_delay)
+    tau = np.exp(-4.0 * np.maximum(t_resp, 0.0))
+    driven = (t_resp >= 0.0) & (tau >= 0.25) & (np.abs(r.current[0, :, col]) < 0.99 * P.arm_current_limit)
+    assert driven.sum() >= 10
+    np.testing.assert_allclose(r.voltage[0, driven, col], P.supply_voltage * tau[driven], rtol=1e-6)
     np.testing.assert_allclose(r.terminal_power, np.sum(np.abs(r.voltage) * np.abs(r.current), axis=-1),
                                rtol=1e-12)
 
