@@ -62,8 +62,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--restarts", type=int, default=10)
     parser.add_argument("--blas-threads", type=int, default=1)
     parser.add_argument("--skip-gp", action="store_true", help="only the VHGP")
-    parser.add_argument("--proposal", action="store_true", help="time VBO proposals at N = 50, 200")
+    parser.add_argument("--proposal", action="store_true", help="time VBO proposals at --proposal-sizes")
     parser.add_argument("--proposal-restarts", type=int, default=10)
+    parser.add_argument("--proposal-sizes", type=int, nargs="+", default=[50, 200, 500])
+    parser.add_argument("--reps", type=int, default=3, help="interleaved repetitions per N (median)")
+    parser.add_argument("--vs-botorch", action="store_true",
+                        help="time BoTorch's proposal in the same run (needs botorch installed)")
     args = parser.parse_args(argv)
     if args.blas_threads > 0:
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -75,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
 
     threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
     if args.proposal:
-        _proposals(args.proposal_restarts, threads)
+        _proposals(args.proposal_restarts, threads, args.proposal_sizes, args.reps, args.vs_botorch)
         return
     Xq = np.random.default_rng(1).uniform(size=(1000, 4))
     for N in args.sizes:
@@ -105,38 +109,120 @@ def main(argv: list[str] | None = None) -> None:
               blas_threads=threads)
 
 
-def _proposals(restarts: int, threads: str) -> None:
+def _vbo_proposal(X, y, previous, restarts: int, seed: int):
+    """One VBO proposal (Alg. 2 steps a-b): warm-started VHGP refit, then EI with 25 starts."""
     import numpy as np
 
     from varisk_cli.criteria import expected_improvement
     from varisk_cli.models import VHGP
     from varisk_cli.optim import optimize
 
-    for N in (50, 200):
+    rng = np.random.default_rng(seed)
+    fit = _Clock()
+    model = VHGP(restarts=restarts, random_state=rng).fit(X, y, warm_start=previous)
+    fit_time = fit.read()
+    ei_clock = _Clock()
+    mu_best = float(np.min(model.moments(X).mean))
+
+    def ei(u: np.ndarray) -> tuple[float, np.ndarray]:
+        v, g = expected_improvement(model.moments(u[None, :], grad=True), mu_best)
+        assert g is not None
+        return float(v[0]), g[0]
+
+    def ei_batch(U: np.ndarray) -> np.ndarray:
+        return expected_improvement(model.moments(U), mu_best)[0]
+
+    res = optimize(ei, np.zeros(X.shape[1]), np.ones(X.shape[1]), starts=25, rng=rng, maximize=True,
+                   batch_fun=ei_batch, x0=X)
+    return model, fit_time, ei_clock.read(), res.n_evals
+
+
+def _botorch_proposal(X, y, seed: int):
+    """BoTorch's standard proposal: SingleTaskGP + fit_gpytorch_mll + LogEI, 25 restarts / 512 raw
+    samples (costs negated: BoTorch maximises)."""
+    import torch
+    from botorch.acquisition import LogExpectedImprovement
+    from botorch.fit import fit_gpytorch_mll
+    from botorch.models import SingleTaskGP
+    from botorch.models.transforms import Standardize
+    from botorch.optim import optimize_acqf
+    from gpytorch.mlls import ExactMarginalLogLikelihood
+
+    torch.manual_seed(seed)
+    tX = torch.tensor(X, dtype=torch.float64)
+    tY = -torch.tensor(y, dtype=torch.float64)[:, None]
+    fit = _Clock()
+    gp = SingleTaskGP(tX, tY, outcome_transform=Standardize(m=1))
+    fit_gpytorch_mll(ExactMarginalLogLikelihood(gp.likelihood, gp))
+    fit_time = fit.read()
+    acq_clock = _Clock()
+    bounds = torch.stack([torch.zeros(X.shape[1]), torch.ones(X.shape[1])]).to(torch.float64)
+    optimize_acqf(LogExpectedImprovement(gp, best_f=tY.max()), bounds=bounds, q=1, num_restarts=25,
+                  raw_samples=512)
+    return gp, fit_time, acq_clock.read()
+
+
+def _nlpd_vhgp(model, Xt, yt) -> float:
+    from varisk_cli.models.predictive import log_density
+
+    return float(-log_density(model.moments(Xt), yt).mean())
+
+
+def _nlpd_botorch(gp, Xt, yt) -> float:
+    import math
+
+    import numpy as np
+    import torch
+
+    with torch.no_grad():
+        post = gp.posterior(torch.tensor(Xt, dtype=torch.float64), observation_noise=True)
+        m = -post.mean.numpy().ravel()
+        v = post.variance.numpy().ravel()
+    return float(0.5 * np.mean(np.log(2 * math.pi * v) + (yt - m) ** 2 / v))
+
+
+def _proposals(restarts: int, threads: str, sizes: list[int], reps: int, vs_botorch: bool) -> None:
+    import numpy as np
+
+    from varisk_cli.models import VHGP
+
+    if vs_botorch:
+        import torch
+
+        torch.set_num_threads(1)
+    # Warm-up (imports, first-call overheads of both libraries), not timed.
+    Xw, yw = _data(20, seed=2)
+    _vbo_proposal(Xw, yw, None, 0, seed=0)
+    if vs_botorch:
+        _botorch_proposal(Xw, yw, seed=0)
+    for N in sizes:
         X, y = _data(N)
+        Xt, yt = _data(1000, seed=1)
         previous = VHGP(restarts=restarts, random_state=0).fit(X[:-1], y[:-1]).state()
-        rng = np.random.default_rng(0)
-        total = _Clock()
-        fit = _Clock()
-        model = VHGP(restarts=restarts, random_state=rng).fit(X, y, warm_start=previous)
-        fit_time = fit.read()
-        ei_clock = _Clock()
-        mu_best = float(np.min(model.moments(X).mean))
-
-        def ei(u: np.ndarray, model: VHGP = model, mu_best: float = mu_best) -> tuple[float, np.ndarray]:
-            v, g = expected_improvement(model.moments(u[None, :], grad=True), mu_best)
-            assert g is not None
-            return float(v[0]), g[0]
-
-        def ei_batch(U: np.ndarray, model: VHGP = model, mu_best: float = mu_best) -> np.ndarray:
-            return expected_improvement(model.moments(U), mu_best)[0]
-
-        res = optimize(ei, np.zeros(4), np.ones(4), starts=25, rng=rng, maximize=True, batch_fun=ei_batch, x0=X)
-        ei_time, total_time = ei_clock.read(), total.read()
-        common = {"model": "vhgp", "N": N, "D": 4, "restarts": restarts, "blas_threads": threads}
-        _emit(what="proposal_fit", **fit_time, **common)
-        _emit(what="proposal_ei", **ei_time, ei_evals=res.n_evals, **common)
-        _emit(what="proposal", **total_time, **common)
+        common = {"N": N, "D": 4, "restarts": restarts, "blas_threads": threads}
+        times: dict[str, list[float]] = {"vhgp": [], "botorch": []}
+        for rep in range(reps):
+            order = ("vhgp", "botorch") if rep % 2 == 0 else ("botorch", "vhgp")
+            for which in order:
+                if which == "vhgp":
+                    model, fit_t, ei_t, n_evals = _vbo_proposal(X, y, previous, restarts, seed=rep)
+                    times["vhgp"].append(fit_t["cpu_seconds"] + ei_t["cpu_seconds"])
+                    _emit(model="vhgp", what="proposal_fit", rep=rep, **fit_t, objective=round(model.objective_, 3),
+                          **common)
+                    _emit(model="vhgp", what="proposal_ei", rep=rep, **ei_t, ei_evals=n_evals, **common)
+                elif vs_botorch:
+                    gp, fit_t, acq_t = _botorch_proposal(X, y, seed=rep)
+                    times["botorch"].append(fit_t["cpu_seconds"] + acq_t["cpu_seconds"])
+                    _emit(model="botorch", what="proposal_fit", rep=rep, **fit_t, **common)
+                    _emit(model="botorch", what="proposal_acq", rep=rep, **acq_t, **common)
+        line = {"what": "proposal_summary", **common,
+                "vhgp_cpu_seconds": round(float(np.median(times["vhgp"])), 4),
+                "vhgp_nlpd": round(_nlpd_vhgp(model, Xt, yt), 4)}
+        if vs_botorch:
+            line["botorch_cpu_seconds"] = round(float(np.median(times["botorch"])), 4)
+            line["ratio"] = round(line["vhgp_cpu_seconds"] / line["botorch_cpu_seconds"], 3)
+            line["botorch_nlpd"] = round(_nlpd_botorch(gp, Xt, yt), 4)
+        _emit(**line)
 
 
 if __name__ == "__main__":

@@ -62,7 +62,9 @@ def test_bound_matches_its_definition_with_explicit_inverses():
     Kg = se(X, None, math.log(0.7), np.array([math.log(0.5)])) + 1e-12 * np.eye(N)
     mu = Kg @ (lam - 0.5) + -1.5
     Sigma = np.linalg.inv(np.linalg.inv(Kg) + np.diag(lam))
-    A = Kf + np.diag(np.exp(mu - np.diag(Sigma) / 2))
+    from varisk_cli.models.vhgp import R_FLOOR
+
+    A = Kf + np.diag(R_FLOOR + np.exp(mu - np.diag(Sigma) / 2))
     loglik = -0.5 * z @ np.linalg.solve(A, z) - 0.5 * np.linalg.slogdet(A)[1] - N / 2 * math.log(2 * math.pi)
     d = mu + 1.5
     Kinv = np.linalg.inv(Kg)
@@ -138,7 +140,8 @@ def test_restarts_on_subsets_for_large_data():
     X = rng.uniform(size=(60, 1))
     y = np.sin(6 * X[:, 0]) + 0.1 * rng.normal(size=60)
     m = VHGP(restarts=2, restart_subset=20, random_state=0).fit(X, y)
-    assert m.n_restarts_run_ == 3
+    # two subset restarts; the informed, the default and the best subset optimum solved in full
+    assert m.n_restarts_run_ == 5
     assert np.all(np.isfinite(m.predict(X)[1]))
 
 
@@ -180,3 +183,93 @@ def test_vhgp_with_nlopt_slsqp_fits() -> None:
     assert np.isfinite(alt.bound_)
     assert alt.bound_ >= ref.bound_ - 0.1 * abs(ref.bound_)
     assert np.all(np.isfinite(alt.predict(X)[1]))
+
+
+def _repeated_costs():
+    """Issue 13's repro: three θ, each evaluated 10 times with identical costs (zero noise)."""
+    T = np.random.default_rng(0).uniform(size=(3, 2))
+    return T, np.repeat(T, 10, 0), np.repeat([4.8, 6.3, 5.3], 10)
+
+
+def test_repeated_identical_costs_predict_the_data_means():
+    T, X, y = _repeated_costs()
+    for seed in (0, 2):
+        m = VHGP(random_state=seed).fit(X, y)
+        mean, var = m.predict(T)
+        assert np.allclose(mean, [4.8, 6.3, 5.3], atol=1e-3), mean
+        assert np.all(np.isfinite(var)) and np.all(var > 0)
+        # the noise floor holds every r_i ≥ R_FLOOR (standardised), so zᵀA⁻¹z is a true quadratic form
+        z = m.std_.transform(y)
+        assert float(z @ m.alpha_) >= 0.0
+
+
+def test_near_zero_noise_bound_matches_a_direct_solve():
+    """At the fitted optimum of the repro, the bound's data term equals a dense LU solve (no blow-up
+    of an explicit inverse at condition numbers of 1e17+)."""
+    from varisk_cli.models.kernels import se
+    from varisk_cli.models.vhgp import R_FLOOR, _slices
+
+    _, X, y = _repeated_costs()
+    m = VHGP(random_state=2).fit(X, y)
+    z = m.std_.transform(y)
+    N, D = X.shape
+    sl = _slices(N, D)
+    p = m.params_
+    Kf = se(X, None, float(p[sl["log_sf"]][0]), p[sl["log_ls_f"]])
+    Kg = se(X, None, float(p[sl["log_sg"]][0]), p[sl["log_ls_g"]])
+    lam = np.exp(p[sl["log_lambda"]])
+    Sigma = Kg - Kg @ np.linalg.solve(Kg + np.diag(1.0 / lam), Kg)
+    r = R_FLOOR + np.exp(Kg @ (lam - 0.5) + float(p[sl["mu0"]][0]) - 0.5 * np.diag(Sigma))
+    A = Kf + np.diag(r)
+    assert np.linalg.cond(A) < 1e12
+    assert np.isclose(z @ np.linalg.solve(A, z), z @ m.alpha_, rtol=1e-6)
+
+
+@pytest.mark.parametrize("where", ["floor", "guard"])
+def test_bound_gradient_matches_finite_differences_at_the_extremes(where):
+    """Value and gradient agree where the noise floor dominates (log r ≪ log R_FLOOR) and where the
+    overflow guard holds log r at LOG_R_MAX (the old hard clip made them disagree there)."""
+    rng = np.random.default_rng(4)
+    N, D = 10, 1
+    X = rng.uniform(size=(N, D))
+    z = np.sin(5 * X[:, 0])
+    z = (z - z.mean()) / z.std()
+    priors = VHGP()._priors()
+    if where == "floor":  # e^{μ0} ≈ R_FLOOR: ∂r/∂ log r = e^{log r} is about half of r there
+        p = np.concatenate([np.full(N, math.log(0.5)), [-2.0], [math.log(0.3)], [-1.0], [math.log(0.5)],
+                            [-13.8]])
+    else:
+        p = np.concatenate([np.full(N, 7.5), [0.0], [math.log(0.3)], [0.5], [math.log(5.0)], [4.0]])
+        from varisk_cli.models.kernels import se
+        from varisk_cli.models.vhgp import LOG_R_MAX
+
+        Kg = se(X, None, 0.5, np.array([math.log(5.0)]))
+        assert np.all(Kg @ (np.exp(p[:N]) - 0.5) + 4.0 - 1.0 > LOG_R_MAX + 1.0)
+    _, g, _ = vhgp_bound(p, X, z, priors)
+    h = 1e-5
+    fd = np.array([(vhgp_bound(p + h * e, X, z, priors, 0.0)[0] - vhgp_bound(p - h * e, X, z, priors, 0.0)[0])
+                   / (2 * h) for e in np.eye(p.size)])
+    assert np.max(np.abs(g - fd)) < 1e-6 * max(1.0, float(np.max(np.abs(fd))))
+
+
+@pytest.mark.parametrize("kind", ["constant", "single"])
+def test_degenerate_costs_warn_and_give_finite_non_tiny_sd(kind):
+    from varisk_cli.models._numerics import ModelWarning
+
+    rng = np.random.default_rng(0)
+    X = rng.uniform(size=(8, 2)) if kind == "constant" else rng.uniform(size=(1, 2))
+    y = np.full(X.shape[0], 3.0)
+    for model in (VHGP(random_state=0), GP(random_state=0)):
+        with pytest.warns(ModelWarning, match="cannot be learnt"):
+            model.fit(X, y)
+        mean, var = model.predict(np.vstack([X, rng.uniform(size=(3, 2))]))
+        assert np.allclose(mean, 3.0)
+        assert np.all(np.isfinite(var)) and np.all(np.sqrt(var) > 0.05)
+
+
+def test_fit_without_a_seed_is_reproducible():
+    X, y = _two_minima(N=25)
+    a = VHGP(restarts=3).fit(X, y)
+    b = VHGP(restarts=3).fit(X, y)
+    assert a.objective_ == b.objective_
+    assert np.array_equal(a.params_, b.params_)

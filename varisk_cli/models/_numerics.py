@@ -57,6 +57,14 @@ def cho_inverse(L: Array) -> Array:
     return full
 
 
+def tri_inverse(L: Array) -> Array:
+    """L⁻¹ of a lower-triangular L (N, N), lower triangular; LAPACK trtri, about N³/3 flops."""
+    inv, info = lapack.dtrtri(L, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dtrtri failed with info={info}")
+    return np.asarray(inv)
+
+
 #: Local solvers of the hyperparameter fits: scipy's L-BFGS-B, nlopt's MMA and SLSQP.
 OPTIMIZERS = ("lbfgsb", "mma", "slsqp")
 
@@ -149,6 +157,31 @@ def validate_xy(X: Array, y: Array) -> tuple[Array, Array]:
             f"y contains NaN or inf at rows {bad}; drop failed rollouts or give them a finite penalty cost"
         )
     return X, y
+
+
+class ModelWarning(UserWarning):
+    """A fit that succeeded but cannot be trusted as usual (e.g. constant costs); the text says why."""
+
+
+def degenerate_costs(y: Array) -> str | None:
+    """Why costs y (N,) carry no information about their spread, or None when they do: a single
+    point, or all values equal to within 1e-12 of their magnitude (as `Standardizer` decides)."""
+    y = np.asarray(y, dtype=float).ravel()
+    if y.size == 1:
+        return "it was given a single cost"
+    scale = float(np.max(np.abs(y)))
+    if float(np.max(y) - np.min(y)) <= 1e-12 * max(scale, 1e-300):
+        return f"all {y.size} costs are equal ({float(y[0]):.6g})"
+    return None
+
+
+def data_seed(X: Array, y: Array) -> int:
+    """A seed derived from the data (CRC-32 of their bytes): fits with ``random_state=None`` are
+    then reproducible, the same data always giving the same fit."""
+    import zlib
+
+    return zlib.crc32(np.ascontiguousarray(y, dtype=float).tobytes(),
+                      zlib.crc32(np.ascontiguousarray(X, dtype=float).tobytes()))
 
 
 def as_query(X: Array, dim: int) -> Array:

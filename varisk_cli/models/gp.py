@@ -24,6 +24,7 @@ Prediction (eqs. 2.13-2.14): a* = m̂ + k*ᵀα, c*² = σ_f² - k*ᵀK⁻¹k*; 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -33,9 +34,11 @@ from scipy.linalg import cho_solve, solve_triangular
 from varisk_cli.errors import ModelError
 from varisk_cli.models._numerics import (
     OPTIMIZERS,
+    ModelWarning,
     as_query,
     cho_inverse,
     cholesky_jitter,
+    degenerate_costs,
     make_rng,
     minimize_bounded,
     validate_xy,
@@ -181,14 +184,23 @@ class GP:
         if warm_start is not None:
             starts.append(self._warm_params(warm_start, D, std.sd_))
         starts += [self._random_start(rng, D) for _ in range(int(self.restarts))]
-        if not starts:
-            starts.append(np.array([0.0, *([math.log(0.3)] * D), math.log(0.1)]))
+        default = np.array([0.0, *([math.log(0.3)] * D), math.log(0.1)])
+        reason = degenerate_costs(y)
+        if reason is not None:
+            warnings.warn(ModelWarning(
+                f"GP: {reason}, so the cost's spread cannot be learnt; the model keeps its default "
+                "hyperparameters (signal sd 1, noise sd 0.1, in cost units when the costs are constant) "
+                "and its sd is a guess. Evaluate more, and more different, policies before trusting it"),
+                stacklevel=2)
+            starts = []
+        elif not starts:
+            starts.append(default)
 
         def negative(p: Array) -> tuple[float, Array]:
             v, g, _ = gp_log_posterior(p, X, z, priors)
             return -v, -g
 
-        best_p, best_f = starts[0], np.inf
+        best_p, best_f = default if not starts else starts[0], np.inf
         for p0 in starts:
             p, f, _ = minimize_bounded(
                 negative,

@@ -10,7 +10,9 @@ parameterised by N positive numbers Λ = diag(λ) (eqs. 4.6-4.7):
     μ = K_g b + μ0 1,   b = (Λ - ½I) 1,        Σ = (K_g⁻¹ + Λ)⁻¹ = K_g - K_g P K_g,
     P = Λ^½ B⁻¹ Λ^½ = (K_g + Λ⁻¹)⁻¹,            B = I + Λ^½ K_g Λ^½  (B ⪰ I: always factorisable).
 
-The marginal variational bound (eq. 4.5), with R = diag(r), r_i = exp(μ_i - Σ_ii/2), A = K_f + R:
+The marginal variational bound (eq. 4.5), with R = diag(r), r_i = exp(μ_i - Σ_ii/2), A = K_f + R
+(here r_i = R_FLOOR + exp(μ_i - Σ_ii/2): a documented noise floor, see `R_FLOOR`, that keeps A well
+conditioned when the data show no noise at all; the paper's model is R_FLOOR = 0):
 
     F = log N(z | 0, A) - ¼ tr Σ - KL(N(μ, Σ) ‖ N(μ0 1, K_g)),
     KL = ½ [tr(K_g⁻¹Σ) + (μ - μ0 1)ᵀK_g⁻¹(μ - μ0 1) - N + log|K_g| - log|Σ|]
@@ -24,7 +26,7 @@ Gradient (derived here, following the supplement of Lázaro-Gredilla & Titsias; 
 function of (μ, Σ) and of the prior parameters (K_g, μ0) that the KL holds explicitly. With
 α = A⁻¹z, W = ααᵀ - A⁻¹, w_i r_i = W_ii r_i, and ∂ log N(z|0,A)/∂A = ½W:
 
-    ∂F/∂μ = ½ w∘r - K_g⁻¹(μ - μ0 1) = ½(1 + w∘r) - λ = -2s,
+    ∂F/∂μ = ½ w∘r - K_g⁻¹(μ - μ0 1) = ½(1 + w∘r) - λ = -2s,   (with the floor, w∘r reads w∘(r - R_FLOOR))
     ∂F/∂Σ = diag(-¼ w∘r - ¼) - ½K_g⁻¹ + ½Σ⁻¹ = diag(s),      s = ½λ - ¼(1 + w∘r),
 
 (∂F/∂Σ is diagonal because Σ⁻¹ - K_g⁻¹ = Λ; s = 0 is the fixed point λ = ½(1 + w∘r) of the paper).
@@ -39,7 +41,8 @@ C = ΣK_g⁻¹ = I - K_g P):
 where the last two terms of G are the explicit KL partial ½[K_g⁻¹ΣK_g⁻¹ + K_g⁻¹(μ-μ0)(μ-μ0)ᵀK_g⁻¹
 - K_g⁻¹] = ½[b bᵀ - P] (again free of K_g⁻¹). Kernel hyperparameter gradients are then
 tr(½W ∂K_f/∂ψ) and tr(G ∂K_g/∂ψ) (`kernels.se_trace_grad`), and ∂/∂log λ = λ ∘ ∂F/∂λ. The cost per
-evaluation is two Cholesky factorisations, two inverses from them and three N×N products.
+evaluation is two Cholesky factorisations, one triangular inverse L_B⁻¹ (P = VᵀV, V = L_B⁻¹Λ^½), A⁻¹
+(which W needs whole; α itself is a Cholesky solve) and four N×N products.
 
 Prediction at θ* (section 4.2.1):
 
@@ -50,6 +53,7 @@ Prediction at θ* (section 4.2.1):
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -59,11 +63,15 @@ from scipy.linalg import cho_solve, solve_triangular
 from varisk_cli.errors import ModelError
 from varisk_cli.models._numerics import (
     OPTIMIZERS,
+    ModelWarning,
     as_query,
     cho_inverse,
     cholesky_jitter,
+    data_seed,
+    degenerate_costs,
     make_rng,
     minimize_bounded,
+    tri_inverse,
     validate_xy,
 )
 from varisk_cli.models.base import Moments
@@ -80,10 +88,19 @@ LOG_LAMBDA_BOUNDS = (-10.0, 8.0)
 LOG_SF_BOUNDS = (math.log(1e-2), math.log(1e2))
 LOG_LS_BOUNDS = (math.log(1e-3), math.log(1e3))
 LOG_SG_BOUNDS = (math.log(1e-3), math.log(1e2))
-MU0_BOUNDS = (-20.0, 5.0)
-#: r_i = exp(log r_i) with log r_i clipped here so that a wild trial step of the optimiser gives a
-#: finite (and very poor) bound instead of an overflow; optima lie far inside.
-LOG_R_CLIP = 60.0
+#: Noise floor: every noise variance is r_i = R_FLOOR + exp(log r_i), in standardised units (the
+#: data's variance is 1), i.e. a noise sd of at least 0.1 % of the costs' sd. Without it repeated
+#: identical costs, constant costs or one huge outlier drive μ0 and log r to their bounds, A = K_f + R
+#: reaches condition numbers of 1e17-1e20, its Cholesky still "succeeds" and the bound is inflated by
+#: up to hundreds of nats (issue 13). With it, cond(A) ≤ 1 + λ_max(K_f)/R_FLOOR.
+R_FLOOR = 1e-6
+#: μ0 box: its lower end lies 2 below log R_FLOOR (the floor dominates there, so going lower gains
+#: nothing); the upper end is a mean noise variance of e^5 ≈ 150 times the data's.
+MU0_BOUNDS = (math.log(R_FLOOR) - 2.0, 5.0)
+#: Overflow guard: log r_i above this is held there (value and gradient both constant in it).
+LOG_R_MAX = 60.0
+#: Fixed-point steps λ = ½(1 + w∘r) that build Λ of the informed start.
+FIXED_POINT_ITERS = 5
 
 
 def _slices(N: int, D: int) -> dict[str, slice]:
@@ -103,6 +120,12 @@ def vhgp_bound(
 ) -> tuple[float, Array, dict[str, Any]]:
     """F̂ = F + log priors (eqs. 4.5, 4.40) and its analytic gradient (module docstring).
 
+    The noise variances are r_i = R_FLOOR + exp(log r_i) (the floor of the module docstring), so
+    A = K_f + R has its smallest eigenvalue ≥ R_FLOOR and every solve with it stays accurate; the
+    gradient uses ∂r_i/∂ log r_i = exp(log r_i), which is 0 where the overflow guard `LOG_R_MAX`
+    binds, so value and gradient agree everywhere. α = A⁻¹z is a Cholesky solve; A⁻¹ itself is
+    formed once because tr(A⁻¹ ∂K_f/∂ψ) needs it whole.
+
     Args:
         params: x = (log λ (N), log σ_f, log ℓ_f (D), log σ_g, log ℓ_g (D), μ0), shape (N + 2D + 3,).
         X: unit-scaled inputs, shape (N, D).
@@ -111,7 +134,7 @@ def vhgp_bound(
         jitter: fixed jitter on A = K_f + R, or None to add one only if its Cholesky fails.
 
     Returns:
-        (F̂, dF̂/dx (N + 2D + 3,), factors {"F", "LA", "alpha", "LB", "sqrt_lam", "b", "jitter"}).
+        (F̂, dF̂/dx (N + 2D + 3,), factors {"F", "LA", "alpha", "LB", "sqrt_lam", "b", "jitter", "wr"}).
     """
     N, D = X.shape
     sl = _slices(N, D)
@@ -124,24 +147,30 @@ def vhgp_bound(
     Kf = se(X, None, log_sf, log_ls_f)
     Kg = se(X, None, log_sg, log_ls_g)
 
-    outer_sl = np.outer(sqrt_lam, sqrt_lam)
-    B = Kg * outer_sl
+    # B = I + Λ^½ K_g Λ^½ = L_B L_Bᵀ; V = L_B⁻¹ Λ^½ gives P = VᵀV and tr B⁻¹ = ‖L_B⁻¹‖²_F.
+    B = Kg * sqrt_lam[:, None]
+    B *= sqrt_lam[None, :]
     B[np.diag_indices(N)] += 1.0
     LB, _ = cholesky_jitter(B, 0.0)
-    Binv = cho_inverse(LB)
-    P = Binv * outer_sl
-    Q = Kg @ P
+    LBinv = tri_inverse(LB)
+    tr_Binv = float(np.einsum("ij,ij->", LBinv, LBinv))
+    V = LBinv
+    V *= sqrt_lam[None, :]
+    P = V.T @ V
+    Q = Kg @ P  # K_g P; C = I − Q, Σ = C K_g
     Sigma = Kg - Q @ Kg
     Kg_b = Kg @ b
-    log_r = np.clip(Kg_b + mu0 - 0.5 * np.diag(Sigma), -LOG_R_CLIP, LOG_R_CLIP)
-    r = np.exp(log_r)
+    log_r = Kg_b + mu0 - 0.5 * np.diag(Sigma)
+    rho = np.exp(np.minimum(log_r, LOG_R_MAX))
+    rho[log_r > LOG_R_MAX] = math.exp(LOG_R_MAX)
+    r = R_FLOOR + rho
     A = Kf.copy()
     A[np.diag_indices(N)] += r
     LA, jit = cholesky_jitter(A, jitter)
+    alpha = cho_solve((LA, True), z, check_finite=False)
     Ainv = cho_inverse(LA)
-    alpha = Ainv @ z
 
-    kl = 0.5 * (float(np.trace(Binv)) + float(b @ Kg_b) - N + 2.0 * float(np.sum(np.log(np.diag(LB)))))
+    kl = 0.5 * (tr_Binv + float(b @ Kg_b) - N + 2.0 * float(np.sum(np.log(np.diag(LB)))))
     F = (
         -0.5 * float(z @ alpha)
         - float(np.sum(np.log(np.diag(LA))))
@@ -150,21 +179,23 @@ def vhgp_bound(
         - kl
     )
 
-    wr = (alpha * alpha - np.diag(Ainv)) * r
+    # ∂F/∂ log r_i = ½ W_ii ∂r_i/∂ log r_i, with ∂r/∂ log r = ρ (0 where the overflow guard binds).
+    wr = (alpha * alpha - np.diag(Ainv)) * np.where(log_r > LOG_R_MAX, 0.0, rho)
     s = 0.5 * lam - 0.25 * (1.0 + wr)
     grad = np.empty_like(params, dtype=float)
     grad[sl["log_lambda"]] = lam * (-2.0 * (Kg @ s) - (Sigma * Sigma) @ s)
     grad[sl["mu0"]] = 0.5 * float(np.sum(wr))
-    W = np.outer(alpha, alpha)
-    W -= Ainv
-    W *= 0.5
+    W = Ainv
+    W *= -0.5
+    W += 0.5 * alpha[:, None] * alpha[None, :]
     g_sf, g_ls_f = se_trace_grad(X, Kf, W, log_ls_f)
-    C = -Q
+    C = Q
+    C *= -1.0
     C[np.diag_indices(N)] += 1.0
     G = C.T @ (s[:, None] * C)
     t = s - 0.25 * b
-    G -= np.outer(b, t)
-    G -= np.outer(t, b)
+    G -= b[:, None] * t[None, :]
+    G -= t[:, None] * b[None, :]
     G -= 0.5 * P
     g_sg, g_ls_g = se_trace_grad(X, Kg, G, log_ls_g)
     grad[sl["log_sf"]] = g_sf
@@ -177,7 +208,8 @@ def vhgp_bound(
         pv, pg = log_prior(prior, params[sl[key]])
         value += pv
         grad[sl[key]] += pg
-    factors = {"F": F, "LA": LA, "alpha": alpha, "LB": LB, "sqrt_lam": sqrt_lam, "b": b, "jitter": jit}
+    factors = {"F": F, "LA": LA, "alpha": alpha, "LB": LB, "sqrt_lam": sqrt_lam, "b": b, "jitter": jit,
+               "wr": wr}
     return value, grad, factors
 
 
@@ -235,6 +267,7 @@ class VHGP:
         refine_evals: int = 60,
         screen_evals: int = 40,
         optimizer: str = "lbfgsb",
+        warm_restarts: int = 0,
     ) -> None:
         self.restarts = restarts
         self.log_ls_prior = log_ls_prior
@@ -249,6 +282,7 @@ class VHGP:
         self.refine_evals = refine_evals
         self.screen_evals = screen_evals
         self.optimizer = optimizer
+        self.warm_restarts = warm_restarts
         if optimizer not in OPTIMIZERS:
             raise ModelError(f"optimizer must be one of {OPTIMIZERS}, got {optimizer!r}")
 
@@ -316,28 +350,50 @@ class VHGP:
     def fit(self, X: Array, y: Array, *, warm_start: Mapping[str, Any] | None = None) -> VHGP:
         """Maximise F̂ jointly over (Λ, Ψ_f, Ψ_g, μ0) on X (N, D) in [0, 1]^D and y (N,). Returns self.
 
-        Local solves start from ``warm_start`` (a previous `state()`: its hyperparameters, and Λ of
-        the points it shares with X; new points get λ = ½, i.e. b_i = 0, so μ there is interpolated
-        from their neighbours) and from ``restarts`` random starts (on subsets when N is large, see
-        the class docstring); with neither, from the default start. The largest F̂ wins.
+        The restart schedule (seeded: ``random_state``, or with None a seed derived from the data,
+        so the same data always give the same fit):
+
+        * cold fit (no ``warm_start``): the *informed* start (`_informed_start`: a homoscedastic
+          GP's σ_f, ℓ_f and noise level, Λ by the fixed point λ = ½(1 + w∘r)) and the default start
+          are solved in full; then ``restarts`` random starts are screened and the best screened
+          one is solved in full (see the class docstring);
+        * warm-started refit: the warm start (a previous `state()`: its hyperparameters, and Λ of
+          the points it shares with X; new points get λ = ½) is solved in full, plus
+          ``warm_restarts`` screened random starts (default none: the warm start carries the
+          optimum of every earlier fit, and on the benchmark data a full warm solve reached a
+          higher F̂ than every screened restart, see experiments/bench_models.py).
+
+        The largest F̂ wins. Constant costs or a single point carry no information about the noise:
+        they raise a `ModelWarning` and keep the default hyperparameters (finite, non-tiny sd).
         """
         X, y = validate_xy(X, y)
         N, D = X.shape
         std = Standardizer().fit(y)
         z = std.transform(y)
-        rng = make_rng(self.random_state)
+        reason = degenerate_costs(y)
+        if reason is not None:
+            warnings.warn(ModelWarning(
+                f"VHGP: {reason}, so the cost's spread cannot be learnt; the model keeps its default "
+                "hyperparameters (signal sd 1, noise sd 0.1, in cost units when the costs are constant) "
+                "and its sd is a guess. Evaluate more, and more different, policies before trusting its risk estimates"),
+                stacklevel=2)
+            self._fit_params(X, y, std, self._default_start(N, D), 0)
+            return self
+        rng = make_rng(self.random_state if self.random_state is not None else data_seed(X, y))
         large = N > self.restart_subset
         full_evals = min(self.max_evals, self.refine_evals) if large else self.max_evals
         n_solves = 0
-        full_starts = [] if warm_start is None else [self._warm_params(warm_start, X, std)]
-        n_random = int(self.restarts)
-        if large and (n_random > 0 or warm_start is None):
+        if warm_start is None:
+            full_starts = [self._informed_start(X, y, z, std, rng), self._default_start(N, D)]
+            n_random = int(self.restarts)
+        else:
+            full_starts = [self._warm_params(warm_start, X, std)]
+            n_random = int(self.warm_restarts)
+        if large and n_random > 0:
             best_sub: tuple[float, Array, Array] | None = None
-            for _ in range(max(n_random, 1)):
+            for _ in range(n_random):
                 idx = np.sort(rng.choice(N, size=self.restart_subset, replace=False))
-                S = idx.size
-                x0 = self._random_start(rng, S, D) if n_random > 0 else self._default_start(S, D)
-                x, f = self._solve(x0, X[idx], z[idx], self.max_evals)
+                x, f = self._solve(self._random_start(rng, idx.size, D), X[idx], z[idx], self.max_evals)
                 n_solves += 1
                 if best_sub is None or f < best_sub[0]:
                     best_sub = (f, x, idx)
@@ -347,7 +403,7 @@ class VHGP:
             expanded[idx] = x_sub[: idx.size]
             expanded[N:] = x_sub[idx.size :]
             full_starts.append(expanded)
-        elif not large:
+        elif n_random > 0:
             screened: tuple[float, Array] | None = None
             for _ in range(n_random):
                 x0 = self._random_start(rng, N, D)
@@ -360,22 +416,59 @@ class VHGP:
                     screened = (f, x)
             if screened is not None:
                 full_starts.append(screened[1])
-            if not full_starts:
-                full_starts.append(self._default_start(N, D))
         candidates: list[tuple[float, Array]] = []
         for x0 in full_starts:
             x, f = self._solve(x0, X, z, full_evals)
             candidates.append((f, x))
             n_solves += 1
         best = min(candidates, key=lambda c: c[0])[1]
+        self._fit_params(X, y, std, best, n_solves)
+        return self
+
+    def _fit_params(self, X: Array, y: Array, std: Standardizer, params: Array, n_solves: int) -> None:
+        N, D = X.shape
         lo, hi = self._bounds(N, D)
-        best = np.clip(best, lo, hi)
+        params = np.clip(params, lo, hi)
         try:
-            value, _, fac = vhgp_bound(best, X, z, self._priors())
+            value, _, fac = vhgp_bound(params, X, std.transform(y), self._priors())
         except np.linalg.LinAlgError as err:
             raise ModelError(f"VHGP fit failed: {err}; check X and y for degenerate data") from err
-        self._set_fitted(X, y, std, best, fac, value, n_solves)
-        return self
+        self._set_fitted(X, y, std, params, fac, value, n_solves)
+
+    def _informed_start(self, X: Array, y: Array, z: Array, std: Standardizer,
+                        rng: np.random.Generator) -> Array:
+        """A start from the data: σ_f, ℓ_f and μ0 = log σ_n² of a homoscedastic GP (MAP, 2 random
+        restarts, the same priors on σ_f and ℓ_f), σ_g = 0.5, ℓ_g = ℓ_f clipped to [0.1, 2]; then Λ
+        by up to `FIXED_POINT_ITERS` steps of the fixed point λ = ½(1 + w∘r) of ∂F/∂Σ = 0 (module
+        docstring), each kept only if it raises F̂."""
+        from varisk_cli.models.gp import GP
+
+        N, D = X.shape
+        gp = GP(restarts=2, random_state=rng, log_ls_prior=self.log_ls_prior,
+                log_sf_prior=self.log_sf_prior).fit(X, y)
+        lo, hi = self._bounds(N, D)
+        x = np.clip(self._pack(
+            np.full(N, math.log(0.5)),
+            math.log(gp.signal_sd_ / std.sd_),
+            gp.log_ls_,
+            math.log(0.5),
+            np.clip(gp.log_ls_, math.log(0.1), math.log(2.0)),
+            2.0 * math.log(gp.noise_sd_ / std.sd_),
+        ), lo, hi)
+        priors = self._priors()
+        sl = _slices(N, D)["log_lambda"]
+        try:
+            value, _, fac = vhgp_bound(x, X, z, priors)
+            for _ in range(FIXED_POINT_ITERS):
+                step = x.copy()
+                step[sl] = np.log(np.clip(0.5 * (1.0 + fac["wr"]), *np.exp(LOG_LAMBDA_BOUNDS)))
+                v, _, f = vhgp_bound(step, X, z, priors)
+                if not v > value:
+                    break
+                x, value, fac = step, v, f
+        except np.linalg.LinAlgError:
+            pass
+        return x
 
     @staticmethod
     def _warm_params(state: Mapping[str, Any], X: Array, std: Standardizer) -> Array:
@@ -495,6 +588,7 @@ class VHGP:
             "refine_evals": int(self.refine_evals),
             "screen_evals": int(self.screen_evals),
             "optimizer": str(self.optimizer),
+            "warm_restarts": int(self.warm_restarts),
         }
         for name in self._PRIOR_NAMES:
             st[name] = prior_to_array(getattr(self, name))
@@ -513,6 +607,7 @@ class VHGP:
             refine_evals=int(state["refine_evals"]),
             screen_evals=int(state.get("screen_evals", 40)),
             optimizer=str(state.get("optimizer", "lbfgsb")),
+            warm_restarts=int(state.get("warm_restarts", 0)),
             log_ls_prior=prior_from_array(state["log_ls_prior"]),
             log_ls_g_prior=prior_from_array(state["log_ls_g_prior"]),
             log_sf_prior=prior_from_array(state["log_sf_prior"]),
