@@ -201,26 +201,32 @@ def _proposals(restarts: int, threads: str, sizes: list[int], reps: int, vs_boto
         previous = VHGP(restarts=restarts, random_state=0).fit(X[:-1], y[:-1]).state()
         common = {"N": N, "D": 4, "restarts": restarts, "blas_threads": threads}
         times: dict[str, list[float]] = {"vhgp": [], "botorch": []}
+        walls: dict[str, list[float]] = {"vhgp": [], "botorch": []}
         for rep in range(reps):
             order = ("vhgp", "botorch") if rep % 2 == 0 else ("botorch", "vhgp")
             for which in order:
                 if which == "vhgp":
                     model, fit_t, ei_t, n_evals = _vbo_proposal(X, y, previous, restarts, seed=rep)
                     times["vhgp"].append(fit_t["cpu_seconds"] + ei_t["cpu_seconds"])
+                    walls["vhgp"].append(fit_t["seconds"] + ei_t["seconds"])
                     _emit(model="vhgp", what="proposal_fit", rep=rep, **fit_t, objective=round(model.objective_, 3),
                           **common)
                     _emit(model="vhgp", what="proposal_ei", rep=rep, **ei_t, ei_evals=n_evals, **common)
                 elif vs_botorch:
                     gp, fit_t, acq_t = _botorch_proposal(X, y, seed=rep)
                     times["botorch"].append(fit_t["cpu_seconds"] + acq_t["cpu_seconds"])
+                    walls["botorch"].append(fit_t["seconds"] + acq_t["seconds"])
                     _emit(model="botorch", what="proposal_fit", rep=rep, **fit_t, **common)
                     _emit(model="botorch", what="proposal_acq", rep=rep, **acq_t, **common)
         line = {"what": "proposal_summary", **common,
                 "vhgp_cpu_seconds": round(float(np.median(times["vhgp"])), 4),
+                "vhgp_seconds": round(float(np.median(walls["vhgp"])), 4),
                 "vhgp_nlpd": round(_nlpd_vhgp(model, Xt, yt), 4)}
         if vs_botorch:
             line["botorch_cpu_seconds"] = round(float(np.median(times["botorch"])), 4)
+            line["botorch_seconds"] = round(float(np.median(walls["botorch"])), 4)
             line["ratio"] = round(line["vhgp_cpu_seconds"] / line["botorch_cpu_seconds"], 3)
+            line["ratio_wall"] = round(line["vhgp_seconds"] / line["botorch_seconds"], 3)
             line["botorch_nlpd"] = round(_nlpd_botorch(gp, Xt, yt), 4)
         _emit(**line)
 

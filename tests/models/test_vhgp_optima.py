@@ -67,11 +67,11 @@ def _cases(sizes: tuple[tuple[int, int], ...]) -> list[tuple[int, int, int]]:
 
 
 def test_default_fit_reaches_best_of_30_on_small_problems(capsys: pytest.CaptureFixture[str]) -> None:
-    cases = _cases(((20, 2),))
+    cases = _cases(((20, 1),))
     hits, lines = _count(cases)
     with capsys.disabled():
         print(f"\nVHGP default fit within {TOL} nats of best-of-30: {hits}/{len(cases)}")
-    assert hits >= len(cases) - 1, "\n".join(lines)
+    assert hits == len(cases), "\n".join(lines)
 
 
 @pytest.mark.benchmark

@@ -67,6 +67,8 @@ def tri_inverse(L: Array) -> Array:
 
 #: Local solvers of the hyperparameter fits: scipy's L-BFGS-B, nlopt's MMA and SLSQP.
 OPTIMIZERS = ("lbfgsb", "mma", "slsqp")
+#: L-BFGS-B memory (scipy default 10).
+MAXCOR = 10
 
 
 class _Stop(Exception):
@@ -130,7 +132,8 @@ def minimize_bounded(
             jac=True,
             method="L-BFGS-B",
             bounds=Bounds(lower, upper),
-            options={"maxfun": int(max_evals), "maxiter": int(max_evals), "ftol": ftol_rel, "gtol": 1e-8},
+            options={"maxfun": int(max_evals), "maxiter": int(max_evals), "ftol": ftol_rel, "gtol": 1e-8,
+                     "maxcor": MAXCOR},
         )
     except _Stop:
         pass

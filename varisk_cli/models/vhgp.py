@@ -217,7 +217,8 @@ class VHGP:
     """Heteroscedastic GP regression of cost on unit-scaled θ (eqs. 4.5-4.10, priors 4.40).
 
     Args:
-        restarts: random restarts of the joint optimisation of (Λ, Ψ_f, Ψ_g), default 10. When N
+        restarts: random restarts of a cold fit (no warm start), default 10, on top of the
+            informed and the default start (see `fit`). When N
             exceeds ``restart_subset``, each restart (or, with none, the default start) runs on a
             random subset of that many points, and only the best subset optimum (its Λ on the subset,
             λ = ½ elsewhere) is refined on all the data, which keeps restarts affordable at O(N³)
@@ -239,6 +240,8 @@ class VHGP:
             evaluations; only the best screened start is then solved to convergence (with the warm
             start). Most restarts end in the same few optima, so screening keeps the multi-start
             search while 10 restarts at N = 50 cost about a third of full solves.
+        warm_restarts: screened random restarts of a warm-started refit (default 0, see `fit`).
+        warm_evals: evaluation cap of the warm start's solve in a warm-started refit (see `fit`).
         refine_evals: evaluation cap of each full-data solve when N > ``restart_subset`` (the
             refinement and the warm start). On the benchmark data at N = 500 the predictive mean
             and sd after 30-60 refinement evaluations differ from the converged fit by under 3%,
@@ -268,6 +271,8 @@ class VHGP:
         screen_evals: int = 40,
         optimizer: str = "lbfgsb",
         warm_restarts: int = 0,
+        warm_evals: int = 15,
+        screen_keep: int = 1,
     ) -> None:
         self.restarts = restarts
         self.log_ls_prior = log_ls_prior
@@ -283,6 +288,8 @@ class VHGP:
         self.screen_evals = screen_evals
         self.optimizer = optimizer
         self.warm_restarts = warm_restarts
+        self.warm_evals = warm_evals
+        self.screen_keep = screen_keep
         if optimizer not in OPTIMIZERS:
             raise ModelError(f"optimizer must be one of {OPTIMIZERS}, got {optimizer!r}")
 
@@ -353,15 +360,18 @@ class VHGP:
         The restart schedule (seeded: ``random_state``, or with None a seed derived from the data,
         so the same data always give the same fit):
 
-        * cold fit (no ``warm_start``): the *informed* start (`_informed_start`: a homoscedastic
-          GP's σ_f, ℓ_f and noise level, Λ by the fixed point λ = ½(1 + w∘r)) and the default start
+        * cold fit (no ``warm_start``): the *informed* start (`_informed_starts`: a homoscedastic
+          GP's σ_f, ℓ_f and noise level in three shapes, Λ by the fixed point λ = ½(1 + w∘r)) and
+          the default start
           are solved in full; then ``restarts`` random starts are screened and the best screened
           one is solved in full (see the class docstring);
         * warm-started refit: the warm start (a previous `state()`: its hyperparameters, and Λ of
-          the points it shares with X; new points get λ = ½) is solved in full, plus
-          ``warm_restarts`` screened random starts (default none: the warm start carries the
-          optimum of every earlier fit, and on the benchmark data a full warm solve reached a
-          higher F̂ than every screened restart, see experiments/bench_models.py).
+          the points it shares with X; new points get λ = ½) is solved for at most ``warm_evals``
+          evaluations, plus ``warm_restarts`` screened random starts (default none). The warm
+          start carries the optimum of every earlier fit, and each refit continues that solve:
+          on the benchmark data (experiments/bench_models.py) the held-out NLPD after 10, 20, 60
+          or 300 warm evaluations agreed within 0.003 nats/point at N = 200 and 500, and a full
+          warm solve reached a higher F̂ than every screened restart.
 
         The largest F̂ wins. Constant costs or a single point carry no information about the noise:
         they raise a `ModelWarning` and keep the default hyperparameters (finite, non-tiny sd).
@@ -384,11 +394,12 @@ class VHGP:
         full_evals = min(self.max_evals, self.refine_evals) if large else self.max_evals
         n_solves = 0
         if warm_start is None:
-            full_starts = [self._informed_start(X, y, z, std, rng), self._default_start(N, D)]
+            full_starts = [*self._informed_starts(X, y, z, std, rng), self._default_start(N, D)]
             n_random = int(self.restarts)
         else:
             full_starts = [self._warm_params(warm_start, X, std)]
             n_random = int(self.warm_restarts)
+            full_evals = min(full_evals, int(self.warm_evals))
         if large and n_random > 0:
             best_sub: tuple[float, Array, Array] | None = None
             for _ in range(n_random):
@@ -404,7 +415,7 @@ class VHGP:
             expanded[N:] = x_sub[idx.size :]
             full_starts.append(expanded)
         elif n_random > 0:
-            screened: tuple[float, Array] | None = None
+            screened: list[tuple[float, Array]] = []
             for _ in range(n_random):
                 x0 = self._random_start(rng, N, D)
                 if self.screen_evals >= self.max_evals:
@@ -412,10 +423,9 @@ class VHGP:
                     continue
                 x, f = self._solve(x0, X, z, self.screen_evals)
                 n_solves += 1
-                if screened is None or f < screened[0]:
-                    screened = (f, x)
-            if screened is not None:
-                full_starts.append(screened[1])
+                screened.append((f, x))
+            screened.sort(key=lambda c: c[0])
+            full_starts += [x for _, x in screened[: int(self.screen_keep)]]
         candidates: list[tuple[float, Array]] = []
         for x0 in full_starts:
             x, f = self._solve(x0, X, z, full_evals)
@@ -435,40 +445,46 @@ class VHGP:
             raise ModelError(f"VHGP fit failed: {err}; check X and y for degenerate data") from err
         self._set_fitted(X, y, std, params, fac, value, n_solves)
 
-    def _informed_start(self, X: Array, y: Array, z: Array, std: Standardizer,
-                        rng: np.random.Generator) -> Array:
-        """A start from the data: σ_f, ℓ_f and μ0 = log σ_n² of a homoscedastic GP (MAP, 2 random
-        restarts, the same priors on σ_f and ℓ_f), σ_g = 0.5, ℓ_g = ℓ_f clipped to [0.1, 2]; then Λ
-        by up to `FIXED_POINT_ITERS` steps of the fixed point λ = ½(1 + w∘r) of ∂F/∂Σ = 0 (module
-        docstring), each kept only if it raises F̂."""
+    def _informed_starts(self, X: Array, y: Array, z: Array, std: Standardizer,
+                         rng: np.random.Generator) -> list[Array]:
+        """Starts from the data: σ_f, ℓ_f and μ0 = log σ_n² of a homoscedastic GP (MAP, 2 random
+        restarts, the same priors on σ_f and ℓ_f), combined with three shapes of the noise and
+        mean, because the bound has distinct optima for a smooth mean with wiggly noise and a
+        wiggly mean with smooth noise (a GP explains heteroscedastic noise by short ℓ_f):
+        (ℓ_f, ℓ_g = ℓ_f clipped to [0.1, 2], σ_g = 0.5), (ℓ_f = 1 box width, ℓ_g = 0.5, σ_g = 1)
+        and (ℓ_f, ℓ_g = 0.15, σ_g = 1). Λ of each by up to `FIXED_POINT_ITERS` steps of the fixed point
+        λ = ½(1 + w∘r) of ∂F/∂Σ = 0 (module docstring), each kept only if it raises F̂."""
         from varisk_cli.models.gp import GP
 
         N, D = X.shape
         gp = GP(restarts=2, random_state=rng, log_ls_prior=self.log_ls_prior,
                 log_sf_prior=self.log_sf_prior).fit(X, y)
         lo, hi = self._bounds(N, D)
-        x = np.clip(self._pack(
-            np.full(N, math.log(0.5)),
-            math.log(gp.signal_sd_ / std.sd_),
-            gp.log_ls_,
-            math.log(0.5),
-            np.clip(gp.log_ls_, math.log(0.1), math.log(2.0)),
-            2.0 * math.log(gp.noise_sd_ / std.sd_),
-        ), lo, hi)
+        log_sf, mu0 = math.log(gp.signal_sd_ / std.sd_), 2.0 * math.log(gp.noise_sd_ / std.sd_)
+        shapes = (
+            (gp.log_ls_, math.log(0.5), np.clip(gp.log_ls_, math.log(0.1), math.log(2.0))),
+            (np.full(D, 0.0), 0.0, np.full(D, math.log(0.5))),
+            (gp.log_ls_, 0.0, np.full(D, math.log(0.15))),
+        )
         priors = self._priors()
         sl = _slices(N, D)["log_lambda"]
-        try:
-            value, _, fac = vhgp_bound(x, X, z, priors)
-            for _ in range(FIXED_POINT_ITERS):
-                step = x.copy()
-                step[sl] = np.log(np.clip(0.5 * (1.0 + fac["wr"]), *np.exp(LOG_LAMBDA_BOUNDS)))
-                v, _, f = vhgp_bound(step, X, z, priors)
-                if not v > value:
-                    break
-                x, value, fac = step, v, f
-        except np.linalg.LinAlgError:
-            pass
-        return x
+        starts = []
+        for log_ls_f, log_sg, log_ls_g in shapes:
+            x = np.clip(self._pack(np.full(N, math.log(0.5)), log_sf, log_ls_f, log_sg, log_ls_g, mu0),
+                        lo, hi)
+            try:
+                value, _, fac = vhgp_bound(x, X, z, priors)
+                for _ in range(FIXED_POINT_ITERS):
+                    step = x.copy()
+                    step[sl] = np.log(np.clip(0.5 * (1.0 + fac["wr"]), *np.exp(LOG_LAMBDA_BOUNDS)))
+                    v, _, f = vhgp_bound(step, X, z, priors)
+                    if not v > value:
+                        break
+                    x, value, fac = step, v, f
+            except np.linalg.LinAlgError:
+                pass
+            starts.append(x)
+        return starts
 
     @staticmethod
     def _warm_params(state: Mapping[str, Any], X: Array, std: Standardizer) -> Array:
@@ -589,6 +605,8 @@ class VHGP:
             "screen_evals": int(self.screen_evals),
             "optimizer": str(self.optimizer),
             "warm_restarts": int(self.warm_restarts),
+            "warm_evals": int(self.warm_evals),
+            "screen_keep": int(self.screen_keep),
         }
         for name in self._PRIOR_NAMES:
             st[name] = prior_to_array(getattr(self, name))
@@ -608,6 +626,8 @@ class VHGP:
             screen_evals=int(state.get("screen_evals", 40)),
             optimizer=str(state.get("optimizer", "lbfgsb")),
             warm_restarts=int(state.get("warm_restarts", 0)),
+            warm_evals=int(state.get("warm_evals", 15)),
+            screen_keep=int(state.get("screen_keep", 1)),
             log_ls_prior=prior_from_array(state["log_ls_prior"]),
             log_ls_g_prior=prior_from_array(state["log_ls_g_prior"]),
             log_sf_prior=prior_from_array(state["log_sf_prior"]),
