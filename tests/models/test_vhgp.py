@@ -140,8 +140,8 @@ def test_restarts_on_subsets_for_large_data():
     X = rng.uniform(size=(60, 1))
     y = np.sin(6 * X[:, 0]) + 0.1 * rng.normal(size=60)
     m = VHGP(restarts=2, restart_subset=20, random_state=0).fit(X, y)
-    # two subset restarts; the informed, the default and the best subset optimum solved in full
-    assert m.n_restarts_run_ == 5
+    # two subset restarts; three informed starts, the default and the best subset optimum in full
+    assert m.n_restarts_run_ == 7
     assert np.all(np.isfinite(m.predict(X)[1]))
 
 
