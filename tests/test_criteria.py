@@ -46,20 +46,30 @@ CRITERIA_UNDER_TEST = {
     "eri_averse": lambda m: C.expected_risk_improvement(m, 1.3, 0.2, 0.6, 0.1),
     "eri_seeking": lambda m: C.expected_risk_improvement(m, -1.3, 0.2, 0.6, 0.1),
     "cb": lambda m: C.confidence_bound(m, 1.5),
-    "gamma_averse": lambda m: C.exponential_utility(m, -1.5),
-    "gamma_seeking": lambda m: C.exponential_utility(m, 2.0),
-    "gamma_small_kappa": lambda m: C.exponential_utility(m, 1e-3),
+    "cb_noise": lambda m: C.confidence_bound(m, -1.5, spread="noise"),
+    "var_averse": lambda m: C.value_at_risk(m, 0.9),
+    "var_seeking": lambda m: C.value_at_risk(m, 0.2),
+    "var_noise": lambda m: C.value_at_risk(m, 0.9, spread="noise"),
+    "cvar": lambda m: C.conditional_value_at_risk(m, 0.9),
+    "cvar_noise": lambda m: C.conditional_value_at_risk(m, 0.75, spread="noise"),
     "gamma_approx": lambda m: C.exponential_utility_approx(m, -1.5),
     "sharpe": C.sharpe_ratio,
     "mean": C.mean,
 }
+#: The exact γ (eq. 2.23) exists only for σ*² = 0 (a GP): tested there alone.
+GP_ONLY = {
+    "gamma_averse": lambda m: C.exponential_utility(m, -1.5),
+    "gamma_seeking": lambda m: C.exponential_utility(m, 2.0),
+    "gamma_small_kappa": lambda m: C.exponential_utility(m, 1e-3),
+}
 X = np.array([[0.3, -0.7], [1.1, 0.4], [-0.5, 1.5], [0.0, 0.9], [-1.2, -0.3]])
 
 
-@pytest.mark.parametrize("s2_scale", [1.0, 1e-12, 0.0], ids=["vhgp", "tiny_s2", "gp"])
-@pytest.mark.parametrize("name", sorted(CRITERIA_UNDER_TEST))
+@pytest.mark.parametrize(("name", "s2_scale"),
+                         [(n, s) for n in sorted(CRITERIA_UNDER_TEST) for s in (1.0, 1e-12, 0.0)]
+                         + [(n, 0.0) for n in sorted(GP_ONLY)])
 def test_gradient_matches_finite_differences(name, s2_scale):
-    f = CRITERIA_UNDER_TEST[name]
+    f = {**CRITERIA_UNDER_TEST, **GP_ONLY}[name]
     values, grad = f(smooth_moments(X, s2_scale=s2_scale))
     assert values.shape == (len(X),) and grad is not None and grad.shape == X.shape
     h = 1e-6
@@ -73,7 +83,7 @@ def test_gradient_matches_finite_differences(name, s2_scale):
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-8 * np.max(np.abs(fd)))
 
 
-@pytest.mark.parametrize("name", ["ei", "pi", "gamma_averse", "gamma_seeking"])
+@pytest.mark.parametrize("name", ["ei", "pi", "var_averse", "var_seeking", "cvar"])
 def test_gradient_through_s2_at_zero_s2_is_the_one_sided_limit(name):
     """At σ*² = 0 the σ*²-derivative is ½ f''(μ*) (heat identity), the right derivative of the rule."""
     f = CRITERIA_UNDER_TEST[name]
@@ -150,12 +160,63 @@ def test_gaussian_gamma_is_exactly_mean_minus_kappa_var_over_four():
 
 
 def test_gamma_is_risk_sensitive_in_the_thesis_sense():
-    low = Moments(np.array([0.0]), np.array([0.1]), np.array([-3.0]), np.array([0.5]))
-    high = Moments(np.array([0.0]), np.array([0.1]), np.array([0.0]), np.array([0.5]))
+    low = gp_moments([0.0], 0.1, math.exp(-3.0))
+    high = gp_moments([0.0], 0.1, 1.0)
     averse, seeking = -1.0, 1.0  # κ < 0 risk-averse (eq. 2.27)
     assert C.exponential_utility(low, averse)[0] < C.exponential_utility(high, averse)[0]
     assert C.exponential_utility(low, seeking)[0] > C.exponential_utility(high, seeking)[0]
     assert C.confidence_bound(low, 1.0)[0] < C.confidence_bound(high, 1.0)[0]  # κ > 0 risk-averse (4.41)
+
+
+def test_exact_gamma_refuses_a_heteroscedastic_predictive():
+    """E[exp(κ²e^g/8)] diverges for σ*² > 0 (issue 13): no number is returned, and γ is no
+    registered criterion (gamma_approx, eq. 2.27, is)."""
+    m = Moments(np.array([0.0]), np.array([0.1]), np.array([-1.0]), np.array([0.5]))
+    with pytest.raises(ValueError, match="not defined"):
+        C.exponential_utility(m, -1.0)
+    assert "gamma" not in C.CRITERIA and "gamma_approx" in C.CRITERIA
+
+
+def test_var_and_cvar_match_monte_carlo():
+    """Quantile and tail mean of 10⁶ draws of Ĵ = a + √(c² + e^g) ε, g ~ N(μ, σ²), against the
+    Gauss–Hermite mixture; both spreads, both tails for VaR."""
+    a, c2, mu, s2 = 0.2, 0.3, -0.5, 0.8
+    m = Moments(np.array([a]), np.array([c2]), np.array([mu]), np.array([s2]))
+    rng = np.random.default_rng(7)
+    n = 10**6
+    g = rng.normal(mu, math.sqrt(s2), n)
+    eps = rng.standard_normal(n)
+    for spread, latent in (("total", c2), ("noise", 0.0)):
+        J = a + np.sqrt(latent + np.exp(g)) * eps
+        for alpha in (0.1, 0.5, 0.9, 0.99):
+            q = np.quantile(J, alpha)
+            dens = np.mean(np.abs(J - q) < 0.01) / 0.02
+            se_q = math.sqrt(alpha * (1 - alpha) / n) / dens
+            v = C.value_at_risk(m, alpha, spread=spread)[0][0]
+            assert abs(v - q) < 4 * se_q + 1e-4, (spread, alpha, v, q)
+            tail = J[J >= q]
+            c = C.conditional_value_at_risk(m, alpha, spread=spread)[0][0]
+            assert abs(c - tail.mean()) < 4 * tail.std() / math.sqrt(tail.size) + 4 * se_q, (spread, alpha)
+
+
+def test_cvar_dominates_var_and_the_mean():
+    m = smooth_moments(X, grad=False)
+    mean = C.mean(m)[0]
+    for alpha in (0.5, 0.9):
+        var = C.value_at_risk(m, alpha)[0]
+        cvar = C.conditional_value_at_risk(m, alpha)[0]
+        assert np.all(cvar >= var) and np.all(cvar >= mean)
+    np.testing.assert_allclose(C.value_at_risk(m, 0.5)[0], m.a, rtol=1e-12)  # a symmetric mixture
+
+
+def test_noise_spread_ignores_the_latent_variance():
+    m1 = Moments(np.array([0.0]), np.array([0.1]), np.array([-1.0]), np.array([0.3]))
+    m2 = Moments(np.array([0.0]), np.array([5.0]), np.array([-1.0]), np.array([0.3]))
+    for f in (lambda m: C.confidence_bound(m, -2.0, spread="noise"),
+              lambda m: C.value_at_risk(m, 0.1, spread="noise"),
+              lambda m: C.conditional_value_at_risk(m, 0.9, spread="noise")):
+        assert f(m1)[0][0] == f(m2)[0][0]
+    assert C.confidence_bound(m2, -2.0)[0][0] < C.confidence_bound(m1, -2.0)[0][0]
 
 
 def test_incumbent_and_registry():
@@ -163,7 +224,7 @@ def test_incumbent_and_registry():
     i, mu_best, s_best = C.incumbent(m)
     assert (i, mu_best) == (0, 0.0) and s_best == pytest.approx(math.sqrt(1.0 + math.exp(-5.0)))
     assert C.incumbent(m, kappa=2.0)[0] == 1
-    assert set(C.CRITERIA) == {"ei", "pi", "cb", "eri", "gamma", "gamma_approx", "sharpe", "mean"}
+    assert set(C.CRITERIA) == {"ei", "pi", "cb", "eri", "var", "cvar", "gamma_approx", "sharpe", "mean"}
     example_args = {"mu_best": 0.0, "s_best": 1.0, "kappa": 1.0}
     for name, info in C.CRITERIA.items():
         assert info.name == name and info.sense in ("min", "max") and info.description
@@ -213,7 +274,7 @@ def test_cb_increases_with_kappa(m, kappa, step):
 
 
 @settings(max_examples=60, deadline=None)
-@given(moments_st)
+@given(moments_st.map(lambda m: Moments(m.a, m.c2, m.mu, np.zeros_like(m.s2))))
 def test_gamma_tends_to_the_mean_as_kappa_vanishes(m):
     assert C.exponential_utility(m, 0.0)[0][0] == m.a[0]
     for kappa in (1e-4, -1e-4, 1e-7, -1e-7):

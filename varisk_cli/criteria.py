@@ -27,8 +27,9 @@ with s*² = c*² (improvement of the latent cost, as in Alg. 1), ignoring μ*, �
 Exploration bonus ``xi`` is in the units of the moments (standardised cost); the thesis and
 Lizotte scale it by the signal standard deviation, so callers pass ``xi = ξ·σ_f``.
 
-Senses: EI, PI, ERI are maximised; CB, γ, its approximation, the Sharpe ratio and the mean are
-minimised (`CRITERIA` records this). numpy/scipy only.
+Senses: EI, PI, ERI are maximised; CB, VaR, CVaR, γ's approximation, the Sharpe ratio and the
+mean are minimised (`CRITERIA` records this). The exact γ (eq. 2.23) is kept only for σ*² = 0 and
+is not registered (see `exponential_utility`). numpy/scipy only.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.polynomial.hermite import hermgauss
-from scipy.special import ndtr
+from scipy.special import ndtr, ndtri
 
 from varisk_cli.models.base import Moments
 
@@ -286,22 +287,136 @@ def expected_risk_improvement(m: Moments, kappa: float, mu_best: float, s_best: 
     return _improvement("ei", p, d, dd, noise, n_nodes)
 
 
-def confidence_bound(m: Moments, kappa: float) -> Result:
-    """Confidence bound CB(θ*, κ) = E_q[Ĵ*] + κ √V_q[Ĵ*] (eq. 4.31, 4.41). Minimise.
+#: What the spread of a risk criterion prices: "total" is the thesis' V_q = c*² + E[e^{g*}] (eq.
+#: 4.10), the latent-mean uncertainty included; "noise" is the spread of the cost's outcomes only,
+#: E[e^{g*}] (with g*'s uncertainty σ*² kept), so a risk-seeking κ < 0 prices gambles the data show,
+#: not the model's ignorance of the mean (c*² is largest far from the data, issue 13).
+SPREADS = ("total", "noise")
 
-    κ > 0 is risk-averse (penalises spread), κ < 0 risk-seeking, κ = 0 the mean.
+
+def _check_spread(spread: str) -> None:
+    if spread not in SPREADS:
+        raise ValueError(f"spread must be one of {SPREADS}, got {spread!r}")
+
+
+def _outcome_parts(p: _Parts, spread: str) -> _Parts:
+    """The moments whose mixture a quantile criterion uses: all of them ("total"), or with the
+    latent variance c*² set to 0 ("noise")."""
+    _check_spread(spread)
+    if spread == "total":
+        return p
+    grads = None
+    if p.grads is not None:
+        grads = (p.grads[0], np.zeros_like(p.grads[1]), p.grads[2], p.grads[3])
+    return _Parts(p.a, np.zeros_like(p.c2), p.mu, p.s2, grads)
+
+
+def confidence_bound(m: Moments, kappa: float, *, spread: str = "total") -> Result:
+    """Confidence bound CB(θ*, κ) = E_q[Ĵ*] + κ s* (eq. 4.31, 4.41). Minimise.
+
+    κ > 0 is risk-averse (penalises spread), κ < 0 risk-seeking, κ = 0 the mean. ``spread``
+    "total" (the thesis): s*² = V_q[Ĵ*] = c*² + exp(μ* + σ*²/2) (eq. 4.10); "noise": s*² =
+    exp(μ* + σ*²/2), the expected noise variance alone (see `SPREADS`).
 
     Returns:
         values (M,), gradient (M, D) or None.
     """
     p = _parts(m)
     kappa = float(kappa)
-    s, ds = _spread(p, True)
+    s, ds = _spread(_outcome_parts(p, spread), True)
+    if spread == "noise":
+        ds = (np.zeros_like(ds[0]), ds[1], ds[2])
     values = p.a + kappa * s
     if p.grads is None:
         return values, None
     one = np.ones_like(p.a)
     return values, _chain(p, one, kappa * ds[0], kappa * ds[1], kappa * ds[2])
+
+
+def _mixture_quantile(a: Array, V: Array, w: Array, alpha: float) -> Array:
+    """q (M,) with Σ_i w_i Φ((q − a)/√V_i) = α: safeguarded Newton inside the bracket of the
+    component quantiles a + √V_i Φ⁻¹(α) (the mixture's α-quantile lies between their extremes)."""
+    zq = float(ndtri(alpha))
+    comp = a[:, None] + np.sqrt(V) * zq
+    lo, hi = comp.min(axis=1), comp.max(axis=1)
+    q = 0.5 * (lo + hi)
+    sqV = np.sqrt(V)
+    for _ in range(100):
+        u = (q[:, None] - a[:, None]) / sqV
+        F = ndtr(u) @ w - alpha
+        dens = (_INV_SQRT_2PI * np.exp(-0.5 * u * u) / sqV) @ w
+        lo = np.where(F < 0.0, q, lo)
+        hi = np.where(F < 0.0, hi, q)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            qn = q - F / dens
+        bad = ~np.isfinite(qn) | (qn < lo) | (qn > hi)
+        qn = np.where(bad, 0.5 * (lo + hi), qn)
+        done = np.abs(qn - q) <= 1e-14 * (1.0 + np.abs(q)) + 1e-300
+        q = qn
+        if np.all(done) or np.all(hi - lo <= 1e-14 * (1.0 + np.abs(q))):
+            break
+    return q
+
+
+def _check_alpha(alpha: float) -> float:
+    alpha = float(alpha)
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must lie strictly between 0 and 1, got {alpha}")
+    return alpha
+
+
+def value_at_risk(m: Moments, alpha: float = 0.9, *, spread: str = "total", n_nodes: int = 45) -> Result:
+    """Value at risk VaR_α: the α-quantile of the predictive cost distribution. Minimise.
+
+    q solves P(Ĵ* ≤ q) = Σ_i p_i Φ((q − a*)/√v_i) = α, v_i = c*² + exp(μ* + √2 σ* ρ_i) (the
+    Gauss–Hermite mixture of eq. 4.8, 4.21; ``spread="noise"`` drops c*², see `SPREADS`).
+    α > ½ prices the bad tail (risk-averse: α = 0.9 is the cost exceeded one time in ten), α < ½
+    the good one (risk-seeking). Gradient by implicit differentiation of that equation:
+    dq = da − (∂P/∂c*² dc*² + ∂P/∂μ* dμ* + ∂P/∂σ*² dσ*²)/q'(q), q' the mixture density.
+
+    Returns:
+        values (M,), gradient (M, D) or None.
+    """
+    alpha = _check_alpha(alpha)
+    p = _outcome_parts(_parts(m), spread)
+    rho, w, sigma, ev = _noise_nodes(p, n_nodes)
+    V = p.c2[:, None] + ev
+    q = _mixture_quantile(p.a, V, w, alpha)
+    if p.grads is None:
+        return q, None
+    _, Fd, FV, FVV = _given_g("pi", (q - p.a)[:, None], V)
+    dens = Fd @ w
+    f_g = FV * ev
+    cc2 = FV @ w
+    cmu = f_g @ w
+    cs2 = _s2_coef(p.s2, sigma, rho, w, f_g, FVV * ev * ev + f_g)
+    return q, _chain(p, np.ones_like(q), -cc2 / dens, -cmu / dens, -cs2 / dens)
+
+
+def conditional_value_at_risk(m: Moments, alpha: float = 0.9, *, spread: str = "total",
+                              n_nodes: int = 45) -> Result:
+    """Conditional value at risk CVaR_α = E[Ĵ* | Ĵ* ≥ VaR_α]: the mean cost of the worst 1 − α
+    of outcomes under the predictive (eq. 4.8). Minimise; risk-averse for every α (α → 0 gives the
+    mean).
+
+    By Rockafellar–Uryasev, CVaR_α = q + E[(Ĵ* − q)⁺]/(1 − α) at q = VaR_α; per mixture component
+    E[(Ĵ − q)⁺] = √v (wΦ(w) + φ(w)), w = (a* − q)/√v (the EI functional of eq. 2.18 with the
+    sign flipped), integrated over g* by Gauss–Hermite. Since q minimises that expression, the
+    gradient holds q fixed (envelope theorem). ``spread`` as `value_at_risk`.
+
+    Returns:
+        values (M,), gradient (M, D) or None.
+    """
+    alpha = _check_alpha(alpha)
+    p = _outcome_parts(_parts(m), spread)
+    q, _ = value_at_risk(Moments(p.a, p.c2, p.mu, p.s2), alpha, n_nodes=n_nodes)
+    dd = None
+    if p.grads is not None:
+        one, zero = np.ones_like(p.a), np.zeros_like(p.a)
+        dd = (one, zero, zero, zero)
+    tail, grad = _improvement("ei", p, p.a - q, dd, True, n_nodes)
+    values = q + tail / (1.0 - alpha)
+    return values, None if grad is None else grad / (1.0 - alpha)
 
 
 def exponential_utility(m: Moments, kappa: float, *, n_nodes: int = 45) -> Result:
@@ -315,12 +430,12 @@ def exponential_utility(m: Moments, kappa: float, *, n_nodes: int = 45) -> Resul
     log1p/expm1 for small exponents so that γ → a* smoothly as κ → 0); γ(θ, 0) = a* exactly.
     Thesis sign: κ < 0 risk-averse, κ > 0 risk-seeking.
 
-    Caveat, honestly: for σ*² > 0 and κ ≠ 0 the exact integral diverges (exp(κ²e^{g}/8) outgrows
-    the Gaussian tail of g), i.e. under the VHGP predictive the exact γ is −∞ (κ > 0) or +∞
-    (κ < 0). The quadrature truncates the log-normal tail at the outermost node and is a finite,
-    smooth, well-defined criterion, but it depends on ``n_nodes`` and, for large κ²e^{μ*+√2σ*ρ_max},
-    is dominated by that node. For σ*² = 0 (a GP) it is exact. `exponential_utility_approx` or
-    `confidence_bound` avoid the issue.
+    Defined only where σ*² = 0 (a homoscedastic GP), where it is exact; raises ValueError for
+    σ*² > 0: there the integral diverges for every κ ≠ 0 (exp(κ²e^{g}/8) outgrows the Gaussian tail
+    of g), so any quadrature returns whatever its outermost node says (−73.8 where Monte Carlo with
+    10⁶ draws gives −0.10, issue 13). It is therefore not a registered criterion: use
+    `exponential_utility_approx` (eq. 2.27), `confidence_bound`, `value_at_risk` or
+    `conditional_value_at_risk`.
 
     Returns:
         values (M,), gradient (M, D) or None.
@@ -330,6 +445,10 @@ def exponential_utility(m: Moments, kappa: float, *, n_nodes: int = 45) -> Resul
     if kappa == 0.0:
         grad = None if p.grads is None else p.grads[0].copy()
         return p.a.copy(), grad
+    if np.any(p.s2 > 0.0):
+        raise ValueError(
+            "the exponential utility γ is not defined under a heteroscedastic predictive (σ*² > 0): "
+            "E[exp(κ²e^g/8)] diverges for every κ ≠ 0; use gamma_approx (eq. 2.27), cb, var or cvar")
     rho, w, sigma, ev = _noise_nodes(p, n_nodes)
     x = (kappa * kappa / 8.0) * ev
     with np.errstate(divide="ignore"):
@@ -442,13 +561,15 @@ CRITERIA: dict[str, CriterionInfo] = {
                       "expected improvement over the best mean, eq. 2.18/4.20"),
         CriterionInfo("pi", probability_of_improvement, "max", ("mu_best",), ("xi", "n_nodes", "noise"),
                       "probability of improvement over the best mean, eq. 3.11"),
-        CriterionInfo("cb", confidence_bound, "min", ("kappa",), (),
+        CriterionInfo("cb", confidence_bound, "min", ("kappa",), ("spread",),
                       "confidence bound E + κ·s (κ > 0 risk-averse), eq. 4.41"),
+        CriterionInfo("var", value_at_risk, "min", (), ("alpha", "spread", "n_nodes"),
+                      "value at risk: the α-quantile of the predictive cost (α > 0.5 risk-averse)"),
+        CriterionInfo("cvar", conditional_value_at_risk, "min", (), ("alpha", "spread", "n_nodes"),
+                      "conditional value at risk: mean cost of the worst 1 − α of outcomes"),
         CriterionInfo("eri", expected_risk_improvement, "max", ("kappa", "mu_best", "s_best"),
                       ("xi", "n_nodes", "noise"),
                       "expected risk improvement over the best E + κ·s, eq. 4.39"),
-        CriterionInfo("gamma", exponential_utility, "min", ("kappa",), ("n_nodes",),
-                      "exponential utility −2/κ·log E[exp(−κJ/2)] (κ < 0 risk-averse), eq. 2.23"),
         CriterionInfo("gamma_approx", exponential_utility_approx, "min", ("kappa",), (),
                       "approximate exponential utility E − κ·V/4 (κ < 0 risk-averse), eq. 2.27"),
         CriterionInfo("sharpe", sharpe_ratio, "min", (), (),

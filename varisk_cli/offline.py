@@ -57,7 +57,8 @@ def check_weights(store: RunStore, weights: Mapping[str, float] | None) -> dict[
 def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "cb",
                  weights: Mapping[str, float] | None = None, local: bool = False,
                  center: np.ndarray | None = None, radius: float | None = None, label: str = "reselect",
-                 seed: int | None = None, starts: int = 25, model: Mapping[str, Any] | None = None) -> int:
+                 seed: int | None = None, starts: int = 25, model: Mapping[str, Any] | None = None,
+                 alpha: float | None = None, spread: str | None = None) -> int:
     """Select θ* per κ from the stored data (Alg. 2 step b / Alg. 4), store it, return its id.
 
     No rollouts happen. With ``weights``, each trial's cost is recomputed from its stored term
@@ -80,7 +81,7 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
     rng = selection_rng(cfg.seed if seed is None else seed, sid_next)
     selections = reselect(history, policy, model_settings=settings, snapshot=None if snap is None else snap[1],
                           criterion=criterion, kappas=list(kappas), weights=full_w, local=local, center=center,
-                          radius=radius, starts=starts, rng=rng)
+                          radius=radius, starts=starts, rng=rng, alpha=alpha, spread=spread)
     record = {
         "label": label,
         "criterion": json.dumps([s.criterion for s in selections]),
@@ -94,6 +95,7 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
         "radius": float(radius) if radius is not None else math.nan,
         "n_data": int(selections[0].n_data) if selections else 0,
         "model": json.dumps(settings),
+        "criterion_options": json.dumps({k: v for k, v in (("alpha", alpha), ("spread", spread)) if v is not None}),
     }
     return store.add_selection(record)
 

@@ -130,14 +130,14 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
              snapshot: Mapping[str, Any] | None, criterion: str = "cb", kappas: list[float],
              weights: Mapping[str, float] | None = None, local: bool = False, center: Array | None = None,
              radius: float | None = None, starts: int = 25, rng: np.random.Generator,
-             min_neighbors: int = 5) -> list[Selection]:
+             min_neighbors: int = 5, alpha: float | None = None, spread: str | None = None) -> list[Selection]:
     """Select θ* for every κ from the stored data (see the module docstring).
 
     Args:
         history: the run's trials (physical θ (N, D), costs (N,), terms (N, K)).
         policy: the parameter space (bounds, constraints).
         model_settings: the algorithm's ``model`` block. snapshot: the stored model state, or None.
-        criterion: a `varisk_cli.criteria.CRITERIA` name (``cb``, ``gamma``, ``pi``, ``mean``, ...).
+        criterion: a `varisk_cli.criteria.CRITERIA` name (``cb``, ``cvar``, ``var``, ``pi``, ``mean``, ...).
         kappas: risk factors; criteria without κ give one selection whatever ``kappas`` holds.
         weights: full ``term -> weight`` map; given, costs are recomputed (eq. 5.17) and the model
             is refitted.
@@ -145,6 +145,8 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
             the lowest-cost trial) within unit-scaled ``radius`` (default 3.5·0.075).
         starts: optimiser starts per κ. rng: the only randomness (model restarts, starts).
         min_neighbors: fewest trials within the radius that Alg. 4 fits a model on.
+        alpha: VaR/CVaR level (criteria ``var``, ``cvar``); spread: ``total`` | ``noise``
+            (`criteria.SPREADS`) for ``cb``, ``var``, ``cvar``; None keeps the criterion's default.
 
     Returns:
         one `Selection` per κ (in order), or one when the criterion takes no κ.
@@ -194,7 +196,8 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
         X = box.to_unit(theta)
     out = []
     for k, r_opt in zip(ks, r_opts, strict=True):
-        params = criterion_params(criterion, model, X, kappa=0.0 if math.isnan(k) else k)
+        params = criterion_params(criterion, model, X, kappa=0.0 if math.isnan(k) else k, alpha=alpha,
+                                  spread=spread)
         vals = criterion_values(criterion, model, params, X)
         if not np.all(np.isfinite(vals)):
             raise UserError("--criterion", f"{criterion!r} is not finite on this run's model"
@@ -205,6 +208,10 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
         th = to_feasible_theta(policy, u)
         mean, sd = predictive(model, box.to_unit(th)[None])
         label = criterion if math.isnan(k) else f"{criterion} κ={k:g}"
+        if "alpha" in params:
+            label += f" α={params['alpha']:g}"
+        if params.get("spread", "total") != "total":
+            label += f" spread={params['spread']}"
         out.append(Selection(label + (" local" if local else ""), criterion, k, th, float(mean[0]),
                              float(sd[0]), local, None if ctr is None else ctr.copy(), rad, int(X.shape[0]),
                              dict(weights or {})))

@@ -82,3 +82,23 @@ def test_vbo_cb_picks_by_risk(box1):
         alg = VBO(box1, settings, phases(("random", 40, {}), ("cb", 1, {"kappa": kappa})))
         (prop,) = alg.propose(hist, alg.phases[1], 1, np.random.default_rng(7))
         assert prop.kappa == kappa and abs(float(prop.theta[0]) - where) < 0.08
+
+
+def test_vbo_cvar_and_var_phases_pick_by_risk(box1):
+    """CVaR_0.9 (the mean of the worst 10 %) picks the low-noise minimum; VaR_0.1 (the cost beaten
+    one time in ten, risk-seeking) the noisy one; bad settings are named at construction."""
+    import pytest
+
+    from varisk_cli.errors import UserError
+
+    settings = {"model": {"kind": "vhgp", "restarts": 5}, "starts": 6}
+    hist, _, _ = drive(VBO(box1, settings, phases(("random", 40, {}))), two_minima, seed=3, batch=40)
+    for crit, opts, where in (("cvar", {"alpha": 0.9}, 0.25), ("var", {"alpha": 0.1}, 0.75)):
+        alg = VBO(box1, settings, phases(("random", 40, {}), (crit, 1, opts)))
+        (prop,) = alg.propose(hist, alg.phases[1], 1, np.random.default_rng(7))
+        assert prop.criterion == crit and prop.info["alpha"] == opts["alpha"]
+        assert abs(float(prop.theta[0]) - where) < 0.08
+    with pytest.raises(UserError, match="strictly between"):
+        VBO(box1, settings, phases(("cvar", 1, {"alpha": 1.0})))
+    with pytest.raises(UserError, match="unknown spread"):
+        VBO(box1, settings, phases(("cb", 1, {"kappa": 1.0, "spread": "latent"})))

@@ -104,6 +104,10 @@ def test_reselect_and_evaluate(run_dir: Path) -> None:
     (["--kappa", "1", "--weight", "cost"], "term=number"),
     (["--kappa", "1", "--local"], "positive neighbourhood radius"),
     (["--kappa", "1", "--radius", "0.1"], "only applies with --local"),
+    (["--kappa", "1", "--criterion", "gamma"], "not defined under the VHGP"),
+    (["--criterion", "cvar", "--alpha", "1.5"], "strictly between 0 and 1"),
+    (["--criterion", "cvar", "--spread", "latent"], "unknown spread"),
+    (["--criterion", "cb"], "needs a risk factor"),
 ])
 def test_reselect_bad_input_changes_nothing(run_dir: Path, args: list[str], needle: str) -> None:
     before = (run_dir / "run.h5").read_bytes()
@@ -139,3 +143,12 @@ def test_reselect_local_with_no_data_near_the_centre(run_dir: Path) -> None:
     code, out = _run("reselect", str(run_dir), "--kappa", "1", "--local", "--center", "0.999", "--radius", "0.0001")
     assert code == 2 and "within unit distance" in out, out
     assert (run_dir / "run.h5").read_bytes() == before
+
+
+def test_reselect_by_cvar_and_var_without_kappa(run_dir: Path) -> None:
+    code, out = _run("reselect", str(run_dir), "--criterion", "cvar", "--alpha", "0.9", "--json")
+    assert code == 0, out
+    sel = json.loads(out)
+    assert len(sel["rows"]) == 1
+    code, out = _run("reselect", str(run_dir), "--criterion", "var", "--alpha", "0.2", "--spread", "noise", "--json")
+    assert code == 0, out

@@ -215,3 +215,12 @@ def test_comparison_of_2d_runs_shares_one_sd_scale(tmp_path: Path) -> None:
             for n, s in (("u", 1), ("v", 2))]
     cmp = build_report([RunStore.open(r) for r in runs], tmp_path / "rep")["runs"][-1]
     assert len(cmp["comparison_model_figures"]) == 1 and all(_is_png(p) for p in cmp["comparison_model_figures"].values())
+
+
+def test_report_has_a_held_out_model_check(report_1d: dict) -> None:
+    """Leave-one-out coverage and NLPD of the stored model (8 points), shown in the page."""
+    chk = report_1d["runs"][0]["model_check"]
+    assert chk["n"] == chk["folds"] == 8
+    assert 0.0 <= chk["coverage_2sd"] <= 1.0 and np.isfinite(chk["nlpd"])
+    assert (chk["warning"] is None) == (chk["coverage_2sd"] >= chk["warning_below"])
+    assert "model check" in Path(report_1d["html"]).read_text()

@@ -143,6 +143,11 @@ def predictive(model: Any, X_unit: Array) -> tuple[Array, Array]:
 
 def check_criterion(name: str, field: str = "criterion") -> criteria.CriterionInfo:
     """The registered criterion ``name``, or a `UserError` listing the known ones."""
+    if name == "gamma":
+        raise UserError(field, "the exact exponential utility γ (eq. 2.23) is not defined under the VHGP "
+                        "predictive: E[exp(κ²e^g/8)] diverges for every κ ≠ 0, so no number it gave was "
+                        "meaningful", "use gamma_approx (eq. 2.27, the thesis' approximation), cb, var or cvar",
+                        name)
     if name not in criteria.CRITERIA:
         raise UserError(field, f"unknown criterion {name!r}",
                         f"choose one of {sorted(criteria.CRITERIA)}", name)
@@ -150,15 +155,31 @@ def check_criterion(name: str, field: str = "criterion") -> criteria.CriterionIn
 
 
 def criterion_params(name: str, model: Any, X_data_unit: Array, *, kappa: float = 0.0,
-                     xi: float = 0.0) -> dict[str, float]:
+                     xi: float = 0.0, alpha: float | None = None, spread: str | None = None) -> dict[str, Any]:
     """Arguments of criterion ``name`` computed from the model and its data points.
 
     μ_best, s_best: E_q and √V_q of the data point minimising E_q + κ√V_q (Alg. 2, eq. 4.36-4.38;
     κ = 0 gives μ_best = min_j E_q[Ĵ(θ_j)] for EI/PI); ``xi`` is ξ·σ_f (Lizotte's scaling, 2.3.2),
-    with σ_f the model's signal sd in cost units.
+    with σ_f the model's signal sd in cost units. ``alpha`` (VaR/CVaR level) and ``spread``
+    ("total" | "noise", `criteria.SPREADS`) are passed to the criteria that take them; None keeps
+    the criterion's default.
+
+    Raises:
+        UserError: ``alpha`` outside (0, 1) or an unknown ``spread``.
     """
     info = check_criterion(name)
-    params: dict[str, float] = {}
+    params: dict[str, Any] = {}
+    if alpha is not None and "alpha" in info.options:
+        if not 0.0 < float(alpha) < 1.0:
+            raise UserError("alpha", "the VaR/CVaR level must lie strictly between 0 and 1",
+                            "e.g. alpha 0.9 (the worst 10 % of outcomes)", alpha)
+        params["alpha"] = float(alpha)
+    if spread is not None and "spread" in info.options:
+        if spread not in criteria.SPREADS:
+            raise UserError("spread", f"unknown spread {spread!r}",
+                            f"choose one of {list(criteria.SPREADS)} (total: the thesis' V_q; noise: outcomes only)",
+                            spread)
+        params["spread"] = str(spread)
     needs = set(info.args) | ({"xi"} & set(info.options))
     if {"mu_best", "s_best"} & needs:
         m = model.moments(X_data_unit)
@@ -177,7 +198,7 @@ def criterion_params(name: str, model: Any, X_data_unit: Array, *, kappa: float 
 Objective = Callable[[Array], tuple[float, Array]]
 
 
-def criterion_objective(name: str, model: Any, params: Mapping[str, float]) -> Objective:
+def criterion_objective(name: str, model: Any, params: Mapping[str, Any]) -> Objective:
     """u (D,) -> (criterion value, gradient (D,)) in unit space, in the criterion's own sense."""
     info = check_criterion(name)
     args = [params[a] for a in info.args]
@@ -191,7 +212,7 @@ def criterion_objective(name: str, model: Any, params: Mapping[str, float]) -> O
     return fun
 
 
-def criterion_values(name: str, model: Any, params: Mapping[str, float], X_unit: Array) -> Array:
+def criterion_values(name: str, model: Any, params: Mapping[str, Any], X_unit: Array) -> Array:
     """Criterion ``name`` at X_unit (M, D), shape (M,), in the criterion's own sense."""
     info = check_criterion(name)
     m = model.moments(np.atleast_2d(X_unit))
@@ -224,7 +245,7 @@ def unit_constraints(policy: Policy, center: Array | None = None, radius: float 
     return combined, policy.n_constraints + 1
 
 
-def optimize_criterion(name: str, model: Any, params: Mapping[str, float], policy: Policy, *,
+def optimize_criterion(name: str, model: Any, params: Mapping[str, Any], policy: Policy, *,
                        starts: int, rng: np.random.Generator, candidates: Array | None = None,
                        center: Array | None = None, radius: float | None = None) -> tuple[Array, float]:
     """Multi-start constrained optimisation of a criterion over the unit box (Alg. 1/2 step b).

@@ -37,6 +37,7 @@ from varisk_cli.algorithms._modelling import (
 from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
 from varisk_cli.algorithms.random import random_proposals
 from varisk_cli.algorithms.registry import register_algorithm
+from varisk_cli.criteria import SPREADS
 from varisk_cli.errors import UserError
 from varisk_cli.policies.base import Policy
 
@@ -68,6 +69,13 @@ class ModelBased(Algorithm):
                 raise UserError(f"algorithm.phases[{ph.index}].criterion",
                                 f"{self.name} has no phase criterion {ph.criterion!r}",
                                 f"choose one of {sorted(known)}", ph.criterion)
+            alpha, spread = ph.settings.get("alpha"), ph.settings.get("spread")
+            if alpha is not None and not 0.0 < float(alpha) < 1.0:
+                raise UserError(f"algorithm.phases[{ph.index}].alpha", "the VaR/CVaR level must lie strictly "
+                                "between 0 and 1", "e.g. alpha: 0.9 (the worst 10 % of outcomes)", alpha)
+            if spread is not None and spread not in SPREADS:
+                raise UserError(f"algorithm.phases[{ph.index}].spread", f"unknown spread {spread!r}",
+                                f"choose one of {list(SPREADS)}", spread)
 
     def snapshot(self) -> dict[str, Any] | None:
         """The ``state()`` of the model fitted for the last proposal (None before the first fit)."""
@@ -110,17 +118,20 @@ class ModelBased(Algorithm):
             kappa = float(settings["kappa"])
         model, X = self.fit(history, r_fit)
         params = criterion_params(crit, model, X, kappa=0.0 if np.isnan(kappa) else kappa,
-                                  xi=float(settings.get("xi", 0.0)))
+                                  xi=float(settings.get("xi", 0.0)), alpha=settings.get("alpha"),
+                                  spread=settings.get("spread"))
         u, value = optimize_criterion(crit, model, params, self.policy, starts=self.starts, rng=r_opt,
                                       candidates=X)
         theta = to_feasible_theta(self.policy, u)
         mean, sd = predictive(model, unit_box(self.policy).to_unit(theta)[None])
         info: dict[str, Any] = {"criterion_value": value, "pred_mean": float(mean[0]),
                                 "pred_sd": float(sd[0]), "n_data": int(X.shape[0])}
-        info.update({k: float(v) for k, v in params.items()})
+        info.update({k: v if isinstance(v, str) else float(v) for k, v in params.items()})
         return [Proposal(theta=theta, criterion=phase.criterion, kappa=kappa, info=info)]
 
 
+_SPREAD_DOC = ("what the spread prices: total (thesis, V_q = c*² + E e^g) or noise (the outcomes' "
+               "spread E e^g only, not the model's uncertainty about the mean)")
 _MODEL_DOC = "cost model: kind (vhgp | gp), restarts, log_ls_prior [mean, sd] of log length-scales"
 
 
@@ -139,11 +150,17 @@ class VBO(ModelBased):
             "xi": (1.0, "exploration ξ, multiplied by the signal sd σ_f (Lizotte scaling, 2.3.2)"),
             "epsilon": (0.2, "probability of a uniform random trial instead (ε-random EI, 4.3.4.2)"),
         },
-        "cb": {"kappa": (0.0, "risk factor κ of E + κ s (κ > 0 risk-averse), eq. 4.41")},
+        "cb": {"kappa": (0.0, "risk factor κ of E + κ s (κ > 0 risk-averse), eq. 4.41"),
+               "spread": ("total", _SPREAD_DOC)},
         "rcb": {
             "kappa_sd": (1.0, "κ ~ N(kappa_mean, kappa_sd²) drawn per trial (randomised CB, 4.3.4.2)"),
             "kappa_mean": (0.0, "mean of the randomised κ"),
+            "spread": ("total", _SPREAD_DOC),
         },
+        "var": {"alpha": (0.9, "level α: the α-quantile of the predictive cost (α > 0.5 risk-averse)"),
+                "spread": ("total", _SPREAD_DOC)},
+        "cvar": {"alpha": (0.9, "level α: mean cost of the worst 1 − α of outcomes"),
+                 "spread": ("total", _SPREAD_DOC)},
         "eri": {
             "kappa": (0.0, "risk factor κ of the risk improvement, eq. 4.35"),
             "xi": (0.0, "exploration ξ, multiplied by σ_f"),

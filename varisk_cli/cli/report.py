@@ -42,6 +42,12 @@ def command(
         if s["best"]:
             theta = ", ".join(f"{k}={v:.4g}" for k, v in s["best"]["theta"].items())
             c.print(f"best trial {s['best']['trial']}: cost {s['best']['cost']:.4g} at {theta}")
+        chk = s.get("model_check") or {}
+        if chk.get("warning"):
+            c.print(f"[bold yellow]model check:[/] {chk['warning']}.")
+        elif "coverage_2sd" in chk:
+            c.print(f"model check ({chk['n']} held-out points): {chk['coverage_2sd']:.0%} within ± 2 sd, "
+                    f"NLPD {chk['nlpd']:.3g} nats/point")
         for r in s.get("selections", []):
             theta = ", ".join(f"{k}={v:.4g}" for k, v in r["theta"].items())
             c.print(f"selection {r['selection']} ({r['label']}, {r['criterion']}, κ={r['kappa']:g}): {theta} "

@@ -62,8 +62,10 @@ def parse_theta(raw: str, names: list[str]) -> list[float]:
 @guarded
 def command(
     run: Annotated[Path, typer.Argument(help="Run folder.")],
-    kappa: Annotated[list[str], typer.Option("--kappa", help="Risk factor(s): 2 | -2,0,2 | -2:2:9 (start:stop:count).")],
-    criterion: Annotated[str, typer.Option("--criterion", help="cb | gamma | gamma_approx | pi | sharpe | mean.")] = "cb",
+    kappa: Annotated[list[str] | None, typer.Option("--kappa", help="Risk factor(s): 2 | -2,0,2 | -2:2:9 (start:stop:count); cb and gamma_approx need it.")] = None,
+    criterion: Annotated[str, typer.Option("--criterion", help="cb | cvar | var | gamma_approx | pi | sharpe | mean.")] = "cb",
+    alpha: Annotated[float | None, typer.Option("--alpha", help="VaR/CVaR level α in (0, 1), default 0.9: cvar averages the worst 1 − α of outcomes.")] = None,
+    spread: Annotated[str | None, typer.Option("--spread", help="What cb/var/cvar price: total (thesis, default) or noise (outcomes only, not the model's uncertainty).")] = None,
     weight: Annotated[list[str] | None, typer.Option("--weight", help="Reweight a cost term, term=w (repeatable); refits the model.")] = None,
     local: Annotated[bool, typer.Option("--local", help="Optimise locally around --center (Alg. 4).")] = False,
     center: Annotated[str, typer.Option("--center", help="`best` (lowest-cost trial) or θ as comma-separated values.")] = "best",
@@ -77,7 +79,17 @@ def command(
     from varisk_cli.offline import reselect_run
     from varisk_cli.store.run import RunStore
 
-    kappas = parse_kappas(kappa)
+    kappas = parse_kappas(kappa) if kappa else []
+    from varisk_cli.algorithms._modelling import check_criterion
+    from varisk_cli.criteria import SPREADS
+
+    if criterion == "gamma":
+        check_criterion(criterion, "--criterion")  # explains why the exact γ is gone
+    if alpha is not None and not 0.0 < alpha < 1.0:
+        raise UserError("--alpha", "the VaR/CVaR level must lie strictly between 0 and 1",
+                        "e.g. --alpha 0.9 (the worst 10 % of outcomes)", alpha)
+    if spread is not None and spread not in SPREADS:
+        raise UserError("--spread", f"unknown spread {spread!r}", f"choose one of: {', '.join(SPREADS)}", spread)
     choices = [c for c in CRITERIA if CRITERIA[c].sense == "min"] + ["pi"]
     if criterion not in choices:
         raise UserError("--criterion", f"cannot select policies by {criterion!r}", f"use one of: {', '.join(sorted(set(choices)))}", criterion)
@@ -88,7 +100,10 @@ def command(
         if radius is None or not (radius > 0 and math.isfinite(radius)):
             raise UserError("--radius", "--local needs a positive neighbourhood radius", "e.g. --radius 0.2 (unit-scaled)", radius)
         if center == "best":
-            cost = store.history(weights=None).cost
+            # "best" under the costs this selection uses: --weight'ed ones when given
+            from varisk_cli.offline import check_weights
+
+            cost = store.history(weights=check_weights(store, weights or None)).cost
             if not np.isfinite(cost).any():
                 raise UserError("--center", "the run has no trial with a finite cost", "give --center as θ values")
             c = store.trials()["theta"][int(np.nanargmin(cost))]
@@ -97,7 +112,7 @@ def command(
     elif radius is not None:
         raise UserError("--radius", "--radius only applies with --local", "add --local or drop --radius")
     sid = reselect_run(store, kappas=kappas, criterion=criterion, weights=weights or None, local=local,
-                       center=c, radius=radius)
+                       center=c, radius=radius, alpha=alpha, spread=spread)
     sel = store.selection(sid)
     rows: list[dict[str, Any]] = []
     for i, k in enumerate(np.atleast_1d(sel["kappa"])):

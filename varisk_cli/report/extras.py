@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from varisk_cli.report import model_data, model_plots, plots
+from varisk_cli.report import model_check, model_data, model_plots, plots
 from varisk_cli.report.html import figure, table
 from varisk_cli.store.run import RunStore
 
@@ -125,6 +125,7 @@ def model_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, An
                                  "the length-scale, the less the cost (f) or its noise (g) changes with that parameter "
                                  "(thesis 3.5).") + html
         secs.append((f"{name}: length-scales (relative sensitivity)", html))
+    secs.append(model_check.section(rm, name, summary))
     summary["model"] = info
     return secs
 

@@ -1,0 +1,102 @@
+"""Held-out check of a fitted cost model: K-fold predictive coverage and NLPD.
+
+For each of K folds the model is refitted on the other folds, warm-started from the fitted model
+(`state()`, no random restarts: the check measures the model, not the optimiser), and scored on the
+held-out costs y_j under its predictive q (eq. 4.8, the Gauss–Hermite mixture of
+`varisk_cli.models.predictive`):
+
+    coverage = fraction of j with |y_j − E_q[Ĵ_j]| ≤ 2 √V_q[Ĵ_j]     (≈ 95 % for a calibrated Gaussian),
+    NLPD     = −(1/N) Σ_j log q(y_j)                                (nats per point; lower is better).
+
+A coverage far below 95 % means the model is over-confident: e.g. a rare failure (one cost of
+~30 among costs of ~10, 4.4.3) that the VHGP explains as a narrow low-noise region. With N ≤
+`LOO_MAX` points every fold holds one point (leave-one-out). numpy/scipy only.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from varisk_cli.models.predictive import log_density
+
+Array = np.ndarray
+
+#: Up to this many data points the check is leave-one-out.
+LOO_MAX = 20
+#: Nominal coverage of ± 2 sd for a Gaussian.
+NOMINAL = 0.9545
+
+
+@dataclass
+class ModelCheck:
+    """Result of `kfold_check`.
+
+    Attributes:
+        n: held-out points scored. folds: K. coverage: fraction within ± 2 sd. nlpd: mean −log q.
+        threshold: coverage below which `warning` is set. warning: one sentence, or None.
+        outside: indices (into the model's data) of the points outside ± 2 sd.
+    """
+
+    n: int
+    folds: int
+    coverage: float
+    nlpd: float
+    threshold: float
+    warning: str | None
+    outside: list[int]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"n": self.n, "folds": self.folds, "coverage_2sd": self.coverage, "nlpd": self.nlpd,
+                "warning_below": self.threshold, "warning": self.warning, "outside_2sd": self.outside}
+
+
+def coverage_threshold(n: int) -> float:
+    """Coverage below which a check warns: 95 % less the larger of 10 points and 3 binomial sds."""
+    return NOMINAL - max(0.10, 3.0 * math.sqrt(NOMINAL * (1.0 - NOMINAL) / max(n, 1)))
+
+
+def kfold_check(model: Any, *, folds: int = 5, seed: int = 0) -> ModelCheck:
+    """K-fold (leave-one-out for N ≤ `LOO_MAX`) coverage and NLPD of a fitted GP or VHGP.
+
+    Args:
+        model: a fitted model with ``X_``, ``y_``, ``state()``, ``from_state``, ``fit``, ``moments``.
+        folds: K for N > `LOO_MAX`. seed: the fold assignment (a permutation of the data).
+
+    Raises:
+        ValueError: fewer than 3 data points.
+    """
+    X, y = np.asarray(model.X_, dtype=float), np.asarray(model.y_, dtype=float)
+    N = len(y)
+    if N < 3:
+        raise ValueError(f"a held-out check needs at least 3 data points, the model has {N}")
+    k = N if N <= LOO_MAX else int(folds)
+    assign = np.empty(N, dtype=int)
+    assign[np.random.default_rng(seed).permutation(N)] = np.arange(N) % k
+    state = model.state()
+    mean, sd, logq = np.empty(N), np.empty(N), np.empty(N)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for f in range(k):
+            test = assign == f
+            fold = type(model).from_state(state)
+            fold.restarts = 0
+            fold.random_state = seed
+            fold.fit(X[~test], y[~test], warm_start=state)
+            m = fold.moments(X[test])
+            mean[test], sd[test] = m.mean, np.sqrt(np.maximum(m.var, 0.0))
+            logq[test] = log_density(m, y[test])
+    inside = np.abs(y - mean) <= 2.0 * sd
+    cov = float(np.mean(inside))
+    thr = coverage_threshold(N)
+    warning = None
+    if cov < thr:
+        warning = (f"the model is over-confident: only {cov:.0%} of held-out costs fall within its ± 2 sd "
+                   f"(a calibrated model: about 95 %; warning below {thr:.0%}); its risk estimates "
+                   "(sd, CB, VaR/CVaR) understate the spread there. Look at the points outside — often "
+                   "rare failures — and evaluate more where they lie")
+    return ModelCheck(N, k, cov, float(-np.mean(logq)), thr, warning, np.flatnonzero(~inside).tolist())
