@@ -6,13 +6,21 @@ Prints one JSON line per measurement:
 where ``what`` is "fit_single" (VHGP, one start, no restarts), "fit_restarts" (10 restarts),
 "predict" (moments with gradients at 1000 query points).
 
-With ``--proposal`` it instead times one VBO proposal (Alg. 2 steps a-b) at N = 50 and 200: refit
-the VHGP with a warm start from the fit on the first N - 1 points and ``--proposal-restarts``
-random restarts, then maximise EI (eq. 4.20, 45 Gauss-Hermite nodes) with 25 starts of
-`varisk_cli.optim.optimize`; "fit", "ei" and "proposal" (their sum) lines are printed.
+With ``--proposal`` it instead times one VBO proposal (Alg. 2 steps a-b) at N = 50, 200 and 500
+(``--proposal-sizes``): refit the VHGP warm-started from its fit on the first N - 1 points (the
+VBO loop's situation; ``restarts`` = 10 as in the configs, which a warm-started refit does not run,
+see `VHGP.fit`), then maximise EI (eq. 4.20, 45 Gauss-Hermite nodes) with 25 starts of
+`varisk_cli.optim.optimize`. With ``--vs-botorch`` (needs ``pip install -e ".[bench]"``, a CPU
+torch suffices) BoTorch's standard proposal runs on the same data in the same process, interleaved
+with ours (``--reps`` times, alternating which goes first, after one untimed warm-up of each):
+SingleTaskGP + fit_gpytorch_mll + LogExpectedImprovement, optimize_acqf with 25 restarts / 512
+raw samples, one torch thread. A "proposal_summary" line per N gives the median CPU and wall
+seconds of both, their ratio (ours / BoTorch's), and each model's held-out NLPD (nats/point) on
+1000 fresh points of the same heteroscedastic function (the VHGP's under its Gauss–Hermite mixture
+predictive, eq. 4.8; BoTorch's Gaussian posterior with observation noise).
 
     python experiments/bench_models.py [--sizes 25 50 100] [--restarts 10] [--blas-threads 1]
-    python experiments/bench_models.py --proposal [--proposal-restarts 10]
+    python experiments/bench_models.py --proposal [--vs-botorch] [--reps 3] [--proposal-sizes 50 200 500]
 
 ``--blas-threads`` (default 1) sets OPENBLAS_NUM_THREADS/OMP_NUM_THREADS/MKL_NUM_THREADS before
 numpy loads: the models' matrices are at most 1000×1000, where BLAS threads help little and, on a

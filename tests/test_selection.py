@@ -98,3 +98,29 @@ def test_bad_model_settings_are_user_errors(two_terms):
     (sel,) = reselect(hist, policy, model_settings={"kind": "gp", "restarts": 1, "log_ls_prior": [0.0, 2.0]},
                       snapshot=None, kappas=[0.0], starts=2, rng=np.random.default_rng(0))
     assert policy.violation(sel.theta) == ""
+
+
+def test_local_reselect_defaults_to_the_updated_rssgd_policy(tmp_path):
+    """Alg. 4 around RSSGD's learned policy: the run's final (updated) policy, not the last trial's
+    pre-update centre (issue 13, item 6)."""
+    import numpy as np
+
+    from varisk_cli.config import load_config
+    from varisk_cli.offline import final_rssgd_policy, reselect_run
+    from varisk_cli.runner import execute
+    from varisk_cli.store.run import RunStore
+
+    from helpers import write_config
+
+    cfg_path = write_config(tmp_path, task={"name": "synthetic_local"},
+                            algorithm={"name": "rssgd", "model": {"kind": "gp", "restarts": 1}, "eta": 0.5,
+                                       "sigma": 0.075, "kappa": 2.0, "theta0": [0.9],
+                                       "phases": [{"criterion": "rssgd", "trials": 8}]})
+    run_dir = tmp_path / "results" / "t"
+    execute(load_config(cfg_path), run_dir)
+    store = RunStore.open(run_dir)
+    final = final_rssgd_policy(store)
+    last_centre = np.asarray(store.history().info[-1]["center"], dtype=float)
+    assert final is not None and not np.allclose(final, last_centre)
+    sid = reselect_run(store, kappas=[0.0], local=True, radius=0.5)
+    assert np.allclose(store.selection(sid)["center"], final)

@@ -54,6 +54,17 @@ def check_weights(store: RunStore, weights: Mapping[str, float] | None) -> dict[
     return out
 
 
+def final_rssgd_policy(store: RunStore) -> np.ndarray | None:
+    """θ of RSSGD's learned policy (the update after its last trial, stored as the run's ``final``
+    selection), or None. The trials' ``info["center"]`` is the policy *before* each trial's update,
+    so the last one is one update behind."""
+    for sid in reversed(store.selection_ids()):
+        sel = store.selection(sid)
+        if str(sel.get("label", "")) == "final" and "rssgd" in str(sel.get("criterion", "")):
+            return np.asarray(np.atleast_2d(sel["theta"])[0], dtype=float)
+    return None
+
+
 def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "cb",
                  weights: Mapping[str, float] | None = None, local: bool = False,
                  center: np.ndarray | None = None, radius: float | None = None, label: str = "reselect",
@@ -76,6 +87,8 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
                         "slow to fit (O(N³))", "select locally (--local --center ... --radius ...), or read the "
                         "per-point sample statistics of a grid run with `varisk report`")
     settings = dict(model) if model else model_settings(cfg)
+    if local and center is None:
+        center = final_rssgd_policy(store)
     snap = None if (full_w or local) else store.latest_snapshot()
     sid_next = len(store.selection_ids())
     rng = selection_rng(cfg.seed if seed is None else seed, sid_next)

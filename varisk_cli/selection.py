@@ -26,7 +26,9 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from varisk_cli.algorithms._modelling import (
+from varisk_cli.algorithms.base import History
+from varisk_cli.errors import ModelError, UserError
+from varisk_cli.modelling import (
     check_criterion,
     criterion_params,
     criterion_values,
@@ -38,8 +40,6 @@ from varisk_cli.algorithms._modelling import (
     unit_box,
     usable_data,
 )
-from varisk_cli.algorithms.base import History
-from varisk_cli.errors import ModelError, UserError
 from varisk_cli.policies.base import Policy
 
 Array = np.ndarray
@@ -118,7 +118,9 @@ def refit_or_rebuild(history: History, policy: Policy, model_settings: Mapping[s
 
 
 def _default_center(history: History, cost: Array) -> Array:
-    """RSSGD's current policy when the run has one, else the trial with the lowest finite cost."""
+    """The centre from the history alone: RSSGD's policy before its last update (``info["center"]``
+    of the last trial; `offline.reselect_run` passes the updated, final policy instead when the run
+    stored one), else the trial with the lowest finite cost."""
     for info in reversed(history.info):
         if "center" in info:
             return np.asarray(info["center"], dtype=float)

@@ -25,9 +25,9 @@ import varisk_cli  # noqa: F401  (first: single-threaded BLAS before numpy loads
 # isort: on
 import numpy as np
 
-from varisk_cli.algorithms._modelling import predictive, unit_box
 from varisk_cli.config import load_config
 from varisk_cli.factory import build_task, make_policy, task_spec
+from varisk_cli.modelling import predictive, unit_box
 from varisk_cli.offline import model_settings, reselect_run
 from varisk_cli.runner import execute
 from varisk_cli.seeding import selection_rng
@@ -45,7 +45,8 @@ def config_path(algorithm: str) -> Path:
     return ROOT / "configs" / f"synthetic_two_minima_{algorithm}.yaml"
 
 
-def run_seed(algorithm: str, seed: int, out: Path, overrides: tuple[str, ...] = ()) -> dict[str, Any]:
+def run_seed(algorithm: str, seed: int, out: Path, overrides: tuple[str, ...] = (),
+             spread: str | None = None) -> dict[str, Any]:
     """One run of ``algorithm`` with root seed ``seed`` into out/algorithm/seed_k, then CB selections.
 
     Returns a JSON-able dict: the random-phase θ (N0,), θ*(κ) and its nearest minimum per κ, the
@@ -56,7 +57,7 @@ def run_seed(algorithm: str, seed: int, out: Path, overrides: tuple[str, ...] = 
     t0 = time.time()
     execute(cfg, run_dir, force=run_dir.exists())
     store = RunStore.open(run_dir)
-    sid = reselect_run(store, kappas=list(KAPPAS), label="fig43", seed=seed)
+    sid = reselect_run(store, kappas=list(KAPPAS), label="fig43", seed=seed, spread=spread)
     sel = store.selection(sid)
     picks = np.asarray(sel["theta"], dtype=float)[:, 0]
     history = store.history()
@@ -83,11 +84,11 @@ def nearest_minimum(x: float) -> str:
     return min(MINIMA, key=lambda k: abs(MINIMA[k] - x))
 
 
-def _job(args: tuple[str, int, str, tuple[str, ...]]) -> dict[str, Any]:
+def _job(args: tuple[str, int, str, tuple[str, ...], str | None]) -> dict[str, Any]:
     """`run_seed`, with a run that raises recorded as ``{"error": ...}`` (library failures are data here)."""
-    algorithm, seed, out, overrides = args
+    algorithm, seed, out, overrides, spread = args
     try:
-        return run_seed(algorithm, seed, Path(out), overrides)
+        return run_seed(algorithm, seed, Path(out), overrides, spread)
     except Exception as err:  # a library failure must not end the study; it is reported
         return {"algorithm": algorithm, "seed": seed, "error": f"{type(err).__name__}: {err}"}
 
@@ -99,7 +100,8 @@ def _map(jobs: list[Any], workers: int) -> list[dict[str, Any]]:
         return list(pool.map(_job, jobs))
 
 
-def run_study(seeds: int, out: Path, *, workers: int = 2, overrides: tuple[str, ...] = ()) -> list[dict[str, Any]]:
+def run_study(seeds: int, out: Path, *, workers: int = 2, overrides: tuple[str, ...] = (),
+              spread: str | None = None) -> list[dict[str, Any]]:
     """Both algorithms on seeds 0, 1, ... until ``seeds`` seeds completed for both (at most 2·seeds tried).
 
     A seed where either run raised is kept in the rows with its ``error`` and replaced by the next
@@ -110,7 +112,7 @@ def run_study(seeds: int, out: Path, *, workers: int = 2, overrides: tuple[str, 
     next_seed = 0
     while len(complete_seeds(rows)) < seeds and next_seed < 2 * seeds:
         batch = range(next_seed, min(2 * seeds, next_seed + seeds - len(complete_seeds(rows))))
-        rows += _map([(a, s, str(out), overrides) for a in ALGORITHMS for s in batch], workers)
+        rows += _map([(a, s, str(out), overrides, spread) for a in ALGORITHMS for s in batch], workers)
         next_seed = batch.stop
     return sorted(rows, key=lambda r: (r["algorithm"], r["seed"]))
 
@@ -178,9 +180,9 @@ def format_table(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main(seeds: int, out: Path, workers: int) -> None:
+def main(seeds: int, out: Path, workers: int, spread: str | None = None) -> None:
     t0 = time.time()
-    rows = run_study(seeds, out, workers=workers)
+    rows = run_study(seeds, out, workers=workers, spread=spread)
     used = paired_rows(rows)
     failed = [r for r in rows if "error" in r]
     same = same_initial_samples(used)
@@ -192,7 +194,8 @@ def main(seeds: int, out: Path, workers: int) -> None:
         print(f"failed run, seed replaced: {r['algorithm']} seed {r['seed']}: {r['error']}")
     print(f"same random phase for BO and VBO: {sum(same.values())}/{len(same)} seeds")
     print(f"{len(rows)} runs, {len(complete_seeds(rows))} paired seeds, {workers} workers: {wall:.0f} s wall")
-    result = {"seeds": seeds, "workers": workers, "wall_s": wall, "seeds_used": complete_seeds(rows),
+    print(f"CB spread: {spread or 'total (thesis, eq. 4.10)'}")
+    result = {"seeds": seeds, "workers": workers, "spread": spread or "total", "wall_s": wall, "seeds_used": complete_seeds(rows),
               "failed_runs": failed, "same_initial_samples": same, "summary": summary, "runs": rows}
     (out / "results.json").write_text(json.dumps(result, indent=1))
     print(f"raw numbers: {out / 'results.json'}")
@@ -203,6 +206,8 @@ if __name__ == "__main__":
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--out", type=Path, default=Path("results/fig43_two_minima"))
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--spread", choices=("total", "noise"), default=None,
+                    help="what CB's s prices: total (thesis V_q, default) or noise (outcomes only)")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
-    main(a.seeds, a.out, a.workers)
+    main(a.seeds, a.out, a.workers, a.spread)

@@ -14,7 +14,10 @@ from typing import Any, ClassVar
 import cma
 import numpy as np
 
-from varisk_cli.algorithms._modelling import (
+from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
+from varisk_cli.algorithms.random import random_proposals
+from varisk_cli.algorithms.registry import register_algorithm
+from varisk_cli.modelling import (
     build_model,
     fit_model,
     project_feasible,
@@ -22,9 +25,6 @@ from varisk_cli.algorithms._modelling import (
     unit_box,
     unit_constraints,
 )
-from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
-from varisk_cli.algorithms.random import random_proposals
-from varisk_cli.algorithms.registry import register_algorithm
 from varisk_cli.policies.base import Policy
 
 Array = np.ndarray

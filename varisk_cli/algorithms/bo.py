@@ -13,16 +13,16 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from varisk_cli.algorithms._modelling import (
+from varisk_cli.algorithms.base import History
+from varisk_cli.algorithms.registry import register_algorithm
+from varisk_cli.algorithms.vbo import MIN_DATA, ModelBased
+from varisk_cli.modelling import (
     criterion_params,
     optimize_criterion,
     predictive,
     to_feasible_theta,
     unit_box,
 )
-from varisk_cli.algorithms.base import History
-from varisk_cli.algorithms.registry import register_algorithm
-from varisk_cli.algorithms.vbo import MIN_DATA, ModelBased
 
 
 @register_algorithm

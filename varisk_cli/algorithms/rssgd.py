@@ -36,7 +36,11 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.spatial import cKDTree
 
-from varisk_cli.algorithms._modelling import (
+from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
+from varisk_cli.algorithms.random import random_proposals
+from varisk_cli.algorithms.registry import register_algorithm
+from varisk_cli.errors import UserError
+from varisk_cli.modelling import (
     build_model,
     fit_model,
     predictive,
@@ -44,10 +48,6 @@ from varisk_cli.algorithms._modelling import (
     unit_box,
     usable_data,
 )
-from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
-from varisk_cli.algorithms.random import random_proposals
-from varisk_cli.algorithms.registry import register_algorithm
-from varisk_cli.errors import UserError
 from varisk_cli.policies.base import Policy
 
 Array = np.ndarray

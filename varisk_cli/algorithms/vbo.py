@@ -24,7 +24,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from varisk_cli.algorithms._modelling import (
+from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
+from varisk_cli.algorithms.random import random_proposals
+from varisk_cli.algorithms.registry import register_algorithm
+from varisk_cli.criteria import SPREADS
+from varisk_cli.errors import UserError
+from varisk_cli.modelling import (
     build_model,
     criterion_params,
     fit_model,
@@ -34,11 +39,6 @@ from varisk_cli.algorithms._modelling import (
     unit_box,
     usable_data,
 )
-from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
-from varisk_cli.algorithms.random import random_proposals
-from varisk_cli.algorithms.registry import register_algorithm
-from varisk_cli.criteria import SPREADS
-from varisk_cli.errors import UserError
 from varisk_cli.policies.base import Policy
 
 #: Fewest usable trials a model-based phase needs; fewer and the trial is drawn at random.

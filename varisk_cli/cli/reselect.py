@@ -80,8 +80,8 @@ def command(
     from varisk_cli.store.run import RunStore
 
     kappas = parse_kappas(kappa) if kappa else []
-    from varisk_cli.algorithms._modelling import check_criterion
     from varisk_cli.criteria import SPREADS
+    from varisk_cli.modelling import check_criterion
 
     if criterion == "gamma":
         check_criterion(criterion, "--criterion")  # explains why the exact γ is gone

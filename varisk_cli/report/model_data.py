@@ -85,8 +85,8 @@ def _rows_in(X_all: Array, cost: Array, X_fit: Array, y_fit: Array) -> Array:
 
 def run_model(store: RunStore, *, max_refit: int = MAX_REFIT) -> tuple[RunModel | None, str]:
     """The run's model (see the module docstring), or (None, why there is none)."""
-    from varisk_cli.algorithms._modelling import fit_model
     from varisk_cli.factory import make_policy
+    from varisk_cli.modelling import fit_model
     from varisk_cli.models import model_from_state
     from varisk_cli.offline import model_settings, stored_config
 
