@@ -124,14 +124,16 @@ def test_state_round_trip_gives_identical_moments():
     assert m2.bound_ == m.bound_
 
 
-def test_warm_start_reuses_lambda_and_runs_alone_with_zero_restarts():
+def test_warm_start_reuses_lambda_and_runs_without_random_restarts():
     X, y = _two_minima(N=50)
     first = VHGP(restarts=1, random_state=0).fit(X[:40], y[:40])
     x0 = VHGP._warm_params(first.state(), X, first.std_)
     assert np.array_equal(x0[:40], first.log_lambda_)
     assert np.allclose(x0[40:50], math.log(0.5))
-    warm = VHGP(restarts=0).fit(X, y, warm_start=first.state())
-    assert warm.n_restarts_run_ == 1
+    warm = VHGP(restarts=5).fit(X, y, warm_start=first.state())
+    # the warm start and, at N <= restart_subset, the three informed starts; no random restarts
+    assert warm.n_restarts_run_ == 4
+    assert VHGP(restarts=5, restart_subset=20).fit(X, y, warm_start=first.state()).n_restarts_run_ == 1
     assert warm.objective_ >= VHGP(restarts=0).fit(X, y).objective_ - 1.0
 
 

@@ -2,9 +2,11 @@
 default schedule (informed + default start, screened restarts) must reach the best F̂ of 30 random
 starts each solved in full, less 0.1 nats, in at least 95 % of the cases.
 
-The full set (54 problems, N ∈ {20, 50, 200}, D ∈ {1, 2, 4}) is a benchmark (minutes of CPU):
-``pytest tests/models/test_vhgp_optima.py -m benchmark -s`` prints the count. The default test
-command runs the N = 20 problems only.
+The full set (54 problems, N ∈ {20, 50, 200}, D ∈ {1, 2, 4}) is a benchmark (about 20 CPU-minutes,
+most of it the 30-start references at N = 200): ``pytest tests/models/test_vhgp_optima.py -m
+benchmark -s`` prints the count. The default test command runs one N = 20 problem per D. Measured
+with these functions (issue 13): 24/24 at N = 20, 20/21 at N = 50, 3/4 at N = 200 (only four of
+the nine N = 200 references were computed); the full 54-problem run has not been made.
 """
 
 from __future__ import annotations

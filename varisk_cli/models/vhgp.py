@@ -366,9 +366,13 @@ class VHGP:
           are solved in full; then ``restarts`` random starts are screened and the best screened
           one is solved in full (see the class docstring);
         * warm-started refit: the warm start (a previous `state()`: its hyperparameters, and Λ of
-          the points it shares with X; new points get λ = ½) is solved for at most ``warm_evals``
-          evaluations, plus ``warm_restarts`` screened random starts (default none). The warm
-          start carries the optimum of every earlier fit, and each refit continues that solve:
+          the points it shares with X; new points get λ = ½) and, up to ``restart_subset``
+          points, the three informed starts (their GP from its default start only) are solved for
+          at most ``warm_evals`` evaluations each, plus ``warm_restarts`` screened random starts
+          (default none). The informed starts keep a refit from staying in an earlier fit's
+          optimum (on the fig43 study's final data, 10/20 seeds resolve the two noise levels with
+          them, 7/20 from the warm start alone). The warm start carries the optimum of earlier
+          fits, and each refit continues that solve:
           on the benchmark data (experiments/bench_models.py) the held-out NLPD after 10, 20, 60
           or 300 warm evaluations agreed within 0.003 nats/point at N = 200 and 500, and a full
           warm solve reached a higher F̂ than every screened restart.
@@ -400,6 +404,10 @@ class VHGP:
             full_starts = [self._warm_params(warm_start, X, std)]
             n_random = int(self.warm_restarts)
             full_evals = min(full_evals, int(self.warm_evals))
+            if not large:
+                # cheap here, and a warm start alone stays in the previous fit's optimum (a GP
+                # from its default start only, for speed)
+                full_starts += self._informed_starts(X, y, z, std, rng, gp_restarts=0)
         if large and n_random > 0:
             best_sub: tuple[float, Array, Array] | None = None
             for _ in range(n_random):
@@ -446,25 +454,27 @@ class VHGP:
         self._set_fitted(X, y, std, params, fac, value, n_solves)
 
     def _informed_starts(self, X: Array, y: Array, z: Array, std: Standardizer,
-                         rng: np.random.Generator) -> list[Array]:
+                         rng: np.random.Generator, gp_restarts: int = 2) -> list[Array]:
         """Starts from the data: σ_f, ℓ_f and μ0 = log σ_n² of a homoscedastic GP (MAP, 2 random
         restarts, the same priors on σ_f and ℓ_f), combined with three shapes of the noise and
         mean, because the bound has distinct optima for a smooth mean with wiggly noise and a
         wiggly mean with smooth noise (a GP explains heteroscedastic noise by short ℓ_f):
         (ℓ_f, ℓ_g = ℓ_f clipped to [0.1, 2], σ_g = 0.5), (ℓ_f = 1 box width, ℓ_g = 0.5, σ_g = 1)
         and (ℓ_f, ℓ_g = 0.15, σ_g = 1). Λ of each by up to `FIXED_POINT_ITERS` steps of the fixed point
-        λ = ½(1 + w∘r) of ∂F/∂Σ = 0 (module docstring), each kept only if it raises F̂."""
+        λ = ½(1 + w∘r) of ∂F/∂Σ = 0 (module docstring), each kept only if it raises F̂.
+        ``gp_restarts``: random restarts of that GP (0: its default start only)."""
         from varisk_cli.models.gp import GP
 
         N, D = X.shape
-        gp = GP(restarts=2, random_state=rng, log_ls_prior=self.log_ls_prior,
-                log_sf_prior=self.log_sf_prior).fit(X, y)
         lo, hi = self._bounds(N, D)
+        gp = GP(restarts=gp_restarts, random_state=rng, log_ls_prior=self.log_ls_prior,
+                log_sf_prior=self.log_sf_prior).fit(X, y)
         log_sf, mu0 = math.log(gp.signal_sd_ / std.sd_), 2.0 * math.log(gp.noise_sd_ / std.sd_)
+        log_ls = np.asarray(gp.log_ls_, dtype=float)
         shapes = (
-            (gp.log_ls_, math.log(0.5), np.clip(gp.log_ls_, math.log(0.1), math.log(2.0))),
+            (log_ls, math.log(0.5), np.clip(log_ls, math.log(0.1), math.log(2.0))),
             (np.full(D, 0.0), 0.0, np.full(D, math.log(0.5))),
-            (gp.log_ls_, 0.0, np.full(D, math.log(0.15))),
+            (log_ls, 0.0, np.full(D, math.log(0.15))),
         )
         priors = self._priors()
         sl = _slices(N, D)["log_lambda"]
