@@ -54,10 +54,22 @@ def check_weights(store: RunStore, weights: Mapping[str, float] | None) -> dict[
     return out
 
 
+def final_rssgd_policy(store: RunStore) -> np.ndarray | None:
+    """θ of RSSGD's learned policy (the update after its last trial, stored as the run's ``final``
+    selection), or None. The trials' ``info["center"]`` is the policy *before* each trial's update,
+    so the last one is one update behind."""
+    for sid in reversed(store.selection_ids()):
+        sel = store.selection(sid)
+        if str(sel.get("label", "")) == "final" and "rssgd" in str(sel.get("criterion", "")):
+            return np.asarray(np.atleast_2d(sel["theta"])[0], dtype=float)
+    return None
+
+
 def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "cb",
                  weights: Mapping[str, float] | None = None, local: bool = False,
                  center: np.ndarray | None = None, radius: float | None = None, label: str = "reselect",
-                 seed: int | None = None, starts: int = 25, model: Mapping[str, Any] | None = None) -> int:
+                 seed: int | None = None, starts: int = 25, model: Mapping[str, Any] | None = None,
+                 alpha: float | None = None, spread: str | None = None) -> int:
     """Select θ* per κ from the stored data (Alg. 2 step b / Alg. 4), store it, return its id.
 
     No rollouts happen. With ``weights``, each trial's cost is recomputed from its stored term
@@ -75,12 +87,14 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
                         "slow to fit (O(N³))", "select locally (--local --center ... --radius ...), or read the "
                         "per-point sample statistics of a grid run with `varisk report`")
     settings = dict(model) if model else model_settings(cfg)
+    if local and center is None:
+        center = final_rssgd_policy(store)
     snap = None if (full_w or local) else store.latest_snapshot()
     sid_next = len(store.selection_ids())
     rng = selection_rng(cfg.seed if seed is None else seed, sid_next)
     selections = reselect(history, policy, model_settings=settings, snapshot=None if snap is None else snap[1],
                           criterion=criterion, kappas=list(kappas), weights=full_w, local=local, center=center,
-                          radius=radius, starts=starts, rng=rng)
+                          radius=radius, starts=starts, rng=rng, alpha=alpha, spread=spread)
     record = {
         "label": label,
         "criterion": json.dumps([s.criterion for s in selections]),
@@ -94,6 +108,7 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
         "radius": float(radius) if radius is not None else math.nan,
         "n_data": int(selections[0].n_data) if selections else 0,
         "model": json.dumps(settings),
+        "criterion_options": json.dumps({k: v for k, v in (("alpha", alpha), ("spread", spread)) if v is not None}),
     }
     return store.add_selection(record)
 

@@ -26,7 +26,9 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from varisk_cli.algorithms._modelling import (
+from varisk_cli.algorithms.base import History
+from varisk_cli.errors import ModelError, UserError
+from varisk_cli.modelling import (
     check_criterion,
     criterion_params,
     criterion_values,
@@ -38,8 +40,6 @@ from varisk_cli.algorithms._modelling import (
     unit_box,
     usable_data,
 )
-from varisk_cli.algorithms.base import History
-from varisk_cli.errors import ModelError, UserError
 from varisk_cli.policies.base import Policy
 
 Array = np.ndarray
@@ -118,7 +118,9 @@ def refit_or_rebuild(history: History, policy: Policy, model_settings: Mapping[s
 
 
 def _default_center(history: History, cost: Array) -> Array:
-    """RSSGD's current policy when the run has one, else the trial with the lowest finite cost."""
+    """The centre from the history alone: RSSGD's policy before its last update (``info["center"]``
+    of the last trial; `offline.reselect_run` passes the updated, final policy instead when the run
+    stored one), else the trial with the lowest finite cost."""
     for info in reversed(history.info):
         if "center" in info:
             return np.asarray(info["center"], dtype=float)
@@ -130,14 +132,14 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
              snapshot: Mapping[str, Any] | None, criterion: str = "cb", kappas: list[float],
              weights: Mapping[str, float] | None = None, local: bool = False, center: Array | None = None,
              radius: float | None = None, starts: int = 25, rng: np.random.Generator,
-             min_neighbors: int = 5) -> list[Selection]:
+             min_neighbors: int = 5, alpha: float | None = None, spread: str | None = None) -> list[Selection]:
     """Select θ* for every κ from the stored data (see the module docstring).
 
     Args:
         history: the run's trials (physical θ (N, D), costs (N,), terms (N, K)).
         policy: the parameter space (bounds, constraints).
         model_settings: the algorithm's ``model`` block. snapshot: the stored model state, or None.
-        criterion: a `varisk_cli.criteria.CRITERIA` name (``cb``, ``gamma``, ``pi``, ``mean``, ...).
+        criterion: a `varisk_cli.criteria.CRITERIA` name (``cb``, ``cvar``, ``var``, ``pi``, ``mean``, ...).
         kappas: risk factors; criteria without κ give one selection whatever ``kappas`` holds.
         weights: full ``term -> weight`` map; given, costs are recomputed (eq. 5.17) and the model
             is refitted.
@@ -145,6 +147,8 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
             the lowest-cost trial) within unit-scaled ``radius`` (default 3.5·0.075).
         starts: optimiser starts per κ. rng: the only randomness (model restarts, starts).
         min_neighbors: fewest trials within the radius that Alg. 4 fits a model on.
+        alpha: VaR/CVaR level (criteria ``var``, ``cvar``); spread: ``total`` | ``noise``
+            (`criteria.SPREADS`) for ``cb``, ``var``, ``cvar``; None keeps the criterion's default.
 
     Returns:
         one `Selection` per κ (in order), or one when the criterion takes no κ.
@@ -194,7 +198,8 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
         X = box.to_unit(theta)
     out = []
     for k, r_opt in zip(ks, r_opts, strict=True):
-        params = criterion_params(criterion, model, X, kappa=0.0 if math.isnan(k) else k)
+        params = criterion_params(criterion, model, X, kappa=0.0 if math.isnan(k) else k, alpha=alpha,
+                                  spread=spread)
         vals = criterion_values(criterion, model, params, X)
         if not np.all(np.isfinite(vals)):
             raise UserError("--criterion", f"{criterion!r} is not finite on this run's model"
@@ -205,6 +210,10 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
         th = to_feasible_theta(policy, u)
         mean, sd = predictive(model, box.to_unit(th)[None])
         label = criterion if math.isnan(k) else f"{criterion} κ={k:g}"
+        if "alpha" in params:
+            label += f" α={params['alpha']:g}"
+        if params.get("spread", "total") != "total":
+            label += f" spread={params['spread']}"
         out.append(Selection(label + (" local" if local else ""), criterion, k, th, float(mean[0]),
                              float(sd[0]), local, None if ctr is None else ctr.copy(), rad, int(X.shape[0]),
                              dict(weights or {})))
