@@ -80,7 +80,7 @@ def test_sigkill_then_resume(tmp_path: Path) -> None:
         _rows_equal(reference, _table(run), n)
         for i in range(n):
             assert "noise" not in store.rollout(i)  # every finished rollout's group opens
-        recovered = store.rebuild_index()  # what `--resume` starts from
+        recovered, _notes = store.rebuild_index()  # what `--resume` starts from
         assert recovered >= n
         _rows_equal(reference, _table(run), recovered)
         print(f"kill after {k} shard(s): index had {n} trials, shards held {recovered}")

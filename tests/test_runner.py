@@ -109,7 +109,7 @@ def test_resume_after_losing_the_last_shards_gives_the_same_table(tmp_path: Path
     for p in shards[3:]:  # a crash in the middle of the first phase's batch
         p.unlink()
     (run / "shards" / "shard_000009.h5.tmp").write_bytes(b"half-written")
-    assert RunStore.open(run).rebuild_index() == 6
+    assert RunStore.open(run).rebuild_index() == (6, [])
     execute(cfg, run, resume=True)
     _same(full, _table(run))
     assert not list((run / "shards").glob("*.tmp"))

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -57,10 +57,12 @@ def check_weights(store: RunStore, weights: Mapping[str, float] | None) -> dict[
 def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "cb",
                  weights: Mapping[str, float] | None = None, local: bool = False,
                  center: np.ndarray | None = None, radius: float | None = None, label: str = "reselect",
-                 seed: int | None = None, starts: int = 25, model: Mapping[str, Any] | None = None) -> int:
+                 seed: int | None = None, starts: int = 25, model: Mapping[str, Any] | None = None,
+                 step: str | None = None) -> int:
     """Select θ* per κ from the stored data (Alg. 2 step b / Alg. 4), store it, return its id.
 
-    No rollouts happen. With ``weights``, each trial's cost is recomputed from its stored term
+    No rollouts happen (and no run lock is needed: the selection gets its id and its link under
+    the index lock, so it can be stored while a run appends trials). With ``weights``, each trial's cost is recomputed from its stored term
     integrals (eq. 5.17) and the model is refitted; otherwise the stored model snapshot is rebuilt.
     """
     from varisk_cli.selection import reselect
@@ -95,12 +97,24 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
         "n_data": int(selections[0].n_data) if selections else 0,
         "model": json.dumps(settings),
     }
-    return store.add_selection(record)
+    return store.add_selection(record, step=step)
+
+
+#: Rollouts per batch of an evaluation: the unit after which Ctrl-C stops and progress moves.
+EVAL_BATCH = 16
 
 
 def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, repeats: int, executor: Executor,
-                    spec: TaskSpec | None = None, seed: int | None = None, selection: int | None = None) -> int:
-    """New rollouts of each θ (rows of ``thetas`` (P, D)), ``repeats`` each; stats + rollouts stored."""
+                    spec: TaskSpec | None = None, seed: int | None = None, selection: int | None = None,
+                    step: str | None = None, progress: Callable[[int, int, str], None] | None = None,
+                    check: Callable[[], None] | None = None) -> int:
+    """New rollouts of each θ (rows of ``thetas`` (P, D)), ``repeats`` each; stats + rollouts stored.
+
+    The caller holds the run lock (the evaluation id, from which the rollout seeds derive, must
+    not change before it is stored). Rollouts run in batches of ``EVAL_BATCH`` (at least one per
+    worker); after each batch ``progress(done, total, msg)`` is called and then ``check()``, which
+    may raise KeyboardInterrupt to stop — nothing is stored then, and a rerun gives the same result.
+    """
     from varisk_cli.evaluation import compare
 
     cfg = stored_config(store)
@@ -109,10 +123,18 @@ def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, r
     for th in thetas:
         policy.check(th)
     root = cfg.seed if seed is None else seed
-    eid = len(store.evaluation_ids())
+    store.index(refresh=True)  # the run lock is held now: what another writer stored before counts
+    eid = store.next_evaluation_id()
     seeds = [evaluation_seed(root, eid, p, j) for p in range(len(thetas)) for j in range(repeats)]
     batch = np.repeat(np.asarray(thetas, dtype=float), repeats, axis=0)
-    rollouts = executor.map(spec, batch, seeds)
+    size = max(EVAL_BATCH, int(getattr(executor, "workers", 1)))
+    rollouts = []
+    for start in range(0, len(seeds), size):
+        rollouts += executor.map(spec, batch[start:start + size], seeds[start:start + size])
+        if progress:
+            progress(len(rollouts), len(seeds), f"evaluating {len(thetas)} policies")
+        if check:
+            check()
     weights = store.weights
     costs = np.array([total_cost(r.terms, weights) for r in rollouts]).reshape(len(thetas), repeats)
     failed = np.array([r.failed for r in rollouts], dtype=bool).reshape(len(thetas), repeats)
@@ -129,15 +151,18 @@ def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, r
                               "f_p": c.f.p_value} for c in pairs]),
     }
     series = {f"{p}/{j}": rollouts[p * repeats + j].series for p in range(len(thetas)) for j in range(repeats)}
-    return store.add_evaluation(record, series if cfg.output.series else {})
+    return store.add_evaluation(record, series if cfg.output.series else {}, step=step)
 
 
 def evaluate_selection(store: RunStore, sid: int, *, repeats: int, executor: Executor,
-                       spec: TaskSpec | None = None, seed: int | None = None) -> int:
+                       spec: TaskSpec | None = None, seed: int | None = None, step: str | None = None,
+                       progress: Callable[[int, int, str], None] | None = None,
+                       check: Callable[[], None] | None = None) -> int:
     sel = store.selection(sid)
     thetas = np.atleast_2d(np.asarray(sel["theta"], dtype=float))
     kappas = np.atleast_1d(np.asarray(sel.get("kappa", np.full(len(thetas), np.nan)), dtype=float))
     labels = [f"κ={k:g}" if math.isfinite(k) else f"policy {i}" for i, k in enumerate(kappas)]
     if len(set(labels)) < len(labels):
         labels = [f"{lab} #{i}" for i, lab in enumerate(labels)]
-    return evaluate_thetas(store, thetas, labels, repeats=repeats, executor=executor, spec=spec, seed=seed, selection=sid)
+    return evaluate_thetas(store, thetas, labels, repeats=repeats, executor=executor, spec=spec, seed=seed,
+                           selection=sid, step=step, progress=progress, check=check)

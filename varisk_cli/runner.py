@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import signal
 import threading
@@ -35,10 +36,11 @@ from varisk_cli.seeding import proposal_rng, rollout_seed
 from varisk_cli.store.lock import RunLock
 from varisk_cli.store.provenance import provenance
 from varisk_cli.store.run import RunStore, is_run
-from varisk_cli.store.schema import LOCK
+from varisk_cli.store.schema import INDEX, INDEX_LOCK, LOCK, SHARDS, TMP_SUFFIX
 from varisk_cli.tasks.base import Rollout, total_cost
 
 Progress = Callable[[int, int, str], None]
+Note = Callable[[str], None]
 
 
 class _StopRequest:
@@ -92,16 +94,49 @@ def run_dir_for(cfg: ExperimentConfig, out: str | Path | None = None) -> Path:
     return Path(out) if out is not None else Path(cfg.output.dir) / cfg.name
 
 
+def _leftovers_only(run_dir: Path) -> bool:
+    """A folder holding only what a start killed before its first index write leaves behind."""
+    if not run_dir.is_dir() or (run_dir / INDEX).exists():
+        return False
+    for child in run_dir.iterdir():
+        if child.name in (LOCK, INDEX_LOCK, INDEX + TMP_SUFFIX):
+            continue
+        if child.name == SHARDS and child.is_dir() and all(p.name.endswith(TMP_SUFFIX) for p in child.iterdir()):
+            continue
+        return False
+    return True
+
+
+def _check_writable(run_dir: Path) -> None:
+    """The run folder, or the nearest folder above it that exists, must be a writable folder."""
+    for place in (run_dir, *run_dir.parents):
+        if place.exists() or place.is_symlink():
+            if not place.is_dir():
+                raise UserError("output.dir", f"{place} is a file, not a folder, so the run folder {run_dir} cannot be made",
+                                "set output.dir (or --out) to a folder, or move that file away")
+            if not os.access(place, os.W_OK | os.X_OK):
+                raise UserError("output.dir", f"{place} is not writable, so the run folder {run_dir} cannot be made",
+                                "set output.dir (or --out) to a folder you can write to")
+            return
+
+
 def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> None:
     """Refuse anything that would modify or lose data the user did not ask to replace."""
-    exists = run_dir.exists() and any(run_dir.iterdir())
     if resume and force:
         raise UserError("--resume/--force", "--resume continues a run and --force replaces it", "give only one of them")
+    _check_writable(run_dir)
+    leftovers = _leftovers_only(run_dir)
+    exists = run_dir.exists() and any(run_dir.iterdir()) and not leftovers
     if resume:
         if not is_run(run_dir):
-            raise UserError("--resume", f"there is no run to resume at {run_dir}", "drop --resume to start it")
-        stored = RunStore.open(run_dir)
-        old = parse(__import__("yaml").safe_load(stored.config_yaml)).comparable()
+            what = (" (only the leftovers of a start that was stopped before its first index write)" if leftovers else "")
+            raise UserError("--resume", f"there is no run to resume at {run_dir}{what}", "drop --resume to start it")
+        stored = RunStore.open(run_dir, repair=True)
+        try:
+            old = parse(__import__("yaml").safe_load(stored.config_yaml)).comparable()
+        except UserError as exc:
+            raise UserError("--resume", f"the config stored in {run_dir} no longer validates ({exc.render()})",
+                            "start a new run under another name") from None
         if old != cfg.comparable():
             diff = _first_difference(old, cfg.comparable())
             raise UserError("--resume", f"the config differs from the one stored in {run_dir} (first difference: {diff})",
@@ -179,8 +214,13 @@ def _series(r: Rollout, keep: bool) -> dict[str, np.ndarray]:
 
 
 def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force: bool = False,
-            executor: Executor | None = None, progress: Progress | None = None) -> RunResult:
-    """Run (or resume) the experiment into ``run_dir``. Raises UserError for bad targets."""
+            executor: Executor | None = None, progress: Progress | None = None, note: Note | None = None,
+            wait: float = 0.0) -> RunResult:
+    """Run (or resume) the experiment into ``run_dir``. Raises UserError for bad targets.
+
+    ``note`` receives what the user should be told (a stale lock taken over, a damaged shard
+    quarantined); ``wait`` is how many seconds to wait for another writer's run lock.
+    """
     started = time.time()
     _check_target(cfg, run_dir, resume, force)
     # Everything that can still reject the input is built before anything touches the disk.
@@ -194,7 +234,7 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
     ex = executor or make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
     try:
         return _execute(cfg, run_dir, resume, force, ex, spec, task, policy, algorithm, weights, term_names,
-                        progress, started)
+                        progress, note or (lambda msg: None), wait, started)
     finally:
         if own:
             ex.close()
@@ -202,27 +242,52 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
 
 def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex: Executor, spec: Any,
              task: Any, policy: Any, algorithm: Algorithm, weights: dict[str, float], term_names: list[str],
-             progress: Progress | None, started: float) -> RunResult:
+             progress: Progress | None, note: Note, wait: float, started: float) -> RunResult:
+    made = not run_dir.exists()
     run_dir.mkdir(parents=True, exist_ok=True)
-    with RunLock(run_dir / LOCK), _STOP.installed():
-        if force:
-            for child in run_dir.iterdir():
-                if child.name != LOCK:
-                    shutil.rmtree(child) if child.is_dir() else child.unlink()
-        if resume:
-            store = RunStore.open(run_dir)
-            resumed_from = store.rebuild_index()
-        else:
-            store = RunStore.create(
-                run_dir, name=cfg.name, config_yaml=cfg.to_yaml(), config_hash=cfg.digest(), seed=cfg.seed,
-                task=cfg.task.name, algorithm=cfg.algorithm.name, theta_names=list(policy.names),
-                term_names=term_names, weights=weights, provenance=provenance(task.provenance()),
-            )
-            resumed_from = 0
-        _loop(cfg, store, algorithm, spec, policy, ex, weights, term_names, progress)
-        selections = _finish(cfg, store, algorithm, ex, spec, progress)
-        store.set_status("complete")
+    command = "varisk run --resume" if resume else "varisk run --force" if force else "varisk run"
+    try:
+        with RunLock(run_dir / LOCK, wait=wait, command=command, note=note), _STOP.installed():
+            _check_target(cfg, run_dir, resume, force)  # again: another writer may have changed it meanwhile
+            if force or _leftovers_only(run_dir):
+                with RunStore(run_dir).lock:
+                    for child in run_dir.iterdir():
+                        if child.name not in (LOCK, INDEX_LOCK):
+                            shutil.rmtree(child) if child.is_dir() else child.unlink()
+            if resume:
+                store = RunStore.open(run_dir, repair=True)
+                resumed_from, notes = store.rebuild_index(list(policy.names), term_names, weights)
+                for msg in notes:
+                    note(msg)
+            else:
+                store = RunStore.create(
+                    run_dir, name=cfg.name, config_yaml=cfg.to_yaml(), config_hash=cfg.digest(), seed=cfg.seed,
+                    task=cfg.task.name, algorithm=cfg.algorithm.name, theta_names=list(policy.names),
+                    term_names=term_names, weights=weights, provenance=provenance(task.provenance()),
+                )
+                resumed_from = 0
+            _loop(cfg, store, algorithm, spec, policy, ex, weights, term_names, progress)
+            _check_not_all_failed(store)
+            selections = _finish(cfg, store, algorithm, ex, spec, progress)
+            if store.attrs.get("status") != "complete":
+                store.set_status("complete")
+    except UserError:
+        if made and all(c.name in (LOCK, INDEX_LOCK) for c in run_dir.iterdir()):
+            shutil.rmtree(run_dir, ignore_errors=True)  # refused before writing: leave no folder behind
+        raise
     return RunResult(run_dir, store.n_trials, resumed_from, selections, time.time() - started)
+
+
+def _check_not_all_failed(store: RunStore) -> None:
+    """A run none of whose trials gave a cost ends `failed`, with the first error as its reason."""
+    t = store.trials()
+    if len(t["trial"]) == 0 or np.isfinite(np.asarray(t["cost"], dtype=float)).any():
+        return
+    errors = [str(e) for e in t["error"] if str(e)]
+    first = errors[0] if errors else "no cost was finite"
+    store.set_status("failed", failure=first)
+    raise UserError("task", f"all {len(t['trial'])} trials failed, so nothing can be learned or selected; the first "
+                    f"error: {first}", "fix the task (or its function), then start again with --force")
 
 
 def _loop(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, spec: Any, policy: Any, ex: Executor,
@@ -280,26 +345,41 @@ def _loop(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, spec: An
 
 def _finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Executor, spec: Any,
             progress: Progress | None) -> list[int]:
-    """End-of-run selections: the algorithm's own (BO's greedy PI pick) and CB per κ of `evaluation`."""
+    """The end of a run as steps, each done once: ``model`` (the fit on all N trials), ``final``
+    (the algorithm's own pick, e.g. BO's greedy PI), ``selection`` (CB per κ of `evaluation`) and
+    ``evaluation`` (new rollouts of those picks).
+
+    Each step stores its result and its completion marker (root attribute ``end_steps``) in one
+    swap of the index, so after a kill at any instant `--resume` runs exactly the missing steps —
+    with the same inputs, hence the same results as an uninterrupted run.
+    """
     from varisk_cli.offline import evaluate_selection, reselect_run
 
-    existing = {str(store.selection(s).get("label", "")) for s in store.selection_ids()}
-    out: list[int] = []
+    if store.attrs.get("status") == "complete":
+        return [s for s in store.selection_ids()]
+    steps = store.end_steps()
     history = store.history()
-    _store_final_model(cfg, store, history)
-    final = algorithm.finalize(history, proposal_rng(cfg.seed, len(history) + 1))
-    if final and "final" not in existing:
-        out.append(store.add_selection(_selection_record("final", final, store.weights)))
-    if cfg.evaluation.kappas and "evaluation" not in existing:
-        sid = reselect_run(store, kappas=list(cfg.evaluation.kappas), criterion=cfg.evaluation.criterion,
-                           label="evaluation", seed=cfg.seed)
-        out.append(sid)
+    if "model" not in steps:
+        _store_final_model(cfg, store, history)
         _STOP.check()
-        if cfg.evaluation.repeats > 0:
-            if progress:
-                progress(store.n_trials, store.n_trials, f"evaluating {len(cfg.evaluation.kappas)} policies")
-            evaluate_selection(store, sid, repeats=cfg.evaluation.repeats, executor=ex, spec=spec, seed=cfg.seed)
-    return out
+    if "final" not in steps:
+        final = algorithm.finalize(history, proposal_rng(cfg.seed, len(history) + 1))
+        if final:
+            store.add_selection(_selection_record("final", final, store.weights), step="final")
+        else:
+            store.mark_step("final", "skipped")
+        _STOP.check()
+    if cfg.evaluation.kappas:
+        if "selection" not in steps:
+            reselect_run(store, kappas=list(cfg.evaluation.kappas), criterion=cfg.evaluation.criterion,
+                         label="evaluation", seed=cfg.seed, step="selection")
+            _STOP.check()
+        sid = int(store.end_steps()["selection"])
+        if cfg.evaluation.repeats > 0 and "evaluation" not in steps:
+            evaluate_selection(store, sid, repeats=cfg.evaluation.repeats, executor=ex, spec=spec, seed=cfg.seed,
+                               step="evaluation", progress=progress, check=_STOP.check)
+    done = store.end_steps()
+    return [int(done[k]) for k in ("final", "selection") if isinstance(done.get(k), int)]
 
 
 #: Fitting a cost model costs O(N³): a run with more trials than this (a ground-truth grid) gets no
@@ -318,7 +398,11 @@ def _store_final_model(cfg: ExperimentConfig, store: RunStore, history: History)
     from varisk_cli.selection import refit_or_rebuild
 
     n = len(history)
-    if n in store.model_trials() or n > FINAL_MODEL_MAX_TRIALS:
+    if n in store.model_trials():
+        store.mark_step("model", n)
+        return
+    if n > FINAL_MODEL_MAX_TRIALS:
+        store.mark_step("model", "skipped")
         return
     latest = store.latest_snapshot()
     policy = make_policy(cfg.to_dict()["policy"])
@@ -326,8 +410,9 @@ def _store_final_model(cfg: ExperimentConfig, store: RunStore, history: History)
         model = refit_or_rebuild(history, policy, model_settings(cfg), None if latest is None else latest[1],
                                  rng=proposal_rng(cfg.seed, n))
     except _UserError:
+        store.mark_step("model", "skipped")
         return
-    store.add_model(n, model.state())
+    store.add_model(n, model.state(), step="model")
 
 
 def _selection_record(label: str, rows: list[dict[str, Any]], weights: dict[str, float]) -> dict[str, Any]:

@@ -7,6 +7,7 @@ import os
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -20,19 +21,63 @@ from varisk_cli.store.run import RunStore
 from helpers import write_config
 
 
+_HOLDER = """
+import sys, time
+from pathlib import Path
+from varisk_cli.store.lock import RunLock
+lock = RunLock(Path(sys.argv[1]), command="test holder").acquire()
+print("held", flush=True)
+time.sleep(float(sys.argv[2]))
+lock.release()
+"""
+
+
+def _hold(path: Path, seconds: float) -> subprocess.Popen[str]:
+    proc = subprocess.Popen([sys.executable, "-c", _HOLDER, str(path), str(seconds)], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
+    return proc
+
+
 def test_live_lock_blocks_a_second_writer(tmp_path: Path) -> None:
     cfg = load_config(write_config(tmp_path))
     run = execute(cfg, run_dir_for(cfg)).run_dir
-    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    holder = _hold(run / ".lock", 30)
     try:
-        (run / ".lock").write_text(json.dumps({"pid": sleeper.pid, "host": socket.gethostname(), "since": 0}))
         before = (run / "run.h5").read_bytes()
-        with pytest.raises(UserError, match=f"being written by process {sleeper.pid}"):
+        with pytest.raises(UserError, match=f"being written by process {holder.pid}.*delete {run / '.lock'}"):
             execute(cfg, run, resume=True)
         assert (run / "run.h5").read_bytes() == before
     finally:
-        sleeper.kill()
-        sleeper.wait()
+        holder.kill()
+        holder.wait()
+
+
+def test_a_second_writer_waits_for_the_first(tmp_path: Path) -> None:
+    cfg = load_config(write_config(tmp_path))
+    run = execute(cfg, run_dir_for(cfg)).run_dir
+    holder = _hold(run / ".lock", 0.5)
+    try:
+        execute(cfg, run, resume=True, wait=30)
+        assert holder.wait(timeout=30) == 0
+    finally:
+        holder.kill()
+    assert not (run / ".lock").exists()
+
+
+def test_a_killed_holder_leaves_no_lock(tmp_path: Path) -> None:
+    cfg = load_config(write_config(tmp_path))
+    run = execute(cfg, run_dir_for(cfg)).run_dir
+    holder = _hold(run / ".lock", 30)
+    holder.kill()
+    holder.wait()
+    notes: list[str] = []
+    execute(cfg, run, resume=True, note=notes.append)
+    assert any(f"stale lock {run / '.lock'} of process {holder.pid}" in n for n in notes), notes
+    assert not (run / ".lock").exists()
+
+
+def _lock_file(run: Path, pid: int, since: float) -> None:
+    (run / ".lock").write_text(json.dumps({"pid": pid, "host": socket.gethostname(), "since": since}))
 
 
 def test_stale_lock_of_a_dead_process_is_taken_over(tmp_path: Path) -> None:
@@ -40,9 +85,55 @@ def test_stale_lock_of_a_dead_process_is_taken_over(tmp_path: Path) -> None:
     run = execute(cfg, run_dir_for(cfg)).run_dir
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    (run / ".lock").write_text(json.dumps({"pid": dead.pid, "host": socket.gethostname(), "since": 0}))
-    execute(cfg, run, resume=True)
+    _lock_file(run, dead.pid, 0)
+    notes: list[str] = []
+    execute(cfg, run, resume=True, note=notes.append)
+    assert any("that writer is gone" in n for n in notes)
     assert not (run / ".lock").exists()
+
+
+def test_a_lock_naming_a_live_unrelated_process_is_taken_over(tmp_path: Path) -> None:
+    """The pid is alive but its process started after the lock was written: pid reuse."""
+    cfg = load_config(write_config(tmp_path))
+    run = execute(cfg, run_dir_for(cfg)).run_dir
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        _lock_file(run, sleeper.pid, time.time() - 3600)
+        execute(cfg, run, resume=True)
+        assert not (run / ".lock").exists()
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+
+
+def test_a_lock_of_a_live_process_older_than_it_is_respected(tmp_path: Path) -> None:
+    """A writer of a varisk without flock: alive, started before it wrote the lock."""
+    cfg = load_config(write_config(tmp_path))
+    run = execute(cfg, run_dir_for(cfg)).run_dir
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        time.sleep(0.2)
+        _lock_file(run, sleeper.pid, time.time() + 5)
+        with pytest.raises(UserError, match=f"process {sleeper.pid}"):
+            execute(cfg, run, resume=True)
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+
+
+@pytest.mark.parametrize("leftover", ["lock", "lock+tmp"])
+def test_a_start_killed_before_its_first_index_is_recoverable(tmp_path: Path, leftover: str) -> None:
+    cfg = load_config(write_config(tmp_path))
+    run = run_dir_for(cfg)
+    (run / "shards").mkdir(parents=True)
+    _lock_file(run, 999_999_999, 0)
+    if leftover == "lock+tmp":
+        (run / "run.h5.tmp").write_bytes(b"\x89HDF half")
+    with pytest.raises(UserError, match="no run to resume.*leftovers"):
+        execute(cfg, run, resume=True)
+    execute(cfg, run)
+    assert RunStore.open(run).n_trials == 6
+    assert not (run / "run.h5.tmp").exists()
 
 
 def test_lock_is_exclusive_within_a_process(tmp_path: Path) -> None:

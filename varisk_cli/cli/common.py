@@ -58,6 +58,13 @@ def guarded(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+def note(message: str) -> None:
+    """Tell the user something they should know that is not an error (on standard error)."""
+    from rich.markup import escape
+
+    _err_console().print(f"[bold yellow]note:[/] {escape(message)}", markup=True)
+
+
 def print_json(obj: Any) -> None:
     sys.stdout.write(json.dumps(obj, indent=2, default=_default) + "\n")
 

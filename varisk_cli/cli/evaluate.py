@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from varisk_cli.cli.common import console, guarded, print_json
+from varisk_cli.cli.common import console, guarded, note, print_json
 from varisk_cli.errors import UserError
 
 
@@ -20,6 +20,7 @@ def command(
     repeats: Annotated[int, typer.Option("--repeats", min=1, help="New rollouts per policy.")] = 10,
     workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print the statistics as JSON.")] = False,
+    wait: Annotated[float, typer.Option("--wait", min=0, help="Seconds to wait for another writer of the run to finish.")] = 0.0,
 ) -> None:
     """Roll out selected policies again; report mean, sd, failures, Welch and F tests; store all."""
     import numpy as np
@@ -36,7 +37,7 @@ def command(
     store = RunStore.open(run)
     ex = make_executor("process" if workers > 1 else "serial", workers)
     try:
-        with RunLock(store.dir / LOCK):
+        with RunLock(store.dir / LOCK, wait=wait, command="varisk evaluate", note=note):
             if selection is not None:
                 store.selection(selection)
                 eid = evaluate_selection(store, selection, repeats=repeats, executor=ex)

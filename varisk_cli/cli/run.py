@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from varisk_cli.cli.common import console, guarded, progress_reporter
+from varisk_cli.cli.common import console, guarded, note, progress_reporter
 
 
 @guarded
@@ -22,6 +22,7 @@ def command(
     seed: Annotated[int | None, typer.Option("--seed", min=0, help="Root seed (overrides `seed`).")] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Run folder (default: output.dir/name).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
+    wait: Annotated[float, typer.Option("--wait", min=0, help="Seconds to wait for another writer of the run to finish.")] = 0.0,
 ) -> None:
     """Run the experiment of CONFIG; every rollout is stored in the run folder's HDF5 files."""
     from varisk_cli.config import load_config
@@ -41,7 +42,7 @@ def command(
     cfg = load_config(config, extra)
     run_dir = run_dir_for(cfg, out)
     with progress_reporter(cfg.name, quiet) as progress:
-        result = execute(cfg, run_dir, resume=resume, force=force, progress=progress)
+        result = execute(cfg, run_dir, resume=resume, force=force, progress=progress, note=note, wait=wait)
     if not quiet:
         c = console()
         what = f"resumed after {result.resumed_from} trials, " if resume else ""

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -103,49 +103,107 @@ def write_shard(path: Path, rows: Mapping[str, np.ndarray], rollouts: Mapping[in
 
 
 def read_shard_rows(path: Path) -> dict[str, np.ndarray]:
+    """The trial rows of a shard, checked column by column (raises CorruptStore)."""
     try:
         with h5py.File(path, "r") as f:
-            return _read_columns(f["trials"])
-    except (OSError, KeyError) as exc:
+            if f.attrs.get("kind") != "varisk-shard":
+                raise CorruptStore(f"{path}: not a varisk shard (attribute kind is {f.attrs.get('kind')!r})")
+            return _read_columns(f["trials"], str(path))
+    except (OSError, KeyError, ValueError, TypeError) as exc:
         raise CorruptStore(f"{path}: {exc}") from None
 
 
 def shard_model_trials(path: Path) -> list[int]:
-    with h5py.File(path, "r") as f:
-        return sorted(int(k) for k in f["models"])
+    try:
+        with h5py.File(path, "r") as f:
+            return sorted(int(k) for k in f["models"])
+    except (OSError, KeyError, ValueError) as exc:
+        raise CorruptStore(f"{path}: {exc}") from None
 
 
-def _read_columns(group: h5py.Group) -> dict[str, np.ndarray]:
+def _check_dtype(name: str, ds: h5py.Dataset, where: str) -> None:
+    kind = TRIAL_COLUMNS[name][0]
+    got = ds.dtype
+    if kind == "str":
+        ok = h5py.check_string_dtype(got) is not None
+    else:
+        want = np.dtype(kind)
+        ok = got.kind == want.kind or (want.kind in "iu" and got.kind in "iu" and got.itemsize <= want.itemsize) \
+            or (want.kind == "f" and got.kind in "iuf")
+        ok = ok and not (want.kind in "iu" and got.kind == "f")
+    if not ok:
+        raise CorruptStore(f"{where}: column {name!r} has dtype {got}, expected {'string' if kind == 'str' else np.dtype(kind)}")
+
+
+def _read_columns(group: h5py.Group, where: str = "") -> dict[str, np.ndarray]:
     out = {}
+    n: int | None = None
     for name in TRIAL_COLUMNS:
+        if name not in group:
+            raise CorruptStore(f"{where}: trials column {name!r} is missing")
         ds = group[name]
+        if not isinstance(ds, h5py.Dataset):
+            raise CorruptStore(f"{where}: trials/{name} is not a dataset")
+        _check_dtype(name, ds, where)
+        want_ndim = 2 if name in ("theta", "terms") else 1
+        if ds.ndim != want_ndim:
+            raise CorruptStore(f"{where}: column {name!r} has {ds.ndim} dimensions, expected {want_ndim}")
+        if n is None:
+            n = ds.shape[0]
+        elif ds.shape[0] != n:
+            raise CorruptStore(f"{where}: column {name!r} has {ds.shape[0]} rows, column 'trial' has {n}")
         data = ds[()]
         if _col_dtype(name) is STR:
             data = np.asarray([x.decode() if isinstance(x, bytes) else str(x) for x in data], dtype=object)
+        else:
+            data = np.asarray(data, dtype=_col_dtype(name))
         out[name] = data
     return out
 
 
-def create_index(path: Path, attrs: Mapping[str, Any], theta_names: list[str], term_names: list[str],
-                 weights: Mapping[str, float]) -> None:
-    """Write an empty index (no trials yet) atomically."""
+def _empty_rows(dim: int, n_terms: int) -> dict[str, np.ndarray]:
+    empty: dict[str, np.ndarray] = {}
+    for name in TRIAL_COLUMNS:
+        shape: tuple[int, ...] = (0, dim) if name == "theta" else (0, n_terms) if name == "terms" else (0,)
+        empty[name] = np.zeros(shape, dtype=object if _col_dtype(name) is STR else _col_dtype(name))
+    return empty
+
+
+Link = tuple[str, str, str, str]  # (group, key, target file relative to the run, target object)
+
+
+def write_index(path: Path, attrs: Mapping[str, Any], theta_names: list[str], term_names: list[str],
+                weights: Mapping[str, float], rows: Mapping[str, np.ndarray] | None = None,
+                links: Sequence[Link] = ()) -> None:
+    """Write a whole index in one go (a new run, or `--resume`'s rebuild) and swap it in atomically.
+
+    ``rows`` are the trial rows (with their ``shard`` column); every trial gets a rollout link to
+    its shard; ``links`` are the other external links (models, selections, evaluations).
+    """
     tmp = path.with_name(path.name + TMP_SUFFIX)
+    tmp.unlink(missing_ok=True)
     with h5py.File(tmp, "w") as f:
         for k, v in attrs.items():
             f.attrs[k] = v
-        dim, n_terms = len(theta_names), len(term_names)
-        empty: dict[str, np.ndarray] = {}
-        for name in TRIAL_COLUMNS:
-            shape: tuple[int, ...] = (0, dim) if name == "theta" else (0, n_terms) if name == "terms" else (0,)
-            empty[name] = np.zeros(shape, dtype=object if _col_dtype(name) is STR else _col_dtype(name))
         g = f.create_group("trials")
-        _write_columns(g, empty, resizable=True)
+        _write_columns(g, rows if rows is not None else _empty_rows(len(theta_names), len(term_names)), resizable=True)
         g["theta"].attrs["names"] = theta_names
         g["terms"].attrs["names"] = term_names
         g["terms"].attrs["weights"] = np.array([weights[t] for t in term_names], dtype=float)
         for name in ("rollouts", "models", "selections", "evaluations"):
             f.create_group(name)
+        if rows is not None:
+            for trial, shard in zip(rows["trial"], rows["shard"], strict=True):
+                f["rollouts"][str(int(trial))] = h5py.ExternalLink(f"shards/shard_{int(shard):06d}.h5", f"/rollouts/{int(trial)}")
+        for group, key, rel, obj in links:
+            f.require_group(group)[key] = h5py.ExternalLink(rel, obj)
     _commit(tmp, path)
+
+
+def create_index(path: Path, attrs: Mapping[str, Any], theta_names: list[str], term_names: list[str],
+                 weights: Mapping[str, float]) -> None:
+    """Write an empty index (no trials yet) atomically."""
+    write_index(path, attrs, theta_names, term_names, weights)
 
 
 def append_index(path: Path, rows: Mapping[str, np.ndarray], shard_rel: str, model_trials: list[int],
@@ -173,13 +231,65 @@ def append_index(path: Path, rows: Mapping[str, np.ndarray], shard_rel: str, mod
     _commit(tmp, path)
 
 
-def add_link(path: Path, group: str, key: str, target_rel: str, target_obj: str) -> None:
-    """Add one external link to the index (copy, extend, swap)."""
+def add_link(path: Path, group: str, key: str, target_rel: str, target_obj: str,
+             attrs: Mapping[str, Any] | None = None) -> None:
+    """Add one external link (and set root attributes) in one copy-extend-swap of the index."""
     tmp = path.with_name(path.name + TMP_SUFFIX)
     shutil.copyfile(path, tmp)
     with h5py.File(tmp, "r+") as f:
         f.require_group(group)[key] = h5py.ExternalLink(target_rel, target_obj)
+        for k, v in (attrs or {}).items():
+            f.attrs[k] = v
     _commit(tmp, path)
+
+
+def set_attrs(path: Path, attrs: Mapping[str, Any]) -> None:
+    """Set root attributes of the index (copy, change, swap)."""
+    tmp = path.with_name(path.name + TMP_SUFFIX)
+    shutil.copyfile(path, tmp)
+    with h5py.File(tmp, "r+") as f:
+        for k, v in attrs.items():
+            f.attrs[k] = v
+    _commit(tmp, path)
+
+
+def read_attrs(path: Path) -> dict[str, Any]:
+    """Root attributes of an index alone (what `--resume` needs to rebuild a damaged trials table)."""
+    try:
+        with h5py.File(path, "r") as f:
+            return {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    except (OSError, KeyError, ValueError) as exc:
+        raise CorruptStore(f"{path}: {exc}") from None
+
+
+def read_links(path: Path) -> dict[str, list[str]] | None:
+    """The link names per group of an index, or None if the index cannot be read."""
+    try:
+        with h5py.File(path, "r") as f:
+            return {g: sorted(f[g], key=_natural) for g in ("rollouts", "models", "selections", "evaluations") if g in f}
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def link_target(path: Path, obj: str) -> tuple[str, str] | None:
+    """(file, object) an external link of the index points to, or None."""
+    try:
+        with h5py.File(path, "r") as f:
+            link = f.get(obj, getlink=True)
+            if isinstance(link, h5py.ExternalLink):
+                return str(link.filename), str(link.path)
+    except (OSError, KeyError, ValueError):
+        pass
+    return None
+
+
+def record_ok(path: Path, root: str) -> bool:
+    """Whether a selection/evaluation/model file opens and holds its root group."""
+    try:
+        with h5py.File(path, "r") as f:
+            return isinstance(f.get(root), h5py.Group)
+    except (OSError, KeyError, ValueError):
+        return False
 
 
 def read_index(path: Path) -> dict[str, Any]:
@@ -187,15 +297,18 @@ def read_index(path: Path) -> dict[str, Any]:
     try:
         with h5py.File(path, "r") as f:
             attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-            cols = _read_columns(f["trials"])
-            meta = {
+            cols = _read_columns(f["trials"], f"{path}")
+            meta: dict[str, Any] = {
                 "theta_names": [str(x) for x in f["trials/theta"].attrs["names"]],
                 "term_names": [str(x) for x in f["trials/terms"].attrs["names"]],
                 "weights": np.asarray(f["trials/terms"].attrs["weights"], dtype=float),
             }
             links = {g: sorted((k for k in f[g]), key=_natural) for g in ("rollouts", "models", "selections", "evaluations") if g in f}
-    except (OSError, KeyError, ValueError) as exc:
+    except (OSError, KeyError, ValueError, TypeError) as exc:
         raise CorruptStore(f"{path}: {exc}") from None
+    if cols["theta"].shape[1] != len(meta["theta_names"]) or cols["terms"].shape[1] != len(meta["term_names"]) \
+            or len(meta["weights"]) != len(meta["term_names"]):
+        raise CorruptStore(f"{path}: trials/theta or trials/terms does not match its column names")
     return {"attrs": attrs, "trials": cols, "links": links, **meta}
 
 
@@ -208,7 +321,7 @@ def read_group(path: Path, obj: str) -> dict[str, Any]:
     try:
         with h5py.File(path, "r") as f:
             return _get_group(f[obj])
-    except (OSError, KeyError) as exc:
+    except (OSError, KeyError, ValueError, TypeError) as exc:
         raise CorruptStore(f"{path}:{obj}: {exc}") from None
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -18,10 +19,14 @@ import numpy as np
 from varisk_cli.algorithms.base import History
 from varisk_cli.errors import UserError
 from varisk_cli.store import hdf5
+from varisk_cli.store.lock import IndexLock
 from varisk_cli.store.schema import (
+    END_STEPS,
     EVALUATIONS,
     INDEX,
+    INDEX_LOCK,
     MODELS,
+    QUARANTINE,
     SCHEMA_NAME,
     SCHEMA_VERSION,
     SELECTIONS,
@@ -41,6 +46,17 @@ def _not_a_run(path: Path, why: str) -> UserError:
                      "give the folder `varisk run` wrote (it holds run.h5); `varisk ls` lists runs")
 
 
+def _damaged_index(path: Path, why: str) -> UserError:
+    return UserError("RUN", f"the index {path / INDEX} of this run is damaged: {why}",
+                     "`varisk run CONFIG --resume` rebuilds it from the shards (CONFIG: the run's config, "
+                     "`varisk show RUN --config` cannot read it now, so use the file you ran)")
+
+
+#: (folder, index group, root object in the file, file prefix) of the record files of a run.
+_RECORDS = ((MODELS, "models", "/model", "model"), (SELECTIONS, "selections", "/selection", "sel"),
+            (EVALUATIONS, "evaluations", "/evaluation", "eval"))
+
+
 class RunStore:
     """A run folder (see schema.py). Construct with `create` or `open`."""
 
@@ -50,6 +66,8 @@ class RunStore:
         self._index: dict[str, Any] | None = None
         self._next_shard: int | None = None
         self._n: int | None = None
+        self._attrs_only: dict[str, Any] | None = None
+        self.lock = IndexLock(self.dir / INDEX_LOCK)
 
     # -- lifecycle -------------------------------------------------------------------------
     @classmethod
@@ -68,12 +86,17 @@ class RunStore:
         }
         for k, v in provenance.items():
             attrs[f"prov_{k}"] = v
-        hdf5.create_index(store.index_path, attrs, theta_names, term_names, weights)
+        with store.lock:
+            hdf5.create_index(store.index_path, attrs, theta_names, term_names, weights)
         return store
 
     @classmethod
-    def open(cls, run_dir: str | Path) -> RunStore:
-        """Open an existing run for reading (raises UserError for anything that is not one)."""
+    def open(cls, run_dir: str | Path, *, repair: bool = False) -> RunStore:
+        """Open an existing run for reading (raises UserError for anything that is not one).
+
+        With ``repair`` (what `--resume` uses) a damaged trials table is accepted as long as the
+        root attributes read; `rebuild_index` then re-creates the table from the shards.
+        """
         path = Path(run_dir)
         if path.is_file() and path.name == INDEX:
             path = path.parent
@@ -85,14 +108,27 @@ class RunStore:
         if not hdf5.is_hdf5(store.index_path):
             raise _not_a_run(path, "run.h5 is truncated or is not an HDF5 file")
         try:
-            idx = store.index()
+            attrs = hdf5.read_attrs(store.index_path)
         except hdf5.CorruptStore as exc:
             raise _not_a_run(path, f"run.h5 is truncated or corrupted ({exc})") from None
-        if idx["attrs"].get("schema") != SCHEMA_NAME:
+        if attrs.get("schema") != SCHEMA_NAME:
             raise _not_a_run(path, "run.h5 was not written by varisk")
-        if int(idx["attrs"].get("schema_version", 0)) > SCHEMA_VERSION:
-            raise UserError("RUN", f"{path} uses run-store schema {idx['attrs']['schema_version']}, newer than this varisk ({SCHEMA_VERSION})",
+        version = attrs.get("schema_version")
+        try:
+            version_ok = float(version) == int(version)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            version_ok = False
+        if not version_ok:
+            raise _not_a_run(path, f"its schema_version {version!r} is not a whole number")
+        if int(version) > SCHEMA_VERSION:  # type: ignore[arg-type]
+            raise UserError("RUN", f"{path} uses run-store schema {version}, newer than this varisk ({SCHEMA_VERSION})",
                             "upgrade varisk to read it")
+        try:
+            store.index()
+        except hdf5.CorruptStore as exc:
+            if not repair:
+                raise _damaged_index(path, str(exc).removeprefix(f"{store.index_path}: ")) from None
+            store._attrs_only = attrs
         return store
 
     def index(self, refresh: bool = False) -> dict[str, Any]:
@@ -103,7 +139,13 @@ class RunStore:
     # -- attributes ------------------------------------------------------------------------
     @property
     def attrs(self) -> dict[str, Any]:
+        if self._attrs_only is not None:
+            return dict(self._attrs_only)
         return dict(self.index()["attrs"])
+
+    def end_steps(self) -> dict[str, Any]:
+        """The end-of-run steps done so far: step name -> id of what it stored, or "skipped"."""
+        return _steps_of(self.attrs)
 
     @property
     def config_yaml(self) -> str:
@@ -138,50 +180,133 @@ class RunStore:
         rel = f"{SHARDS}/shard_{k:06d}.h5"
         hdf5.write_shard(self.dir / rel, rows, rollouts, models)
         n = self._n + len(rows["trial"])
-        hdf5.append_index(self.index_path, rows, rel, sorted(models), {"n_trials": n, "status": status})
+        with self.lock:
+            hdf5.append_index(self.index_path, rows, rel, sorted(models), {"n_trials": n, "status": status})
         # Only this process writes the run (lock), so counters kept here stay true and the index
         # need not be read back after every shard (that made long runs quadratic).
         self._next_shard, self._n = k + 1, n
         self._index = None
 
-    def set_status(self, status: str) -> None:
-        hdf5.append_index(self.index_path, _empty_rows(self), "", [], {"status": status, "updated": now_iso()})
+    def set_status(self, status: str, **extra: str) -> None:
+        with self.lock:
+            hdf5.set_attrs(self.index_path, {"status": status, "updated": now_iso(), **extra})
         self._index = None
 
-    def rebuild_index(self) -> int:
-        """After a crash: drop temporary files, re-create the index from the shards on disk.
+    def rebuild_index(self, theta_names: list[str] | None = None, term_names: list[str] | None = None,
+                      weights: Mapping[str, float] | None = None) -> tuple[int, list[str]]:
+        """After a crash: re-create the index from the files on disk, then swap it in.
 
-        Shards are complete by construction (renamed into place after fsync). A shard whose
-        trials do not continue the sequence (cannot happen unless files were moved by hand) and
-        everything after it is left out. Returns the number of trials recovered.
+        Temporary files are deleted (their writers are gone: every writer holds the run lock or
+        the index lock). The trials come from the shards in order; the first shard that does not
+        read, or whose trials do not continue the sequence (a shard deleted or damaged by hand),
+        is moved with every shard after it into ``quarantine/`` — its trials are then run again
+        by `--resume`, and the move is reported, so it happens once and never silently. Record
+        files (models, selections, evaluations) linked by the old index are kept; an unreadable
+        one is quarantined; one the old index did not link (its writer died before linking it)
+        was never committed and is deleted. The new index is written to a temporary file and only
+        swapped in when complete, so a failure leaves the old one as it was.
+
+        The column names (theta, terms, weights) come from the old index, or from the arguments
+        when its trials table is damaged. Returns (trials recovered, notes for the user).
         """
-        for tmp in list(self.dir.glob(f"*{TMP_SUFFIX}")) + list((self.dir / SHARDS).glob(f"*{TMP_SUFFIX}")) \
-                + list((self.dir / SELECTIONS).glob(f"*{TMP_SUFFIX}")) + list((self.dir / MODELS).glob(f"*{TMP_SUFFIX}")) + list((self.dir / EVALUATIONS).glob(f"*{TMP_SUFFIX}")):
-            tmp.unlink(missing_ok=True)
-        idx = self.index()
-        attrs = idx["attrs"]
-        weights = dict(zip(idx["term_names"], idx["weights"], strict=True))
-        hdf5.create_index(self.index_path, attrs, idx["theta_names"], idx["term_names"], weights)
-        n = 0
-        for k, path in self.shard_paths():
+        notes: list[str] = []
+        with self.lock:
             try:
-                rows = hdf5.read_shard_rows(path)
-                models = hdf5.shard_model_trials(path)
-            except (hdf5.CorruptStore, OSError, KeyError):
-                break
-            if len(rows["trial"]) == 0 or int(rows["trial"][0]) != n:
-                break
-            rows["shard"] = np.full(len(rows["trial"]), k, dtype=np.int64)
-            n += len(rows["trial"])
-            hdf5.append_index(self.index_path, rows, f"{SHARDS}/{path.name}", models, {"n_trials": n})
-        self._next_shard, self._n = None, None
-        for sub, group, root in ((MODELS, "models", "/model"), (SELECTIONS, "selections", "/selection"),
-                                 (EVALUATIONS, "evaluations", "/evaluation")):
+                idx = hdf5.read_index(self.index_path)
+                attrs, old_links = dict(idx["attrs"]), idx["links"]
+                theta_names, term_names = list(idx["theta_names"]), list(idx["term_names"])
+                weights = dict(zip(term_names, map(float, idx["weights"]), strict=True))
+            except hdf5.CorruptStore as exc:
+                if theta_names is None or term_names is None or weights is None:
+                    raise _damaged_index(self.dir, str(exc)) from None
+                attrs = hdf5.read_attrs(self.index_path)
+                old_links = hdf5.read_links(self.index_path)
+                notes.append(f"the trials table of run.h5 was damaged ({exc}); rebuilt it from the shards")
+            for folder in (self.dir, self.dir / SHARDS, *(self.dir / sub for sub, *_ in _RECORDS)):
+                for tmp in folder.glob(f"*{TMP_SUFFIX}"):
+                    tmp.unlink(missing_ok=True)
+            parts: list[dict[str, np.ndarray]] = []
+            links: list[hdf5.Link] = []
+            n = 0
+            shards = self.shard_paths()
+            for i, (k, path) in enumerate(shards):
+                why = ""
+                try:
+                    rows = hdf5.read_shard_rows(path)
+                    models = hdf5.shard_model_trials(path)
+                except hdf5.CorruptStore as exc:
+                    why = f"it does not read ({str(exc).removeprefix(f'{path}: ')})"
+                else:
+                    m = len(rows["trial"])
+                    if m == 0 or not np.array_equal(rows["trial"], np.arange(n, n + m)):
+                        first = int(rows["trial"][0]) if m else -1
+                        why = f"its trials start at {first}, where trial {n} was expected (a shard before it is missing)"
+                    elif rows["theta"].shape[1] != len(theta_names) or rows["terms"].shape[1] != len(term_names):
+                        why = "its θ or cost-term columns do not match the run's"
+                if why:
+                    moved = [self._quarantine(p) for _k, p in shards[i:]]
+                    notes.append(f"{path.name} is damaged: {why}. It and the {len(moved) - 1} shard(s) after it were "
+                                 f"moved to {self.dir / QUARANTINE}; their trials (from {n} on) will be run again")
+                    break
+                rows["shard"] = np.full(m, k, dtype=np.int64)
+                parts.append(rows)
+                links += [("models", str(t), f"{SHARDS}/{path.name}", f"/models/{t}") for t in models]
+                n += m
+            rows_all = {c: np.concatenate([p[c] for p in parts]) for c in parts[0]} if parts else None
+            steps = self._rebuild_records(old_links, links, notes)
+            attrs.update({"n_trials": n, END_STEPS: json.dumps(steps)})
+            if any("will be run again" in note for note in notes):
+                attrs["status"] = "running"
+            hdf5.write_index(self.index_path, attrs, theta_names, term_names, weights, rows_all, links)
+        self._next_shard, self._n, self._index, self._attrs_only = None, None, None, None
+        return n, notes
+
+    def _rebuild_records(self, old_links: Mapping[str, list[str]] | None, links: list[hdf5.Link],
+                         notes: list[str]) -> dict[str, Any]:
+        """Links of the record files to keep (appended to ``links``); returns the end-step markers
+        whose records survived."""
+        kept: dict[str, set[str]] = {}
+        for sub, group, root, _prefix in _RECORDS:
+            kept[group] = set()
+            linked = set((old_links or {}).get(group, []))
             for p in sorted((self.dir / sub).glob("*.h5")):
                 key = p.stem.split("_")[-1].lstrip("0") or "0"
-                hdf5.add_link(self.index_path, group, key, f"{sub}/{p.name}", root)
-        self._index = None
-        return n
+                if old_links is not None and key not in linked:
+                    p.unlink()  # written, never linked: its writer died before committing it
+                elif not hdf5.record_ok(p, root):
+                    notes.append(f"{sub}/{p.name} does not read; moved it to {self._quarantine(p)}")
+                else:
+                    links.append((group, key, f"{sub}/{p.name}", root))
+                    kept[group].add(key)
+        steps = self.end_steps()
+        group_of = {"model": "models", "final": "selections", "selection": "selections", "evaluation": "evaluations"}
+        return {step: v for step, v in steps.items()
+                if v == "skipped" or str(v) in kept.get(group_of.get(step, ""), set())}
+
+    def _quarantine(self, path: Path) -> Path:
+        (self.dir / QUARANTINE).mkdir(exist_ok=True)
+        target = self.dir / QUARANTINE / path.name
+        k = 1
+        while target.exists():
+            target = self.dir / QUARANTINE / f"{path.stem}.{k}{path.suffix}"
+            k += 1
+        os.replace(path, target)
+        return target
+
+    def _clean_orphans(self, sub: str, group: str) -> None:
+        """Under the index lock: delete temporary and never-linked files of one record folder."""
+        folder = self.dir / sub
+        folder.mkdir(exist_ok=True)
+        links = hdf5.read_links(self.index_path)
+        linked = set((links or {}).get(group, []))
+        for p in folder.glob(f"*{TMP_SUFFIX}"):
+            p.unlink(missing_ok=True)
+        if links is None:
+            return
+        for p in folder.glob("*.h5"):
+            key = p.stem.split("_")[-1].lstrip("0") or "0"
+            if key not in linked:
+                p.unlink(missing_ok=True)
 
     # -- reading ------------------------------------------------------------------------------
     def trials(self) -> dict[str, np.ndarray]:
@@ -236,25 +361,44 @@ class RunStore:
             return None
         return keys[-1], self.model_snapshot(keys[-1])
 
-    def add_model(self, trial: int, snapshot: Mapping[str, Any]) -> None:
-        """Store a model fitted outside the learning loop (the end-of-run fit on all N trials)."""
-        (self.dir / MODELS).mkdir(exist_ok=True)
+    def add_model(self, trial: int, snapshot: Mapping[str, Any], step: str | None = None) -> None:
+        """Store a model fitted outside the learning loop (the end-of-run fit on all N trials);
+        ``step`` marks an end-of-run step done in the same index swap."""
         rel = f"{MODELS}/model_{trial:06d}.h5"
-        hdf5.write_record(self.dir / rel, "model", snapshot)
-        hdf5.add_link(self.index_path, "models", str(trial), rel, "/model")
+        with self.lock:
+            self._clean_orphans(MODELS, "models")
+            hdf5.write_record(self.dir / rel, "model", snapshot)
+            hdf5.add_link(self.index_path, "models", str(trial), rel, "/model", self._step_attrs(step, trial))
         self._index = None
 
+    def mark_step(self, step: str, value: Any) -> None:
+        """Record an end-of-run step that stored nothing (e.g. a model that could not be fitted)."""
+        with self.lock:
+            hdf5.set_attrs(self.index_path, self._step_attrs(step, value))
+        self._index = None
+
+    def _step_attrs(self, step: str | None, value: Any) -> dict[str, Any]:
+        if step is None:
+            return {}
+        steps = _steps_of(hdf5.read_attrs(self.index_path))
+        steps[step] = value
+        return {END_STEPS: json.dumps(steps)}
+
     # -- selections and evaluations -------------------------------------------------------------
-    def _next_id(self, sub: str) -> int:
-        (self.dir / sub).mkdir(exist_ok=True)
-        ids = [int(p.stem.split("_")[-1]) for p in (self.dir / sub).glob("*.h5") if p.stem.split("_")[-1].isdigit()]
+    def _next_id(self, group: str) -> int:
+        """One past the highest id the index links in ``group`` (read fresh, under the lock)."""
+        ids = [int(k) for k in (hdf5.read_links(self.index_path) or {}).get(group, []) if k.isdigit()]
         return max(ids) + 1 if ids else 0
 
-    def add_selection(self, record: Mapping[str, Any]) -> int:
-        sid = self._next_id(SELECTIONS)
-        rel = f"{SELECTIONS}/sel_{sid:06d}.h5"
-        hdf5.write_record(self.dir / rel, "selection", {"id": sid, "created": now_iso(), **record})
-        hdf5.add_link(self.index_path, "selections", str(sid), rel, "/selection")
+    def add_selection(self, record: Mapping[str, Any], step: str | None = None) -> int:
+        """Store a selection under the next free id (allocated under the index lock, so
+        concurrent reselects never share one); ``step`` marks an end-of-run step done."""
+        with self.lock:
+            self._clean_orphans(SELECTIONS, "selections")
+            sid = self._next_id("selections")
+            rel = f"{SELECTIONS}/sel_{sid:06d}.h5"
+            hdf5.write_record(self.dir / rel, "selection", {"id": sid, "created": now_iso(), **record})
+            hdf5.add_link(self.index_path, "selections", str(sid), rel, "/selection", self._step_attrs(step, sid))
         self._index = None
         return sid
 
@@ -267,11 +411,20 @@ class RunStore:
             raise UserError("--selection", f"run has no selection {sid}", f"known selections: {known}", sid)
         return hdf5.read_group(self.index_path, f"selections/{sid}")
 
-    def add_evaluation(self, record: Mapping[str, Any], rollouts: Mapping[str, Mapping[str, np.ndarray]]) -> int:
-        eid = self._next_id(EVALUATIONS)
-        rel = f"{EVALUATIONS}/eval_{eid:06d}.h5"
-        hdf5.write_record(self.dir / rel, "evaluation", {"id": eid, "created": now_iso(), **record}, rollouts)
-        hdf5.add_link(self.index_path, "evaluations", str(eid), rel, "/evaluation")
+    def next_evaluation_id(self) -> int:
+        """The id the next evaluation will get (its rollout seeds derive from it); evaluations are
+        written under the run lock, so it does not change until that one is stored."""
+        ids = self.evaluation_ids()
+        return max(ids) + 1 if ids else 0
+
+    def add_evaluation(self, record: Mapping[str, Any], rollouts: Mapping[str, Mapping[str, np.ndarray]],
+                       step: str | None = None) -> int:
+        with self.lock:
+            self._clean_orphans(EVALUATIONS, "evaluations")
+            eid = self._next_id("evaluations")
+            rel = f"{EVALUATIONS}/eval_{eid:06d}.h5"
+            hdf5.write_record(self.dir / rel, "evaluation", {"id": eid, "created": now_iso(), **record}, rollouts)
+            hdf5.add_link(self.index_path, "evaluations", str(eid), rel, "/evaluation", self._step_attrs(step, eid))
         self._index = None
         return eid
 
@@ -282,15 +435,12 @@ class RunStore:
         return hdf5.read_group(self.index_path, f"evaluations/{eid}")
 
 
-def _empty_rows(store: RunStore) -> dict[str, np.ndarray]:
-    from varisk_cli.store.schema import TRIAL_COLUMNS
-
-    d, k = len(store.theta_names), len(store.term_names)
-    out: dict[str, np.ndarray] = {}
-    for name, (kind, _) in TRIAL_COLUMNS.items():
-        shape: tuple[int, ...] = (0, d) if name == "theta" else (0, k) if name == "terms" else (0,)
-        out[name] = np.zeros(shape, dtype=object if kind == "str" else np.dtype(kind))
-    return out
+def _steps_of(attrs: Mapping[str, Any]) -> dict[str, Any]:
+    try:
+        steps = json.loads(attrs.get(END_STEPS, "{}"))
+    except (TypeError, ValueError):
+        return {}
+    return dict(steps) if isinstance(steps, dict) else {}
 
 
 def is_run(path: Path) -> bool:

@@ -16,7 +16,9 @@
     <run>/models/model_<N>.h5         /model: the end-of-run fit on all N trials (linked as models/<N>)
     <run>/selections/sel_<id>.h5      /selection: attrs + rows (kappa, theta, pred_mean, pred_sd)
     <run>/evaluations/eval_<id>.h5    /evaluation: per-policy costs, terms, stats, rollouts/<p>/<j>
-    <run>/.lock                       pid, host, time of the one writer
+    <run>/.lock                       run lock (flock): pid, host, time, command of the one writer
+    <run>/.index.lock                 index lock (flock), held around each change of run.h5
+    <run>/quarantine/                 damaged shards and record files moved aside by `--resume`
 """
 
 from __future__ import annotations
@@ -29,7 +31,11 @@ SELECTIONS = "selections"
 EVALUATIONS = "evaluations"
 MODELS = "models"
 LOCK = ".lock"
+INDEX_LOCK = ".index.lock"
+QUARANTINE = "quarantine"
 TMP_SUFFIX = ".tmp"
+#: Root attribute holding the end-of-run steps done so far (JSON: step -> id or "skipped").
+END_STEPS = "end_steps"
 
 #: trials table: column -> (dtype, description). theta is (N, D), terms (N, K); the rest (N,).
 TRIAL_COLUMNS: dict[str, tuple[str, str]] = {
