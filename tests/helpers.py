@@ -51,3 +51,32 @@ def robust_case(case: str, X: Any, y: Any, rng: Any) -> tuple[Any, Any]:
         X10 = rng.uniform(size=(20, 10))
         return X10, X10.sum(axis=1) + 0.1 * rng.normal(size=20)
     raise ValueError(case)
+
+
+def store_snapshot(run: Path) -> dict[str, Any]:
+    """Everything a run stores, minus wall-clock times: trials, status, end-of-run steps, model
+    links, selections, evaluations and the record files on disk (for equality after a resume)."""
+    import numpy as np
+
+    from varisk_cli.store.run import RunStore
+
+    store = RunStore.open(run)
+
+    def nan_free(x: Any) -> Any:  # NaN != NaN would make equal stores compare unequal
+        if isinstance(x, list):
+            return [nan_free(v) for v in x]
+        return "NaN" if isinstance(x, float) and x != x else x
+
+    def plain(d: dict[str, Any]) -> dict[str, Any]:
+        return {k: nan_free(np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items() if k != "created"}
+
+    trials = {k: nan_free(np.asarray(v).tolist()) for k, v in store.trials().items() if k not in ("wall_time", "shard")}
+    files = {sub: sorted(p.name for p in (run / sub).iterdir()) if (run / sub).is_dir() else []
+             for sub in ("shards", "models", "selections", "evaluations")}
+    files["shards"] = [f for f in files["shards"] if f.endswith(".h5")]
+    return {
+        "trials": trials, "status": store.attrs["status"], "end_steps": store.end_steps(),
+        "models": store.model_trials(), "files": files,
+        "selections": {s: plain(store.selection(s)) for s in store.selection_ids()},
+        "evaluations": {e: plain(store.evaluation(e)) for e in store.evaluation_ids()},
+    }

@@ -20,7 +20,6 @@ from varisk_cli.store.run import RunStore
 
 from helpers import write_config
 
-
 _HOLDER = """
 import sys, time
 from pathlib import Path
@@ -129,7 +128,7 @@ def test_a_start_killed_before_its_first_index_is_recoverable(tmp_path: Path, le
     _lock_file(run, 999_999_999, 0)
     if leftover == "lock+tmp":
         (run / "run.h5.tmp").write_bytes(b"\x89HDF half")
-    with pytest.raises(UserError, match="no run to resume.*leftovers"):
+    with pytest.raises(UserError, match=r"no run to resume.*leftovers"):
         execute(cfg, run, resume=True)
     execute(cfg, run)
     assert RunStore.open(run).n_trials == 6
