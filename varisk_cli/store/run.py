@@ -231,22 +231,25 @@ class RunStore:
             shards = self.shard_paths()
             for i, (k, path) in enumerate(shards):
                 why = ""
+                expected = shards[i - 1][0] + 1 if i else 0
                 try:
                     rows = hdf5.read_shard_rows(path)
                     models = hdf5.shard_model_trials(path)
                 except hdf5.CorruptStore as exc:
-                    why = f"it does not read ({str(exc).removeprefix(f'{path}: ')})"
+                    why = f"{path.name} is damaged: it does not read ({str(exc).removeprefix(f'{path}: ')})"
                 else:
                     m = len(rows["trial"])
                     if m == 0 or not np.array_equal(rows["trial"], np.arange(n, n + m)):
                         first = int(rows["trial"][0]) if m else -1
-                        why = f"its trials start at {first}, where trial {n} was expected (a shard before it is missing)"
+                        why = f"{path.name} is damaged: its trials start at {first}, where trial {n} was expected"
+                        if k != expected:
+                            why = f"shard_{expected:06d}.h5 is missing (the trials of {path.name} start at {first})"
                     elif rows["theta"].shape[1] != len(theta_names) or rows["terms"].shape[1] != len(term_names):
-                        why = "its θ or cost-term columns do not match the run's"
+                        why = f"{path.name} is damaged: its θ or cost-term columns do not match the run's"
                 if why:
                     moved = [self._quarantine(p) for _k, p in shards[i:]]
-                    notes.append(f"{path.name} is damaged: {why}. It and the {len(moved) - 1} shard(s) after it were "
-                                 f"moved to {self.dir / QUARANTINE}; their trials (from {n} on) will be run again")
+                    notes.append(f"{why}. {len(moved)} shard file(s) from {path.name} on were moved to "
+                                 f"{self.dir / QUARANTINE}; their trials (from {n} on) will be run again")
                     break
                 rows["shard"] = np.full(m, k, dtype=np.int64)
                 parts.append(rows)
