@@ -21,3 +21,28 @@ def flaky(theta: dict, rng: np.random.Generator) -> float:
     if x < 0.2:
         return float("nan")
     return float(x + 0.01 * rng.standard_normal())
+
+
+def returns(theta: dict, rng: np.random.Generator, value: object = 1.0) -> object:
+    """Returns ``value`` as given (a string, a bool, ...) to test what the python task accepts."""
+    return value
+
+
+def exits(theta: dict, rng: np.random.Generator, how: str = "exit") -> float:
+    """Raises what user code should not be able to stop a run with, for x > 0.5."""
+    if theta["x"] > 0.5:
+        if how == "exit":
+            raise SystemExit(3)
+        raise KeyboardInterrupt
+    return float(theta["x"])
+
+
+def hangs(theta: dict, rng: np.random.Generator) -> float:
+    """Never returns for x > 0.5 (a busy loop: nothing to interrupt but the alarm)."""
+    while theta["x"] > 0.5:
+        pass
+    return float(theta["x"])
+
+
+def always_fails(theta: dict, rng: np.random.Generator) -> float:
+    raise ValueError("sensor unplugged")

@@ -30,6 +30,16 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError,
 from varisk_cli.errors import UserError
 
 NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+#: Longest run name: a folder name (most file systems allow 255 bytes) with room for suffixes.
+MAX_NAME = 100
+#: Most κ values of `evaluation.kappas` (as for `varisk reselect --kappa`).
+MAX_KAPPAS = 1000
+#: Budgets above these sizes are allowed but `varisk validate` warns about them (see budget_warnings).
+LARGE_TRIALS = 10_000
+LARGE_MODEL_TRIALS = 1_000
+LARGE_EVALUATION = 10_000
+#: Address schemes a Dask client accepts (distributed's comm registry).
+DASK_SCHEMES = ("tcp", "tls", "ucx", "ws", "wss", "inproc")
 
 
 class ConfigError(UserError):
@@ -129,6 +139,8 @@ class EvaluationConfig(_Strict):
     @field_validator("kappas")
     @classmethod
     def _kappas_finite(cls, v: list[float]) -> list[float]:
+        if len(v) > MAX_KAPPAS:
+            raise ValueError(f"at most {MAX_KAPPAS} values")
         for k in v:
             _finite(k)
         return v
@@ -140,6 +152,20 @@ class ExecutorConfig(_Strict):
     kind: Literal["serial", "process", "dask"] = Field(default="serial", description="serial (in-process), process (local pool), dask (distributed).")
     workers: int = Field(default=1, gt=0, description="Worker processes for `process` (and local Dask clusters).")
     address: str | None = Field(default=None, description="Dask scheduler address (tcp://host:port); none: start a LocalCluster.")
+
+    @field_validator("address")
+    @classmethod
+    def _address_ok(cls, v: str | None) -> str | None:
+        if v is None:
+            return v
+        scheme, sep, rest = v.partition("://")
+        if not sep or scheme not in DASK_SCHEMES or not rest:
+            raise ValueError(f"must look like tcp://host:port (schemes: {', '.join(DASK_SCHEMES)})")
+        if scheme != "inproc":
+            host, colon, port = rest.rpartition(":")
+            if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+                raise ValueError("must end in :port with a port number 1-65535, e.g. tcp://10.0.0.5:8786")
+        return v
 
 
 class OutputConfig(_Strict):
@@ -153,7 +179,7 @@ class OutputConfig(_Strict):
 class ExperimentConfig(_Strict):
     """A whole experiment. Every field is documented; `varisk validate CFG` prints the resolved form."""
 
-    name: str = Field(pattern=NAME_RE, description="Run name: letters, digits, `_ . -`; the run folder is output.dir/name.")
+    name: str = Field(pattern=NAME_RE, max_length=MAX_NAME, description="Run name: letters, digits, `_ . -` (at most 100); the run folder is output.dir/name.")
     seed: int = Field(default=0, ge=0, description="Root seed: every rollout's seed is derived from it (SeedSequence).")
     task: TaskConfig
     policy: PolicyConfig = Field(default_factory=PolicyConfig)
@@ -209,18 +235,89 @@ def _problems_from(err: ValidationError, prefix: str = "") -> list[UserError]:
     return out
 
 
+#: A config is a few kB; these bounds keep a hostile or mistaken file (a YAML "billion laughs"
+#: alias bomb, a data file given by mistake) from taking minutes and gigabytes to parse.
+MAX_CONFIG_BYTES = 1 << 20
+MAX_YAML_NODES = 100_000
+
+
+def _yaml_nodes(node: yaml.Node, path: str, memo: dict[int, int], active: set[int]) -> int:
+    """Size of ``node`` with every alias expanded; raises UserError on a duplicate key or a cycle."""
+    key = id(node)
+    if key in active:
+        raise UserError(path or "CONFIG", "a YAML alias refers to a node that contains it (a recursive structure)",
+                        "write the value out instead of aliasing it into itself")
+    if key in memo:
+        return memo[key]
+    active.add(key)
+    size = 1
+    if isinstance(node, yaml.SequenceNode):
+        for i, child in enumerate(node.value):
+            size += _yaml_nodes(child, f"{path}.{i}" if path else str(i), memo, active)
+    elif isinstance(node, yaml.MappingNode):
+        seen: dict[tuple[str, str], int] = {}
+        for k, v in node.value:
+            if isinstance(k, yaml.ScalarNode) and k.tag != "tag:yaml.org,2002:merge":
+                name = f"{path}.{k.value}" if path else str(k.value)
+                if (k.tag, k.value) in seen:
+                    raise UserError(name, f"the key appears twice in this mapping (lines {seen[(k.tag, k.value)]} and "
+                                    f"{k.start_mark.line + 1}); YAML would silently keep only the last",
+                                    "remove or rename one of them")
+                seen[(k.tag, k.value)] = k.start_mark.line + 1
+            else:
+                name = path
+            size += _yaml_nodes(k, name, memo, active) + _yaml_nodes(v, name, memo, active)
+    active.discard(key)
+    memo[key] = size
+    if size > MAX_YAML_NODES:
+        raise UserError(path or "CONFIG", f"the config expands to more than {MAX_YAML_NODES} YAML values (through "
+                        "aliases or sheer size); a config is a few dozen", "write the config out without nested aliases")
+    return size
+
+
+def _load_yaml_text(text: str) -> Any:
+    """``yaml.safe_load`` with duplicate keys refused and the alias-expanded size bounded."""
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _yaml_nodes(node, "", {}, set())
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """Parse a YAML config file into a dict (errors name the file and line)."""
     p = Path(path)
     if not p.is_file():
         raise UserError("CONFIG", f"no such config file: {p}", "give the path of a YAML config (see configs/)")
     try:
-        data = yaml.safe_load(p.read_text())
+        size = p.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise UserError("CONFIG", f"{p} is {size} bytes; a config is at most {MAX_CONFIG_BYTES} bytes",
+                            "give the YAML experiment config, not a data file")
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise UserError("CONFIG", f"cannot read {p}: {exc.strerror or exc}", "check the path and its permissions") from None
+    if raw.startswith(b"\x89HDF"):
+        raise UserError("CONFIG", f"{p} is an HDF5 file (a run's run.h5?), not a YAML config",
+                        "give the config file; `varisk show RUN --config` prints the config of a run")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise UserError("CONFIG", f"{p} is not UTF-8 text (byte {exc.start} is {raw[exc.start:exc.start + 1]!r})",
+                        "give a YAML text file saved as UTF-8") from None
+    try:
+        data = _load_yaml_text(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise UserError("CONFIG", f"{p} is not valid YAML{where}: {getattr(exc, 'problem', exc)}",
                         "fix the YAML syntax (indentation, colons, brackets)") from None
+    except RecursionError:
+        raise UserError("CONFIG", f"{p} is nested too deeply to be a config", "give the YAML experiment config") from None
     if not isinstance(data, dict):
         raise UserError("CONFIG", f"{p} must hold a mapping of config keys at the top level",
                         "start from a file in configs/")
@@ -241,8 +338,8 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
             raise UserError(item, "an override must look like key.path=value", "e.g. seed=3 or algorithm.phases.0.trials=20")
         key, raw = item.split("=", 1)
         try:
-            value = yaml.safe_load(raw) if raw != "" else ""
-        except yaml.YAMLError:
+            value = _load_yaml_text(raw) if raw != "" else ""
+        except (yaml.YAMLError, RecursionError):
             value = raw
         parts = key.strip().split(".")
         node: Any = out
@@ -413,6 +510,10 @@ def resolve(cfg: ExperimentConfig) -> ExperimentConfig:
         if bounds and pol_cls.required_names and tuple(bounds) != pol_cls.required_names:
             problems.append(UserError("policy.bounds", f"a {kind!r} policy needs exactly the parameters {list(pol_cls.required_names)} in that order",
                                       "rename the bounds", list(bounds)))
+        elif bounds and task_cls.default_bounds and tuple(bounds) != tuple(task_cls.default_bounds):
+            problems.append(UserError("policy.bounds", f"task {cfg.task.name!r} takes exactly the parameters "
+                                      f"{list(task_cls.default_bounds)} (in that order)",
+                                      "give bounds for those names only (task `python` takes any names)", list(bounds)))
         settings, probs = _check_settings("policy.settings", cfg.policy.settings, pol_cls.settings_doc)
         problems += probs
         data["policy"] = {"kind": kind, "bounds": {k: list(v) for k, v in (bounds or {}).items()}, "settings": settings}
@@ -479,6 +580,23 @@ def _construct(cfg: ExperimentConfig) -> None:
         raise
     except UserError as err:
         raise ConfigError([err]) from None
+
+
+def budget_warnings(cfg: ExperimentConfig) -> list[str]:
+    """Budgets a config may have but should not have by accident (printed by `varisk validate`)."""
+    out = []
+    total = sum(p.trials for p in cfg.algorithm.phases)
+    if total > LARGE_TRIALS:
+        out.append(f"algorithm.phases: {total} trials in all; above {LARGE_TRIALS} every shard rewrites a large index "
+                   "and the report and reselect read every row — check the budget is meant")
+    if total > LARGE_MODEL_TRIALS and cfg.algorithm.name in ("bo", "vbo", "mvbo"):
+        out.append(f"algorithm.phases: {total} trials for {cfg.algorithm.name!r}, which refits a GP/VHGP (O(N³)) at "
+                   f"every decision; above {LARGE_MODEL_TRIALS} fits take minutes each and no end-of-run model is stored")
+    rollouts = len(cfg.evaluation.kappas) * cfg.evaluation.repeats
+    if rollouts > LARGE_EVALUATION:
+        out.append(f"evaluation: {len(cfg.evaluation.kappas)} κ × {cfg.evaluation.repeats} repeats = {rollouts} new "
+                   f"rollouts at the end of the run (more than {LARGE_EVALUATION})")
+    return out
 
 
 def field_docs(model: type[BaseModel] = ExperimentConfig, prefix: str = "") -> list[tuple[str, str, str]]:

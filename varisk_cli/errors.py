@@ -41,3 +41,8 @@ class InfeasibleTheta(UserError):
 
 class ModelError(ValueError):
     """A model cannot be fitted or evaluated on the data given (e.g. NaN in y, empty data)."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """varisk's own stop request (a second Ctrl-C during a run): passes through user code, which
+    otherwise may raise anything, KeyboardInterrupt included, without stopping the run."""

@@ -29,7 +29,7 @@ import numpy as np
 
 from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
 from varisk_cli.config import ExperimentConfig, parse
-from varisk_cli.errors import UserError
+from varisk_cli.errors import RunInterrupted, UserError
 from varisk_cli.executors import Executor, make_executor
 from varisk_cli.factory import build_task, make_algorithm, make_policy, phase_specs, task_spec
 from varisk_cli.seeding import proposal_rng, rollout_seed
@@ -56,13 +56,13 @@ class _StopRequest:
 
     def _handler(self, signum: int, frame: object) -> None:
         if self.requested:
-            raise KeyboardInterrupt
+            raise RunInterrupted
         self.requested = True
 
     def check(self) -> None:
         if self.requested:
             self.requested = False
-            raise KeyboardInterrupt
+            raise RunInterrupted
 
     @contextmanager
     def installed(self) -> Iterator[None]:
@@ -244,7 +244,11 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
              task: Any, policy: Any, algorithm: Algorithm, weights: dict[str, float], term_names: list[str],
              progress: Progress | None, note: Note, wait: float, started: float) -> RunResult:
     made = not run_dir.exists()
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError("output.dir", f"cannot create the run folder {run_dir}: {exc.strerror or exc}",
+                        "set output.dir (or --out) to a folder you can write to") from None
     command = "varisk run --resume" if resume else "varisk run --force" if force else "varisk run"
     try:
         with RunLock(run_dir / LOCK, wait=wait, command=command, note=note), _STOP.installed():

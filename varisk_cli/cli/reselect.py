@@ -11,9 +11,13 @@ import typer
 from varisk_cli.cli.common import console, guarded, print_json
 from varisk_cli.errors import UserError
 
+#: Most κ values one reselect takes: each is an optimisation, and a selection file holds them all.
+MAX_KAPPAS = 1000
+
 
 def parse_kappas(values: list[str]) -> list[float]:
-    """``2``, ``-2,0,2`` or ``start:stop:count`` (inclusive, evenly spaced), repeatable."""
+    """``2``, ``-2,0,2`` or ``start:stop:count`` (inclusive, evenly spaced), repeatable; at most
+    `MAX_KAPPAS` values in all."""
     out: list[float] = []
     for raw in values:
         for part in raw.split(","):
@@ -24,6 +28,9 @@ def parse_kappas(values: list[str]) -> list[float]:
                     count = int(n)
                     if count < 1:
                         raise ValueError
+                    if len(out) + count > MAX_KAPPAS:
+                        raise UserError("--kappa", f"at most {MAX_KAPPAS} κ values per reselect",
+                                        "use a coarser sweep (e.g. -2:2:41), or several reselects", raw)
                     lo, hi = float(a), float(b)
                     out += [lo + (hi - lo) * i / max(count - 1, 1) for i in range(count)]
                 else:
@@ -33,6 +40,9 @@ def parse_kappas(values: list[str]) -> list[float]:
                                 "e.g. --kappa 2, --kappa -2,0,2 or --kappa -2:2:9", raw) from None
     if not out or not all(math.isfinite(k) for k in out):
         raise UserError("--kappa", "κ must be finite", "e.g. --kappa -2:2:9", values)
+    if len(out) > MAX_KAPPAS:
+        raise UserError("--kappa", f"at most {MAX_KAPPAS} κ values per reselect (got {len(out)})",
+                        "use a coarser sweep, or several reselects")
     return out
 
 
@@ -85,15 +95,24 @@ def command(
     weights = parse_weights(weight or [])
     c = None
     if local:
-        if radius is None or not (radius > 0 and math.isfinite(radius)):
-            raise UserError("--radius", "--local needs a positive neighbourhood radius", "e.g. --radius 0.2 (unit-scaled)", radius)
         if center == "best":
             cost = store.history(weights=None).cost
             if not np.isfinite(cost).any():
                 raise UserError("--center", "the run has no trial with a finite cost", "give --center as θ values")
             c = store.trials()["theta"][int(np.nanargmin(cost))]
         else:
+            from varisk_cli.factory import make_policy
+            from varisk_cli.offline import stored_config
+
             c = np.array(parse_theta(center, store.theta_names))
+            why = make_policy(stored_config(store).to_dict()["policy"]).violation(c)
+            if why:
+                raise UserError("--center", f"the centre is not a feasible policy of this run: {why}",
+                                "give θ inside the run's bounds (`varisk show RUN --config`), or --center best", center)
+        if radius is None or not (radius > 0 and math.isfinite(radius)):
+            raise UserError("--radius", "--local needs a positive neighbourhood radius", "e.g. --radius 0.2 (unit-scaled)", radius)
+    elif center != "best":
+        raise UserError("--center", "--center only applies with --local", "add --local or drop --center", center)
     elif radius is not None:
         raise UserError("--radius", "--radius only applies with --local", "add --local or drop --radius")
     sid = reselect_run(store, kappas=kappas, criterion=criterion, weights=weights or None, local=local,

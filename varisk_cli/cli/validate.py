@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from varisk_cli.cli.common import console, guarded, print_json
+from varisk_cli.cli.common import console, guarded, note, print_json
 
 
 @guarded
@@ -17,9 +17,11 @@ def command(
     as_json: Annotated[bool, typer.Option("--json", help="Print the resolved config as JSON.")] = False,
 ) -> None:
     """Check CONFIG and print it with every default filled in (what `varisk run` would store)."""
-    from varisk_cli.config import load_config
+    from varisk_cli.config import budget_warnings, load_config
 
     cfg = load_config(config, list(overrides or []))
+    for warning in budget_warnings(cfg):
+        note(warning)
     if as_json:
         print_json(cfg.to_dict())
     else:

@@ -113,7 +113,11 @@ class RunLock:
 
     def _try_once(self) -> tuple[bool, dict[str, Any] | None]:
         """(acquired, holder info). Takes over a stale lock file."""
-        fd = os.open(str(self.path), os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(str(self.path), os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise UserError("RUN", f"cannot open the lock file {self.path}: {exc.strerror or exc}",
+                            "check that you may write to the run folder") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -187,7 +191,11 @@ class IndexLock:
 
     def __enter__(self) -> IndexLock:
         if self._depth == 0:
-            fd = os.open(str(self.path), os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fd = os.open(str(self.path), os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise UserError("RUN", f"cannot open the lock file {self.path}: {exc.strerror or exc}",
+                                "check that you may write to the run folder") from None
             deadline = time.monotonic() + self.wait
             while True:
                 try:
