@@ -94,12 +94,27 @@ def run_dir_for(cfg: ExperimentConfig, out: str | Path | None = None) -> Path:
     return Path(out) if out is not None else Path(cfg.output.dir) / cfg.name
 
 
+_TRASH = ".trash-"
+
+
+def _clear(run_dir: Path) -> None:
+    """Empty a run folder (for --force) so that a kill at any instant leaves either a run that
+    --force still replaces (run.h5 goes last) or only leftovers that the next run cleans."""
+    trash = run_dir / f"{_TRASH}{os.getpid()}"
+    trash.mkdir(exist_ok=True)
+    children = [c for c in run_dir.iterdir() if c.name not in (LOCK, INDEX_LOCK) and not c.name.startswith(_TRASH)]
+    for child in sorted(children, key=lambda c: c.name == INDEX):
+        os.replace(child, trash / child.name)
+    for old in run_dir.glob(f"{_TRASH}*"):
+        shutil.rmtree(old, ignore_errors=True)
+
+
 def _leftovers_only(run_dir: Path) -> bool:
     """A folder holding only what a start killed before its first index write leaves behind."""
     if not run_dir.is_dir() or (run_dir / INDEX).exists():
         return False
     for child in run_dir.iterdir():
-        if child.name in (LOCK, INDEX_LOCK, INDEX + TMP_SUFFIX):
+        if child.name in (LOCK, INDEX_LOCK, INDEX + TMP_SUFFIX) or child.name.startswith(_TRASH):
             continue
         if child.name == SHARDS and child.is_dir() and all(p.name.endswith(TMP_SUFFIX) for p in child.iterdir()):
             continue
@@ -255,9 +270,7 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
             _check_target(cfg, run_dir, resume, force)  # again: another writer may have changed it meanwhile
             if force or _leftovers_only(run_dir):
                 with RunStore(run_dir).lock:
-                    for child in run_dir.iterdir():
-                        if child.name not in (LOCK, INDEX_LOCK):
-                            shutil.rmtree(child) if child.is_dir() else child.unlink()
+                    _clear(run_dir)
             if resume:
                 store = RunStore.open(run_dir, repair=True)
                 resumed_from, notes = store.rebuild_index(list(policy.names), term_names, weights)

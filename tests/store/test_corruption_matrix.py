@@ -142,3 +142,17 @@ def test_orphaned_record_files_are_cleaned_by_the_next_write(reference: tuple[Pa
     store = RunStore.open(run)
     assert store.selection_ids() == [0] and int(store.selection(0)["id"]) == 0
     assert sorted(p.name for p in (run / "selections").iterdir()) == ["sel_000000.h5"]
+
+
+def test_a_damaged_record_file_is_quarantined_and_its_step_done_again(reference: tuple[Path, dict],
+                                                                     tmp_path: Path) -> None:
+    run, cfg = _copy(reference, tmp_path)
+    model = run / "models" / "model_000012.h5"
+    model.write_bytes(model.read_bytes()[:500])
+    res = CliRunner().invoke(app, ["reselect", str(run), "--kappa", "1"])
+    assert res.exit_code == 2 and "model_000012.h5" in res.output and "--resume" in res.output, res.output
+    notes: list[str] = []
+    execute(cfg, run, resume=True, note=notes.append)
+    assert notes == [f"models/model_000012.h5 does not read; moved it to {run / 'quarantine'}"]
+    assert (run / "quarantine" / "model_000012.h5").exists()
+    assert store_snapshot(run) == reference[1]

@@ -120,7 +120,7 @@ def test_a_lock_of_a_live_process_older_than_it_is_respected(tmp_path: Path) -> 
         sleeper.wait()
 
 
-@pytest.mark.parametrize("leftover", ["lock", "lock+tmp"])
+@pytest.mark.parametrize("leftover", ["lock", "lock+tmp", "killed --force"])
 def test_a_start_killed_before_its_first_index_is_recoverable(tmp_path: Path, leftover: str) -> None:
     cfg = load_config(write_config(tmp_path))
     run = run_dir_for(cfg)
@@ -128,11 +128,15 @@ def test_a_start_killed_before_its_first_index_is_recoverable(tmp_path: Path, le
     _lock_file(run, 999_999_999, 0)
     if leftover == "lock+tmp":
         (run / "run.h5.tmp").write_bytes(b"\x89HDF half")
+    if leftover == "killed --force":  # --force moves the old run aside, run.h5 last, then deletes it
+        (run / ".trash-4242" / "shards").mkdir(parents=True)
+        (run / ".trash-4242" / "shards" / "shard_000000.h5").write_bytes(b"old")
+        (run / ".trash-4242" / "run.h5").write_bytes(b"old")
     with pytest.raises(UserError, match=r"no run to resume.*leftovers"):
         execute(cfg, run, resume=True)
     execute(cfg, run)
     assert RunStore.open(run).n_trials == 6
-    assert not (run / "run.h5.tmp").exists()
+    assert not (run / "run.h5.tmp").exists() and not (run / ".trash-4242").exists()
 
 
 def test_lock_is_exclusive_within_a_process(tmp_path: Path) -> None:

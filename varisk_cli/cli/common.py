@@ -31,6 +31,12 @@ def console() -> Any:
     return Console(highlight=False, width=None if sys.stdout.isatty() else 160)
 
 
+def escape(text: str) -> str:
+    from rich.markup import escape as _escape
+
+    return _escape(text)
+
+
 def guarded(fn: F) -> F:
     """Turn domain errors into clean exits: UserError → 2, Ctrl-C → 130, anything else → 1."""
 
@@ -49,6 +55,13 @@ def guarded(fn: F) -> F:
         except typer.Exit:
             raise
         except Exception as exc:
+            from varisk_cli.store.hdf5 import CorruptStore
+
+            if isinstance(exc, CorruptStore) and not os.environ.get("VARISK_DEBUG"):
+                _err_console().print(f"[bold red]error:[/] RUN: a file of the run store is damaged: {escape(str(exc))}. "
+                                     "`varisk run CONFIG --resume` moves damaged files to the run's quarantine/ "
+                                     "folder and redoes what they held.", markup=True)
+                raise typer.Exit(EXIT_USAGE) from None
             if os.environ.get("VARISK_DEBUG"):
                 raise
             _err_console().print(f"[bold red]varisk failed:[/] {type(exc).__name__}: {exc}\n"
@@ -60,8 +73,6 @@ def guarded(fn: F) -> F:
 
 def note(message: str) -> None:
     """Tell the user something they should know that is not an error (on standard error)."""
-    from rich.markup import escape
-
     _err_console().print(f"[bold yellow]note:[/] {escape(message)}", markup=True)
 
 

@@ -322,7 +322,9 @@ def read_group(path: Path, obj: str) -> dict[str, Any]:
         with h5py.File(path, "r") as f:
             return _get_group(f[obj])
     except (OSError, KeyError, ValueError, TypeError) as exc:
-        raise CorruptStore(f"{path}:{obj}: {exc}") from None
+        target = link_target(path, obj)
+        where = f"{path.parent / target[0]} (linked as {obj})" if target else f"{path}:{obj}"
+        raise CorruptStore(f"{where}: {exc}") from None
 
 
 def read_rollout(path: Path, trial: int) -> dict[str, np.ndarray]:

@@ -227,6 +227,7 @@ class RunStore:
                     tmp.unlink(missing_ok=True)
             parts: list[dict[str, np.ndarray]] = []
             links: list[hdf5.Link] = []
+            to_move: list[Path] = []  # moved to quarantine/ only once the new index no longer links them
             n = 0
             shards = self.shard_paths()
             for i, (k, path) in enumerate(shards):
@@ -247,8 +248,8 @@ class RunStore:
                     elif rows["theta"].shape[1] != len(theta_names) or rows["terms"].shape[1] != len(term_names):
                         why = f"{path.name} is damaged: its θ or cost-term columns do not match the run's"
                 if why:
-                    moved = [self._quarantine(p) for _k, p in shards[i:]]
-                    notes.append(f"{why}. {len(moved)} shard file(s) from {path.name} on were moved to "
+                    to_move += [p for _k, p in shards[i:]]
+                    notes.append(f"{why}. {len(shards) - i} shard file(s) from {path.name} on were moved to "
                                  f"{self.dir / QUARANTINE}; their trials (from {n} on) will be run again")
                     break
                 rows["shard"] = np.full(m, k, dtype=np.int64)
@@ -256,16 +257,19 @@ class RunStore:
                 links += [("models", str(t), f"{SHARDS}/{path.name}", f"/models/{t}") for t in models]
                 n += m
             rows_all = {c: np.concatenate([p[c] for p in parts]) for c in parts[0]} if parts else None
-            steps = self._rebuild_records(old_links, links, notes)
+            steps = self._rebuild_records(old_links, links, notes, to_move)
+            lost_step = set(self.end_steps()) - set(steps)
             attrs.update({"n_trials": n, END_STEPS: json.dumps(steps)})
-            if any("will be run again" in note for note in notes):
-                attrs["status"] = "running"
+            if to_move or lost_step:
+                attrs["status"] = "running"  # trials or end-of-run steps to do again
             hdf5.write_index(self.index_path, attrs, theta_names, term_names, weights, rows_all, links)
+            for p in to_move:
+                self._quarantine(p)
         self._next_shard, self._n, self._index, self._attrs_only = None, None, None, None
         return n, notes
 
     def _rebuild_records(self, old_links: Mapping[str, list[str]] | None, links: list[hdf5.Link],
-                         notes: list[str]) -> dict[str, Any]:
+                         notes: list[str], to_move: list[Path]) -> dict[str, Any]:
         """Links of the record files to keep (appended to ``links``); returns the end-step markers
         whose records survived."""
         kept: dict[str, set[str]] = {}
@@ -277,7 +281,8 @@ class RunStore:
                 if old_links is not None and key not in linked:
                     p.unlink()  # written, never linked: its writer died before committing it
                 elif not hdf5.record_ok(p, root):
-                    notes.append(f"{sub}/{p.name} does not read; moved it to {self._quarantine(p)}")
+                    to_move.append(p)
+                    notes.append(f"{sub}/{p.name} does not read; moved it to {self.dir / QUARANTINE}")
                 else:
                     links.append((group, key, f"{sub}/{p.name}", root))
                     kept[group].add(key)
