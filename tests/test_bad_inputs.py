@@ -77,6 +77,20 @@ def test_config_values_refused(tmp_path: Path, changes: dict, needle: str) -> No
     _refused(tmp_path, needle, "run", str(path), "-q")
 
 
+@pytest.mark.parametrize(("override", "needle"), [
+    ("seed=100000000000000000000000", "seed"),
+    ("policy.bounds.x=[-1e308,1e308]", "span overflows"),
+    ("executor.workers=100000", "executor.workers"),
+    ("evaluation.repeats=1000000000", "evaluation.repeats"),
+    ("output.dir=", "output.dir"),
+    ("seed=&a [*a]", "seed: the value a YAML alias refers to a node that contains it"),
+])
+def test_override_values_refused(tmp_path: Path, override: str, needle: str) -> None:
+    path = write_config(tmp_path)
+    _refused(tmp_path, needle, "validate", str(path), override)
+    _refused(tmp_path, needle, "run", str(path), override, "-q")
+
+
 def test_a_run_name_too_long_for_a_folder(tmp_path: Path) -> None:
     path = write_config(tmp_path)
     _refused(tmp_path, "name: String should have at most 100 characters", "run", str(path), "name=" + "a" * 300, "-q")

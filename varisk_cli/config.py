@@ -32,8 +32,11 @@ from varisk_cli.errors import UserError
 NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
 #: Longest run name: a folder name (most file systems allow 255 bytes) with room for suffixes.
 MAX_NAME = 100
-#: Most κ values of `evaluation.kappas` (as for `varisk reselect --kappa`).
+#: Most κ values of `evaluation.kappas` (as for `varisk reselect --kappa`), new rollouts per
+#: selected policy, and worker processes: each one costs memory or a process.
 MAX_KAPPAS = 1000
+MAX_REPEATS = 100_000
+MAX_WORKERS = 256
 #: Budgets above these sizes are allowed but `varisk validate` warns about them (see budget_warnings).
 LARGE_TRIALS = 10_000
 LARGE_MODEL_TRIALS = 1_000
@@ -96,6 +99,8 @@ class PolicyConfig(_Strict):
                 raise ValueError(f"bounds of {name!r} must be finite numbers")
             if lo >= hi:
                 raise ValueError(f"lower bound of {name!r} ({lo}) must be below its upper bound ({hi})")
+            if not math.isfinite(hi - lo):
+                raise ValueError(f"bounds of {name!r} are too far apart to scale (their span overflows)")
         return v
 
 
@@ -134,7 +139,7 @@ class EvaluationConfig(_Strict):
 
     kappas: list[float] = Field(default_factory=list, description="Risk factors κ for which a policy is selected at the end (criterion below).")
     criterion: str = Field(default="cb", description="Selection criterion for the end-of-run selections.")
-    repeats: int = Field(default=0, ge=0, description="New rollouts of each selected policy (0: select only).")
+    repeats: int = Field(default=0, ge=0, le=MAX_REPEATS, description="New rollouts of each selected policy (0: select only).")
 
     @field_validator("kappas")
     @classmethod
@@ -150,7 +155,7 @@ class ExecutorConfig(_Strict):
     """Where rollouts run."""
 
     kind: Literal["serial", "process", "dask"] = Field(default="serial", description="serial (in-process), process (local pool), dask (distributed).")
-    workers: int = Field(default=1, gt=0, description="Worker processes for `process` (and local Dask clusters).")
+    workers: int = Field(default=1, gt=0, le=MAX_WORKERS, description="Worker processes for `process` (and local Dask clusters), at most 256.")
     address: str | None = Field(default=None, description="Dask scheduler address (tcp://host:port); none: start a LocalCluster.")
 
     @field_validator("address")
@@ -171,7 +176,7 @@ class ExecutorConfig(_Strict):
 class OutputConfig(_Strict):
     """Where the run is written and what it keeps."""
 
-    dir: str = Field(default="results", description="Folder that holds run folders; the run is `<dir>/<name>`.")
+    dir: str = Field(default="results", min_length=1, description="Folder that holds run folders; the run is `<dir>/<name>`.")
     series: bool = Field(default=True, description="Store every rollout's full time series (false: term integrals, flags and seeds only; each rollout stays replayable from its seed).")
     shard_size: int = Field(default=64, gt=0, description="Most trials per shard file: a crash loses at most the shard being written.")
 
@@ -180,7 +185,7 @@ class ExperimentConfig(_Strict):
     """A whole experiment. Every field is documented; `varisk validate CFG` prints the resolved form."""
 
     name: str = Field(pattern=NAME_RE, max_length=MAX_NAME, description="Run name: letters, digits, `_ . -` (at most 100); the run folder is output.dir/name.")
-    seed: int = Field(default=0, ge=0, description="Root seed: every rollout's seed is derived from it (SeedSequence).")
+    seed: int = Field(default=0, ge=0, le=2**63 - 1, description="Root seed: every rollout's seed is derived from it (SeedSequence).")
     task: TaskConfig
     policy: PolicyConfig = Field(default_factory=PolicyConfig)
     cost: CostConfig = Field(default_factory=CostConfig)
@@ -341,6 +346,8 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
             value = _load_yaml_text(raw) if raw != "" else ""
         except (yaml.YAMLError, RecursionError):
             value = raw
+        except UserError as exc:
+            raise UserError(key, f"the value {exc.message}", exc.fix) from None
         parts = key.strip().split(".")
         node: Any = out
         for i, part in enumerate(parts):

@@ -17,8 +17,8 @@ def command(
     run: Annotated[Path, typer.Argument(help="Run folder.")],
     selection: Annotated[int | None, typer.Option("--selection", help="Selection id (see `varisk show RUN`).")] = None,
     theta: Annotated[list[str] | None, typer.Option("--theta", help="A policy as comma-separated values (repeatable).")] = None,
-    repeats: Annotated[int, typer.Option("--repeats", min=1, help="New rollouts per policy.")] = 10,
-    workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 1,
+    repeats: Annotated[int, typer.Option("--repeats", min=1, max=100_000, help="New rollouts per policy.")] = 10,
+    workers: Annotated[int, typer.Option("--workers", min=1, max=256, help="Worker processes.")] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print the statistics as JSON.")] = False,
     wait: Annotated[float, typer.Option("--wait", min=0, help="Seconds to wait for another writer of the run to finish.")] = 0.0,
 ) -> None:
