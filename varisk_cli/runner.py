@@ -265,8 +265,8 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
         raise UserError("output.dir", f"cannot create the run folder {run_dir}: {exc.strerror or exc}",
                         "set output.dir (or --out) to a folder you can write to") from None
     command = "varisk run --resume" if resume else "varisk run --force" if force else "varisk run"
-    try:
-        with RunLock(run_dir / LOCK, wait=wait, command=command, note=note), _STOP.installed():
+    with RunLock(run_dir / LOCK, wait=wait, command=command, note=note), _STOP.installed():
+        try:
             _check_target(cfg, run_dir, resume, force)  # again: another writer may have changed it meanwhile
             if force or _leftovers_only(run_dir):
                 with RunStore(run_dir).lock:
@@ -283,15 +283,16 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
                     term_names=term_names, weights=weights, provenance=provenance(task.provenance()),
                 )
                 resumed_from = 0
-            _loop(cfg, store, algorithm, spec, policy, ex, weights, term_names, progress)
-            _check_not_all_failed(store)
-            selections = _finish(cfg, store, algorithm, ex, spec, progress)
-            if store.attrs.get("status") != "complete":
-                store.set_status("complete")
-    except UserError:
-        if made and all(c.name in (LOCK, INDEX_LOCK) for c in run_dir.iterdir()):
-            shutil.rmtree(run_dir, ignore_errors=True)  # refused before writing: leave no folder behind
-        raise
+        except UserError:
+            # Refused under our lock before anything was written: leave no folder behind.
+            if made and all(c.name in (LOCK, INDEX_LOCK) for c in run_dir.iterdir()):
+                shutil.rmtree(run_dir, ignore_errors=True)
+            raise
+        _loop(cfg, store, algorithm, spec, policy, ex, weights, term_names, progress)
+        _check_not_all_failed(store)
+        selections = _finish(cfg, store, algorithm, ex, spec, progress)
+        if store.attrs.get("status") != "complete":
+            store.set_status("complete")
     return RunResult(run_dir, store.n_trials, resumed_from, selections, time.time() - started)
 
 
