@@ -85,3 +85,16 @@ def test_reselects_against_a_running_run_and_each_other(tmp_path: Path) -> None:
         sel = store.selection(sid)
         assert int(sel["id"]) == sid and len(np.atleast_1d(sel["kappa"])) >= 1
     assert sorted(p.name for p in (run / "selections").iterdir()) == [f"sel_{i:06d}.h5" for i in ids]
+
+
+@pytest.mark.slow
+def test_two_starts_of_the_same_run_at_once(tmp_path: Path) -> None:
+    """One runs, the other is refused with exit 2 naming the writer; the run is complete and whole."""
+    cfg = _config(tmp_path, 0.02)
+    procs = [_varisk("run", str(cfg), "-q") for _ in range(2)]
+    results = sorted((p.wait(timeout=120), p.stderr.read().decode() if p.stderr else "") for p in procs)
+    assert [rc for rc, _ in results] == [0, 2], results
+    assert "being written by process" in results[1][1] or "already holds a varisk run" in results[1][1], results[1][1]
+    store = RunStore.open(tmp_path / "results" / "conc")
+    assert store.n_trials == 24 and store.attrs["status"] == "complete"
+    assert not (tmp_path / "results" / "conc" / ".lock").exists()
