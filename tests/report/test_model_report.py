@@ -11,6 +11,7 @@ from report_runs import make_run, python_task, random_phase
 from typer.testing import CliRunner
 
 from varisk_cli.cli.app import app
+from varisk_cli.errors import UserError
 from varisk_cli.report import model_data, model_plots
 from varisk_cli.report.build import build_report
 from varisk_cli.report.extras import selection_rows
@@ -167,7 +168,9 @@ def test_3d_run_is_sliced_through_the_best_point(tmp_path: Path) -> None:
 
 
 def test_run_without_model_data_reports_with_a_note(tmp_path: Path) -> None:
-    run = make_run(tmp_path, task=python_task("always_fails"), algorithm=random_phase(4))
+    with pytest.raises(UserError, match="all 4 trials failed"):  # the run ends `failed`, and is still reported
+        make_run(tmp_path, task=python_task("always_fails"), algorithm=random_phase(4))
+    run = tmp_path / "results" / "t"
     rep = build_report([RunStore.open(run)], tmp_path / "rep")
     s = rep["runs"][0]
     assert "a model needs at least 2" in s["model_note"] and "model" not in s
