@@ -115,6 +115,12 @@ def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: boo
         raise UserError("--force", f"{run_dir} is not a varisk run; refusing to delete it", "choose another name or output.dir")
 
 
+def check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> None:
+    """Raise the UserError `execute` would raise for this target, before anything runs (a sweep
+    checks all its members first)."""
+    _check_target(cfg, run_dir, resume, force)
+
+
 def _first_difference(a: Any, b: Any, path: str = "") -> str:
     if isinstance(a, dict) and isinstance(b, dict):
         for k in sorted(set(a) | set(b)):
@@ -179,8 +185,12 @@ def _series(r: Rollout, keep: bool) -> dict[str, np.ndarray]:
 
 
 def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force: bool = False,
-            executor: Executor | None = None, progress: Progress | None = None) -> RunResult:
-    """Run (or resume) the experiment into ``run_dir``. Raises UserError for bad targets."""
+            executor: Executor | None = None, progress: Progress | None = None,
+            invocation: dict[str, str] | None = None) -> RunResult:
+    """Run (or resume) the experiment into ``run_dir``. Raises UserError for bad targets.
+
+    ``invocation``: provenance entries of the command that started the run (command line,
+    overrides), stored with the rest of the provenance when the run is created."""
     started = time.time()
     _check_target(cfg, run_dir, resume, force)
     # Everything that can still reject the input is built before anything touches the disk.
@@ -194,7 +204,7 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
     ex = executor or make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
     try:
         return _execute(cfg, run_dir, resume, force, ex, spec, task, policy, algorithm, weights, term_names,
-                        progress, started)
+                        progress, started, invocation or {})
     finally:
         if own:
             ex.close()
@@ -202,7 +212,7 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
 
 def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex: Executor, spec: Any,
              task: Any, policy: Any, algorithm: Algorithm, weights: dict[str, float], term_names: list[str],
-             progress: Progress | None, started: float) -> RunResult:
+             progress: Progress | None, started: float, invocation: dict[str, str]) -> RunResult:
     run_dir.mkdir(parents=True, exist_ok=True)
     with RunLock(run_dir / LOCK), _STOP.installed():
         if force:
@@ -216,7 +226,7 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
             store = RunStore.create(
                 run_dir, name=cfg.name, config_yaml=cfg.to_yaml(), config_hash=cfg.digest(), seed=cfg.seed,
                 task=cfg.task.name, algorithm=cfg.algorithm.name, theta_names=list(policy.names),
-                term_names=term_names, weights=weights, provenance=provenance(task.provenance()),
+                term_names=term_names, weights=weights, provenance=provenance(task.provenance() | invocation),
             )
             resumed_from = 0
         _loop(cfg, store, algorithm, spec, policy, ex, weights, term_names, progress)

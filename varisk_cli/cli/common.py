@@ -18,7 +18,7 @@ EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-def _err_console() -> Any:
+def err_console() -> Any:
     from rich.console import Console
 
     return Console(stderr=True, highlight=False, soft_wrap=True)
@@ -41,17 +41,22 @@ def guarded(fn: F) -> F:
         try:
             return fn(*args, **kwargs)
         except UserError as exc:
-            _err_console().print(f"[bold red]error:[/] {exc.render()}", markup=True)
+            from rich.markup import escape
+
+            # the message quotes what the user typed and names extras like 'varisk[dask]': never markup
+            err_console().print(f"[bold red]error:[/] {escape(exc.render())}", markup=True)
             raise typer.Exit(EXIT_USAGE) from None
         except KeyboardInterrupt:
-            _err_console().print("interrupted: finished trials are stored; continue with `varisk run CFG --resume`")
+            err_console().print("interrupted: what finished before the interrupt is stored", markup=False)
             raise typer.Exit(EXIT_INTERRUPTED) from None
         except typer.Exit:
             raise
         except Exception as exc:
             if os.environ.get("VARISK_DEBUG"):
                 raise
-            _err_console().print(f"[bold red]varisk failed:[/] {type(exc).__name__}: {exc}\n"
+            from rich.markup import escape
+
+            err_console().print(f"[bold red]varisk failed:[/] {escape(f'{type(exc).__name__}: {exc}')}\n"
                                  "(set VARISK_DEBUG=1 for the traceback)")
             raise typer.Exit(EXIT_FAILURE) from None
 

@@ -12,17 +12,35 @@ from varisk_cli.cli.common import console, guarded, print_json
 
 @guarded
 def command(
-    runs: Annotated[list[Path], typer.Argument(help="One or more run folders.")],
-    out: Annotated[Path | None, typer.Option("--out", help="Output folder (default: RUN/report, or report/ for several runs).")] = None,
+    runs: Annotated[list[Path], typer.Argument(help="One or more run folders, or a sweep folder (varisk run -m).")],
+    out: Annotated[Path | None, typer.Option("--out", help="Output folder (default: RUN/report, SWEEP/report, or report/ for several runs).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
-    """Summarise RUNS in the terminal and write figures + index.html."""
+    """Summarise RUNS in the terminal and write figures + index.html; runs that differ only in seed
+    are also aggregated (per-κ picks and evaluations as mean ± sd over seeds)."""
+    from varisk_cli import sweep
     from varisk_cli.report.build import build_report
-    from varisk_cli.store.run import RunStore
+    from varisk_cli.store.run import RunStore, is_run
 
-    stores = [RunStore.open(r) for r in runs]
-    target = out or (stores[0].dir / "report" if len(stores) == 1 else Path("report"))
+    paths: list[Path] = []
+    missing: list[Path] = []
+    for r in runs:
+        if sweep.is_sweep(r) and not is_run(r):
+            members = sweep.member_dirs(r)
+            paths += [m for m in members if is_run(m)]
+            missing += [m for m in members if not is_run(m)]
+        else:
+            paths.append(r)
+    if not paths:
+        from varisk_cli.errors import UserError
+
+        raise UserError("RUN", f"the sweep {runs[0]} has no finished member yet", f"run it first: {' '.join(sweep.read_record(runs[0])['command'])}")
+    stores = [RunStore.open(r) for r in paths]
+    single_sweep = len(runs) == 1 and sweep.is_sweep(runs[0])
+    target = out or (runs[0] / "report" if single_sweep else stores[0].dir / "report" if len(stores) == 1 else Path("report"))
     result = build_report(stores, target)
+    if missing:
+        result["missing_members"] = [str(m) for m in missing]
     if as_json:
         print_json(result)
         return
@@ -38,7 +56,7 @@ def command(
         for p in s["phases"]:
             t.add_row(str(p["phase"]), p["criterion"], str(p["trials"]), str(p["failed"]),
                       "—" if p["mean_cost"] is None else f"{p['mean_cost']:.4g}", "—" if p["min_cost"] is None else f"{p['min_cost']:.4g}")
-        c.print(t)
+        c.print(t, markup=False)
         if s["best"]:
             theta = ", ".join(f"{k}={v:.4g}" for k, v in s["best"]["theta"].items())
             c.print(f"best trial {s['best']['trial']}: cost {s['best']['cost']:.4g} at {theta}")
@@ -46,4 +64,25 @@ def command(
             theta = ", ".join(f"{k}={v:.4g}" for k, v in r["theta"].items())
             c.print(f"selection {r['selection']} ({r['label']}, {r['criterion']}, κ={r['kappa']:g}): {theta} "
                     f"→ predicted {r['pred_mean']:.4g} ± {r['pred_sd']:.3g}")
-    c.print(f"report: {result['html']}")
+    for g in next((s.get("across_seeds", []) for s in result["runs"] if "across_seeds" in s), []):
+        t = Table(title=f"across seeds: {g['label']} ({len(g['seeds'])} seeds: {', '.join(map(str, g['seeds']))})")
+        for col in ("κ", *[f"θ* {n}" for n in stores[0].theta_names], "predicted mean", "evaluated mean", "evaluated sd", "failed"):
+            t.add_column(col)
+        for r in g["picks"]:
+            t.add_row(f"{r['kappa']:g}", *[_pm(v) for v in r["theta"].values()], _pm(r["pred_mean"]), _pm(r["eval_mean"]),
+                      _pm(r["eval_sd"]), f"{r['failed']}/{r['rollouts']}")
+        c.print(t)
+        fb = g["final_best_so_far"]
+        if fb["median"] is not None:
+            c.print(f"best cost so far at the last trial: median {fb['median']:.4g} (quartiles {fb['q25']:.4g} … {fb['q75']:.4g})", markup=False)
+    for m in result.get("missing_members", []):
+        c.print(f"not run yet (left out): {m}", markup=False)
+    c.print(f"report: {result['html']}", markup=False)
+
+
+def _pm(d: dict[str, float]) -> str:
+    import math
+
+    if not math.isfinite(d["mean"]):
+        return "—"
+    return f"{d['mean']:.4g}" + (f" ± {d['sd']:.2g}" if math.isfinite(d["sd"]) else "")

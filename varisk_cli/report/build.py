@@ -66,10 +66,13 @@ def build_report(stores: list[RunStore], out: Path) -> dict[str, Any]:
         sections += s
         summaries.append(summary)
     if len(stores) > 1:
-        from varisk_cli.report import extras
+        from varisk_cli.report import aggregate_plots, extras
 
         cmp_sections, cmp_summary = extras.comparison(stores, out)
-        sections = cmp_sections + sections
+        seed_sections, seed_summary = aggregate_plots.sections(stores, out)
+        sections = seed_sections + cmp_sections + sections
+        if seed_summary:
+            cmp_summary["across_seeds"] = seed_summary
         summaries.append(cmp_summary)
     title = "varisk report: " + ", ".join(_html.escape(str(s["name"])) for s in summaries if "name" in s)
     meta = " | ".join(f"{s['name']}: {s['run']}" for s in summaries if "run" in s)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.metadata
+import os
 import platform
 import socket
 import subprocess
@@ -27,8 +28,14 @@ def _version(dist: str) -> str:
         return "not installed"
 
 
+#: Environment variables that change what a run computes or how fast: BLAS threads (varisk sets a
+#: default of 1 at import, see varisk_cli/__init__.py) and MuJoCo's OpenGL backend (rendering).
+ENV_VARS = ("VARISK_BLAS_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "MUJOCO_GL")
+
+
 def provenance(extra: dict[str, str] | None = None) -> dict[str, str]:
-    """git commit + dirty flag of the varisk source, versions, host; plus task-specific entries."""
+    """git commit + dirty flag of the varisk source, versions, host, the environment variables of
+    `ENV_VARS` (as ``env_<NAME>``); plus task-specific and command entries (``extra``)."""
     commit = _git("rev-parse", "HEAD")
     dirty = _git("status", "--porcelain", "--untracked-files=no") if commit else ""
     out = {
@@ -41,5 +48,7 @@ def provenance(extra: dict[str, str] | None = None) -> dict[str, str]:
     }
     for dist in ("numpy", "scipy", "h5py", "mujoco", "nlopt"):
         out[dist] = _version(dist)
+    for var in ENV_VARS:
+        out[f"env_{var}"] = os.environ.get(var, "unset")
     out.update(extra or {})
     return out

@@ -10,11 +10,14 @@ with the error text stored; the run goes on.
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import math
+import sys
 import traceback
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -71,6 +74,19 @@ class PythonTask(Task):
     @classmethod
     def weights_for(cls, params: Any) -> dict[str, float]:
         return dict.fromkeys(params.terms, 1.0)
+
+    def provenance(self) -> dict[str, str]:
+        """Where the user's function came from: its module file and the sha256 of that file's
+        source, so an edit to the function between two runs shows in `varisk diff`."""
+        mod = sys.modules.get(self.params.function.partition(":")[0])
+        path = getattr(mod, "__file__", None)
+        if not path:
+            return {"user_module": self.params.function, "user_module_path": "unknown", "user_module_sha256": "unknown"}
+        try:
+            digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        except OSError:
+            digest = "unreadable"
+        return {"user_module": self.params.function, "user_module_path": str(path), "user_module_sha256": digest}
 
     def rollout(self, theta: Array, rng: np.random.Generator) -> Rollout:
         nan_terms = dict.fromkeys(self.params.terms, math.nan)

@@ -1,0 +1,147 @@
+"""Across seeds: runs that differ only in `seed` (and name, output, executor) form one group; per
+group and κ the picks θ*, the predicted mean and sd at θ* and the evaluated mean and sd of the
+end-of-run evaluation, each as mean ± sd over the seeds; learning curves as median and quartiles.
+Numbers only (the figures are in `aggregate_plots`)."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+import yaml
+
+from varisk_cli.report.data import best_so_far
+from varisk_cli.store.run import RunStore
+
+#: Config keys that do not make two runs different experiments.
+_IGNORED = ("name", "seed", "output", "executor")
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(d, dict):
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            out |= _flat(v, f"{prefix}.{k}" if prefix else str(k))
+        return out
+    if isinstance(d, list) and d and all(isinstance(x, dict) for x in d):
+        out = {}
+        for i, v in enumerate(d):
+            out |= _flat(v, f"{prefix}.{i}")
+        return out
+    return {prefix: json.dumps(d, sort_keys=True)}
+
+
+def _experiment(store: RunStore) -> dict[str, Any]:
+    cfg = yaml.safe_load(store.config_yaml) or {}
+    return {k: v for k, v in cfg.items() if k not in _IGNORED}
+
+
+def groups(stores: list[RunStore]) -> list[dict[str, Any]]:
+    """Runs grouped by their config without name/seed/output/executor, in first-seen order:
+    ``[{"label", "differs": {key: value}, "stores": [...]}]``; ``differs`` holds the config
+    values that set the group apart from the others (empty for a single group)."""
+    keyed: dict[str, list[RunStore]] = {}
+    flat: dict[str, dict[str, Any]] = {}
+    for s in stores:
+        exp = _experiment(s)
+        key = json.dumps(exp, sort_keys=True)
+        keyed.setdefault(key, []).append(s)
+        flat[key] = _flat(exp)
+    keys = list(keyed)
+    varying = sorted({k for a in keys for k in flat[a] if len({flat[b].get(k) for b in keys}) > 1})
+    out = []
+    for key in keys:
+        differs = {k: json.loads(flat[key][k]) if k in flat[key] else None for k in varying}
+        label = ", ".join(f"{k}={v}" for k, v in differs.items()) or str(keyed[key][0].attrs.get("algorithm"))
+        out.append({"label": label, "differs": differs, "stores": keyed[key]})
+    return out
+
+
+def _picks(store: RunStore) -> tuple[int | None, dict[float, dict[str, Any]]]:
+    """The run's end-of-run selection (label "evaluation"; else its latest selection with κ) as
+    κ → {theta (D,), pred_mean, pred_sd, eval_mean, eval_sd, n_failed, n} (eval_* NaN when that
+    selection was not evaluated)."""
+    sids = store.selection_ids()
+    chosen = [s for s in sids if store.selection(s).get("label") == "evaluation"] or sids
+    for sid in reversed(chosen):
+        sel = store.selection(sid)
+        kappa = np.atleast_1d(np.asarray(sel.get("kappa", []), dtype=float))
+        if kappa.size and np.isfinite(kappa).all():
+            break
+    else:
+        return None, {}
+    theta = np.atleast_2d(np.asarray(sel["theta"], dtype=float))
+    pm = np.atleast_1d(np.asarray(sel.get("pred_mean", np.full(len(kappa), np.nan)), dtype=float))
+    ps = np.atleast_1d(np.asarray(sel.get("pred_sd", np.full(len(kappa), np.nan)), dtype=float))
+    out = {float(k): {"theta": theta[i], "pred_mean": float(pm[i]), "pred_sd": float(ps[i]), "eval_mean": math.nan,
+                      "eval_sd": math.nan, "n_failed": 0, "n": 0} for i, k in enumerate(kappa)}
+    for eid in store.evaluation_ids():
+        ev = store.evaluation(eid)
+        mean = np.atleast_1d(np.asarray(ev["mean"], dtype=float))
+        if int(ev.get("selection", -1)) != sid or len(mean) != len(kappa):
+            continue
+        sd = np.atleast_1d(np.asarray(ev["sd"], dtype=float))
+        nf = np.atleast_1d(np.asarray(ev["n_failed"], dtype=int))
+        n = np.atleast_2d(np.asarray(ev["costs"])).shape[1]
+        for i, k in enumerate(kappa):
+            out[float(k)].update(eval_mean=float(mean[i]), eval_sd=float(sd[i]), n_failed=int(nf[i]), n=int(n))
+    return sid, out
+
+
+def _mean_sd(values: list[float]) -> tuple[float, float, int]:
+    """Mean and sample sd (ddof = 1; NaN for one value) of the finite values, and their count."""
+    v = np.asarray([x for x in values if math.isfinite(x)], dtype=float)
+    if not v.size:
+        return math.nan, math.nan, 0
+    return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else math.nan, int(v.size)
+
+
+def seed_table(stores: list[RunStore]) -> list[dict[str, Any]]:
+    """Per κ present in every run's end-of-run selection: the number of seeds, θ* per parameter,
+    predicted mean and sd, evaluated mean and sd — each {"mean", "sd"} over the seeds — and the
+    failed evaluation rollouts summed over seeds (with the total count of rollouts)."""
+    names = stores[0].theta_names
+    picks = [_picks(s)[1] for s in stores]
+    common = sorted(set.intersection(*(set(p) for p in picks))) if picks and all(picks) else []
+    rows = []
+    for k in common:
+        per = [p[k] for p in picks]
+        row: dict[str, Any] = {"kappa": k, "seeds": len(per), "theta": {}}
+        for d, n in enumerate(names):
+            m, sd, _ = _mean_sd([float(r["theta"][d]) for r in per])
+            row["theta"][n] = {"mean": m, "sd": sd}
+        for key in ("pred_mean", "pred_sd", "eval_mean", "eval_sd"):
+            m, sd, cnt = _mean_sd([r[key] for r in per])
+            row[key] = {"mean": m, "sd": sd, "seeds": cnt}
+        row["failed"] = int(sum(r["n_failed"] for r in per))
+        row["rollouts"] = int(sum(r["n"] for r in per))
+        rows.append(row)
+    return rows
+
+
+def curve_quartiles(stores: list[RunStore]) -> dict[str, np.ndarray]:
+    """Best cost so far per trial, as the median and quartiles over the runs, shape (N,) each, N
+    the shortest run's trial count; also the per-run curves (R, N)."""
+    curves = [best_so_far(np.asarray(s.trials()["cost"], dtype=float)) for s in stores]
+    n = min(len(c) for c in curves)
+    c = np.array([x[:n] for x in curves])
+    with np.errstate(all="ignore"):
+        q25, q50, q75 = (np.nanpercentile(c, q, axis=0) if c.size else np.zeros(0) for q in (25, 50, 75))
+    return {"trial": np.arange(n), "q25": q25, "median": q50, "q75": q75, "curves": c}
+
+
+def summary(stores: list[RunStore]) -> list[dict[str, Any]]:
+    """One entry per group of ≥ 2 runs (the `--json` form of the aggregate section)."""
+    out = []
+    for g in groups(stores):
+        if len(g["stores"]) < 2:
+            continue
+        q = curve_quartiles(g["stores"])
+        out.append({"label": g["label"], "differs": g["differs"], "runs": [str(s.dir) for s in g["stores"]],
+                    "seeds": [int(s.attrs.get("seed", 0)) for s in g["stores"]], "picks": seed_table(g["stores"]),
+                    "final_best_so_far": {"median": float(q["median"][-1]) if q["median"].size else None,
+                                          "q25": float(q["q25"][-1]) if q["q25"].size else None,
+                                          "q75": float(q["q75"][-1]) if q["q75"].size else None}})
+    return out
