@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from varisk_cli import __version__
-from varisk_cli.cli import evaluate, inspect, render, report, reselect, run, validate
+from varisk_cli.cli import evaluate, inspect, render, report, reselect, run, trials, validate
 
 app = typer.Typer(
     name="varisk",
@@ -35,6 +35,7 @@ app.command("report")(report.command)
 app.command("render")(render.command)
 app.command("ls")(inspect.ls)
 app.command("show")(inspect.show)
+app.command("trials")(trials.command)
 app.command("tasks")(inspect.tasks)
 app.command("algorithms")(inspect.algorithms)
 

@@ -73,6 +73,7 @@ def command(
     """Re-select θ* for each κ from RUN's stored data; the result is stored under selections/."""
     import numpy as np
 
+    from varisk_cli.api import reselect_record
     from varisk_cli.criteria import CRITERIA
     from varisk_cli.offline import reselect_run
     from varisk_cli.store.run import RunStore
@@ -98,14 +99,10 @@ def command(
         raise UserError("--radius", "--radius only applies with --local", "add --local or drop --radius")
     sid = reselect_run(store, kappas=kappas, criterion=criterion, weights=weights or None, local=local,
                        center=c, radius=radius)
-    sel = store.selection(sid)
-    rows: list[dict[str, Any]] = []
-    for i, k in enumerate(np.atleast_1d(sel["kappa"])):
-        rows.append({"kappa": float(k), "theta": dict(zip(store.theta_names, map(float, np.atleast_2d(sel["theta"])[i]), strict=True)),
-                     "pred_mean": float(np.atleast_1d(sel["pred_mean"])[i]), "pred_sd": float(np.atleast_1d(sel["pred_sd"])[i])})
+    record = reselect_record(store, sid, criterion=criterion, local=local, weights=weights)
+    rows: list[dict[str, Any]] = record["rows"]
     if as_json:
-        print_json({"selection": sid, "run": str(store.dir), "criterion": criterion, "local": local,
-                    "weights": store.weights | weights, "rows": rows})
+        print_json(record)
         return
     from rich.table import Table
 

@@ -1,0 +1,241 @@
+"""varisk from Python (a notebook): open a run, read its trials as a table, use its cost model,
+select policies for a new κ or new cost weights.
+
+```python
+from varisk_cli.api import open_run
+
+run = open_run("results/quickstart")
+df = run.trials()                    # pandas DataFrame (numpy record array without pandas)
+run.selections()                     # stored selections, one record per (selection, κ)
+model = run.model()                  # the run's GP/VHGP (rebuilt from its snapshot, not refitted)
+model.predict([[0.25], [0.75]])      # {"mean": (M,), "sd": (M,), "latent_sd": (M,), "noise_sd": (M,)}
+run.reselect(kappa=[-1.5, 1.5])      # what `varisk reselect RUN --kappa -1.5,1.5 --json` prints
+```
+
+The CLI's `varisk trials` and `varisk reselect --json` are built on `trials_columns` and
+`reselect_record`, so the API and the CLI return the same numbers.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from varisk_cli.store.run import RunStore
+
+Array = np.ndarray
+
+
+def trials_columns(store: RunStore) -> dict[str, Array]:
+    """The trials table as flat columns, each shape (N,), in a fixed order: ``trial``,
+    ``theta_<name>`` per policy parameter (physical units), ``cost`` (Σ w·term under the run's
+    weights), ``term_<name>`` per cost term, ``failed`` and ``diverged`` (bool), ``seed``
+    (uint64; replays the rollout), ``phase``, ``decision``, ``batch_size``, ``criterion``,
+    ``kappa``, ``wall_time``, ``error``, ``info``, ``rollout_info`` (JSON text), ``shard``."""
+    t = store.trials()
+    n = store.n_trials
+    out: dict[str, Array] = {"trial": np.asarray(t["trial"], dtype=np.int64)}
+    theta = np.asarray(t["theta"], dtype=float).reshape(n, len(store.theta_names))
+    for d, name in enumerate(store.theta_names):
+        out[f"theta_{name}"] = theta[:, d]
+    out["cost"] = np.asarray(t["cost"], dtype=float)
+    terms = np.asarray(t["terms"], dtype=float).reshape(n, len(store.term_names))
+    for k, name in enumerate(store.term_names):
+        out[f"term_{name}"] = terms[:, k]
+    out["failed"] = np.asarray(t["failed"]).astype(bool)
+    out["diverged"] = np.asarray(t["diverged"]).astype(bool)
+    out["seed"] = np.asarray(t["seed"], dtype=np.uint64)
+    for key in ("phase", "decision", "batch_size"):
+        out[key] = np.asarray(t[key], dtype=np.int64)
+    out["criterion"] = np.asarray([str(v) for v in t["criterion"]], dtype=object)
+    out["kappa"] = np.asarray(t["kappa"], dtype=float)
+    out["wall_time"] = np.asarray(t["wall_time"], dtype=float)
+    for key in ("error", "info", "rollout_info"):
+        out[key] = np.asarray([str(v) for v in t[key]], dtype=object)
+    out["shard"] = np.asarray(t["shard"], dtype=np.int64) if "shard" in t else np.full(n, -1, dtype=np.int64)
+    return out
+
+
+def trials_records(store: RunStore) -> list[dict[str, Any]]:
+    """One plain dict per trial (JSON-able: numpy scalars as Python numbers), keys as in
+    `trials_columns`."""
+    cols = trials_columns(store)
+    return [{k: v[i].item() if isinstance(v[i], np.generic) else v[i] for k, v in cols.items()} for i in range(store.n_trials)]
+
+
+def _as_table(cols: dict[str, Array]) -> Any:
+    try:
+        import pandas as pd
+    except ImportError:
+        pass
+    else:
+        return pd.DataFrame(cols)
+    dtypes = [(k, v.dtype if v.dtype != object else np.dtype("U" + str(max((len(x) for x in v), default=1) or 1)))
+              for k, v in cols.items()]
+    return np.rec.fromarrays([v.astype(dt) for (_, dt), v in zip(dtypes, cols.values(), strict=True)], dtype=dtypes)
+
+
+def selection_records(store: RunStore) -> list[dict[str, Any]]:
+    """One record per (stored selection, κ): ``selection`` id, ``label``, ``criterion``,
+    ``kappa``, ``theta`` {name: value}, ``pred_mean``, ``pred_sd``, ``weights``, ``local``."""
+    rows = []
+    for sid in store.selection_ids():
+        sel = store.selection(sid)
+        theta = np.atleast_2d(np.asarray(sel.get("theta", np.zeros((0, len(store.theta_names)))), dtype=float))
+        kappa = np.atleast_1d(np.asarray(sel.get("kappa", np.full(len(theta), np.nan)), dtype=float))
+        crit = sel.get("criterion", "")
+        crits = json.loads(crit) if isinstance(crit, str) and crit.startswith("[") else [crit] * len(theta)
+        w = sel.get("weights")
+        weights = json.loads(w) if isinstance(w, str) and w else dict(store.weights)
+        for i in range(len(theta)):
+            rows.append({"selection": sid, "label": str(sel.get("label", "")), "criterion": str(crits[i]),
+                         "kappa": float(kappa[i]), "theta": dict(zip(store.theta_names, map(float, theta[i]), strict=True)),
+                         "pred_mean": float(np.atleast_1d(sel.get("pred_mean", [np.nan]))[i]),
+                         "pred_sd": float(np.atleast_1d(sel.get("pred_sd", [np.nan]))[i]),
+                         "weights": weights, "local": bool(sel.get("local", False))})
+    return rows
+
+
+def reselect_record(store: RunStore, sid: int, *, criterion: str, local: bool,
+                    weights: Mapping[str, float] | None = None) -> dict[str, Any]:
+    """What `varisk reselect --json` prints for the stored selection ``sid``."""
+    sel = store.selection(sid)
+    theta = np.atleast_2d(np.asarray(sel["theta"], dtype=float))
+    rows = [{"kappa": float(k), "theta": dict(zip(store.theta_names, map(float, theta[i]), strict=True)),
+             "pred_mean": float(np.atleast_1d(sel["pred_mean"])[i]), "pred_sd": float(np.atleast_1d(sel["pred_sd"])[i])}
+            for i, k in enumerate(np.atleast_1d(sel["kappa"]))]
+    return {"selection": sid, "run": str(store.dir), "criterion": criterion, "local": local,
+            "weights": store.weights | dict(weights or {}), "rows": rows}
+
+
+@dataclass
+class Model:
+    """A run's fitted cost model in physical units of θ (wraps the unit-space GP/VHGP)."""
+
+    model: Any
+    kind: str
+    names: list[str]
+    lower: Array
+    upper: Array
+    n_fit: int
+
+    def predict(self, theta: Sequence[Sequence[float]] | Array) -> dict[str, Array]:
+        """Predictive moments at θ of shape (M, D) or (D,), physical units; each result (M,):
+        ``mean`` E_q[Ĵ] (eq. 4.9), ``sd`` √V_q[Ĵ] (eq. 4.10: latent + cost noise), ``latent_sd``
+        c* (the model's uncertainty about the mean) and ``noise_sd`` √E[e^g] (the modelled cost
+        noise; constant for a plain GP)."""
+        x = np.atleast_2d(np.asarray(theta, dtype=float))
+        if x.shape[1] != len(self.names):
+            from varisk_cli.errors import UserError
+
+            raise UserError("theta", f"θ needs {len(self.names)} columns ({', '.join(self.names)})",
+                            "pass an array of shape (M, D)", x.shape)
+        m = self.model.moments((x - self.lower) / (self.upper - self.lower))
+        return {"mean": np.asarray(m.mean), "sd": np.sqrt(np.maximum(m.var, 0.0)),
+                "latent_sd": np.sqrt(np.maximum(m.c2, 0.0)), "noise_sd": np.sqrt(m.noise_var)}
+
+
+class Run:
+    """A stored run, read-only except for `reselect` (which stores a selection, as the CLI does)."""
+
+    def __init__(self, store: RunStore) -> None:
+        self.store = store
+
+    def __repr__(self) -> str:
+        return f"Run({str(self.path)!r}, {self.store.n_trials} trials, {self.attrs.get('status')})"
+
+    @property
+    def path(self) -> Path:
+        return self.store.dir
+
+    @property
+    def attrs(self) -> dict[str, Any]:
+        return self.store.attrs
+
+    @property
+    def name(self) -> str:
+        return str(self.attrs.get("name"))
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The resolved config (every default filled in) as a dict."""
+        import yaml
+
+        return dict(yaml.safe_load(self.store.config_yaml))
+
+    @property
+    def provenance(self) -> dict[str, str]:
+        return self.store.provenance()
+
+    @property
+    def theta_names(self) -> list[str]:
+        return self.store.theta_names
+
+    @property
+    def weights(self) -> dict[str, float]:
+        return self.store.weights
+
+    def trials(self) -> Any:
+        """The trials table (columns of `trials_columns`): a pandas DataFrame when pandas is
+        installed, else a numpy record array."""
+        return _as_table(trials_columns(self.store))
+
+    def selections(self) -> list[dict[str, Any]]:
+        return selection_records(self.store)
+
+    def evaluations(self) -> list[dict[str, Any]]:
+        """Stored evaluations: ``labels``, ``theta`` (P, D), ``costs`` and ``failed`` (P, R),
+        ``mean``, ``sd``, ``n_failed`` (P,), ``tests`` (Welch and F per pair), ``selection``."""
+        out = []
+        for eid in self.store.evaluation_ids():
+            ev = self.store.evaluation(eid)
+            rec = {"evaluation": eid, "selection": int(ev.get("selection", -1)), "labels": json.loads(ev["labels"]),
+                   "tests": json.loads(ev.get("tests", "[]") or "[]")}
+            for key in ("theta", "costs", "failed", "mean", "sd", "n_failed", "seeds"):
+                if key in ev:
+                    rec[key] = np.asarray(ev[key])
+            out.append(rec)
+        return out
+
+    def model(self) -> Model:
+        """The cost model on all the run's trials with a finite cost: the stored end-of-run
+        snapshot rebuilt when it was fitted on exactly these data, else a fit (as `varisk
+        reselect` does). Raises UserError when fewer than 2 trials have a finite cost."""
+        from varisk_cli.factory import make_policy
+        from varisk_cli.offline import model_settings, stored_config
+        from varisk_cli.seeding import proposal_rng
+        from varisk_cli.selection import refit_or_rebuild
+
+        cfg = stored_config(self.store)
+        policy = make_policy(cfg.to_dict()["policy"])
+        history = self.store.history()
+        settings = model_settings(cfg)
+        snap = self.store.latest_snapshot()
+        model = refit_or_rebuild(history, policy, settings, None if snap is None else snap[1],
+                                 rng=proposal_rng(cfg.seed, len(history)))
+        return Model(model, str(settings.get("kind", "vhgp")), list(policy.names), np.asarray(policy.lower, dtype=float),
+                     np.asarray(policy.upper, dtype=float), int(history.usable().sum()))
+
+    def reselect(self, kappa: float | Sequence[float], *, weights: Mapping[str, float] | None = None,
+                 criterion: str = "cb", local: bool = False, center: Sequence[float] | None = None,
+                 radius: float | None = None) -> dict[str, Any]:
+        """Select θ* per κ from the stored data (no rollouts), store it as a selection and return
+        the record `varisk reselect --json` prints: {selection, run, criterion, local, weights,
+        rows: [{kappa, theta, pred_mean, pred_sd}]}."""
+        from varisk_cli.offline import reselect_run
+
+        kappas = [float(kappa)] if isinstance(kappa, int | float) else [float(k) for k in kappa]
+        c = None if center is None else np.asarray(center, dtype=float)
+        sid = reselect_run(self.store, kappas=kappas, criterion=criterion, weights=weights or None, local=local,
+                           center=c, radius=radius)
+        return reselect_record(self.store, sid, criterion=criterion, local=local, weights=weights)
+
+
+def open_run(path: str | Path) -> Run:
+    """Open the run folder ``path`` (the folder `varisk run` wrote, or its run.h5)."""
+    return Run(RunStore.open(path))
