@@ -236,6 +236,38 @@ class Run:
         return reselect_record(self.store, sid, criterion=criterion, local=local, weights=weights)
 
 
+def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
+    """A nested config as ``dotted.key → JSON text of the value``; lists of mappings (the phases)
+    are indexed (``algorithm.phases.1.trials``), other lists stay one value."""
+    if isinstance(d, dict):
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            out |= flatten(v, f"{prefix}.{k}" if prefix else str(k))
+        return out
+    if isinstance(d, list) and d and all(isinstance(x, dict) for x in d):
+        out = {}
+        for i, v in enumerate(d):
+            out |= flatten(v, f"{prefix}.{i}")
+        return out
+    return {prefix: json.dumps(d, sort_keys=True)}
+
+
+def diff_runs(a: RunStore, b: RunStore) -> dict[str, Any]:
+    """What differs between two runs: ``config`` and ``provenance`` as lists of {key, a, b} (a
+    value missing on one side is None), and ``runs`` (path, name, status, trials, created)."""
+    import yaml
+
+    def rows(x: dict[str, Any], y: dict[str, Any]) -> list[dict[str, Any]]:
+        return [{"key": k, "a": x.get(k), "b": y.get(k)} for k in sorted(set(x) | set(y)) if x.get(k) != y.get(k)]
+
+    ca = {k: json.loads(v) for k, v in flatten(yaml.safe_load(a.config_yaml) or {}).items()}
+    cb = {k: json.loads(v) for k, v in flatten(yaml.safe_load(b.config_yaml) or {}).items()}
+    side = [{"run": str(s.dir), "name": s.attrs.get("name"), "status": s.attrs.get("status"), "n_trials": s.n_trials,
+             "created": s.attrs.get("created"), "config_hash": s.attrs.get("config_hash"),
+             "extensions": json.loads(str(s.attrs.get("extensions", "[]")))} for s in (a, b)]
+    return {"runs": side, "config": rows(ca, cb), "provenance": rows(a.provenance(), b.provenance())}
+
+
 def open_run(path: str | Path) -> Run:
     """Open the run folder ``path`` (the folder `varisk run` wrote, or its run.h5)."""
     return Run(RunStore.open(path))

@@ -86,14 +86,17 @@ class RunResult:
     resumed_from: int
     selections: list[int]
     seconds: float
+    #: set when ``--resume`` extended the run to a larger budget: the budget it had before
+    extended_from: int | None = None
 
 
 def run_dir_for(cfg: ExperimentConfig, out: str | Path | None = None) -> Path:
     return Path(out) if out is not None else Path(cfg.output.dir) / cfg.name
 
 
-def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> None:
-    """Refuse anything that would modify or lose data the user did not ask to replace."""
+def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> int | None:
+    """Refuse anything that would modify or lose data the user did not ask to replace. Returns
+    the stored budget when ``--resume`` extends the run (only the last phase's trials grew)."""
     exists = run_dir.exists() and any(run_dir.iterdir())
     if resume and force:
         raise UserError("--resume/--force", "--resume continues a run and --force replaces it", "give only one of them")
@@ -103,22 +106,39 @@ def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: boo
         stored = RunStore.open(run_dir)
         old = parse(__import__("yaml").safe_load(stored.config_yaml)).comparable()
         if old != cfg.comparable():
+            budget = _extension(old, cfg.comparable())
+            if budget is not None:
+                return budget
             diff = _first_difference(old, cfg.comparable())
             raise UserError("--resume", f"the config differs from the one stored in {run_dir} (first difference: {diff})",
-                            "resume with the stored config (varisk show RUN --config), or start a new run under another name")
-        return
+                            "resume with the stored config (varisk show RUN --config), or start a new run under another name; "
+                            "the one change --resume accepts is more trials in the last phase (it extends the run)")
+        return None
     if exists and not force:
         what = "a varisk run" if is_run(run_dir) else "a folder that is not empty"
         raise UserError("output", f"{run_dir} already holds {what}",
                         "pass --resume to continue it, --force to replace it, or change `name`/output.dir")
     if exists and force and not is_run(run_dir):
         raise UserError("--force", f"{run_dir} is not a varisk run; refusing to delete it", "choose another name or output.dir")
+    return None
 
 
-def check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> None:
+def check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> int | None:
     """Raise the UserError `execute` would raise for this target, before anything runs (a sweep
-    checks all its members first)."""
-    _check_target(cfg, run_dir, resume, force)
+    checks all its members first); the stored budget when ``--resume`` would extend the run."""
+    return _check_target(cfg, run_dir, resume, force)
+
+
+def _extension(old: dict[str, Any], new: dict[str, Any]) -> int | None:
+    """The stored total budget when ``new`` differs from ``old`` only by more trials in the last
+    phase — a run extended that way is the run of the larger budget (the phases before are the
+    same, and a proposal depends only on the history, the seed and the decision index) — else None."""
+    po, pn = old["algorithm"]["phases"], new["algorithm"]["phases"]
+    if len(po) != len(pn) or not po or int(pn[-1]["trials"]) <= int(po[-1]["trials"]):
+        return None
+    grown = json.loads(json.dumps(old))
+    grown["algorithm"]["phases"][-1]["trials"] = pn[-1]["trials"]
+    return sum(int(p["trials"]) for p in po) if grown == new else None
 
 
 def _first_difference(a: Any, b: Any, path: str = "") -> str:
@@ -192,7 +212,7 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
     ``invocation``: provenance entries of the command that started the run (command line,
     overrides), stored with the rest of the provenance when the run is created."""
     started = time.time()
-    _check_target(cfg, run_dir, resume, force)
+    extends = _check_target(cfg, run_dir, resume, force)
     # Everything that can still reject the input is built before anything touches the disk.
     spec = task_spec(cfg)
     task = build_task(spec)
@@ -204,7 +224,7 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
     ex = executor or make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
     try:
         return _execute(cfg, run_dir, resume, force, ex, spec, task, policy, algorithm, weights, term_names,
-                        progress, started, invocation or {})
+                        progress, started, invocation or {}, extends)
     finally:
         if own:
             ex.close()
@@ -212,7 +232,7 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
 
 def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex: Executor, spec: Any,
              task: Any, policy: Any, algorithm: Algorithm, weights: dict[str, float], term_names: list[str],
-             progress: Progress | None, started: float, invocation: dict[str, str]) -> RunResult:
+             progress: Progress | None, started: float, invocation: dict[str, str], extends: int | None) -> RunResult:
     run_dir.mkdir(parents=True, exist_ok=True)
     with RunLock(run_dir / LOCK), _STOP.installed():
         if force:
@@ -222,6 +242,8 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
         if resume:
             store = RunStore.open(run_dir)
             resumed_from = store.rebuild_index()
+            if extends is not None:
+                _record_extension(cfg, store, extends, invocation)
         else:
             store = RunStore.create(
                 run_dir, name=cfg.name, config_yaml=cfg.to_yaml(), config_hash=cfg.digest(), seed=cfg.seed,
@@ -232,7 +254,21 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
         _loop(cfg, store, algorithm, spec, policy, ex, weights, term_names, progress)
         selections = _finish(cfg, store, algorithm, ex, spec, progress)
         store.set_status("complete")
-    return RunResult(run_dir, store.n_trials, resumed_from, selections, time.time() - started)
+    return RunResult(run_dir, store.n_trials, resumed_from, selections, time.time() - started, extends)
+
+
+def _record_extension(cfg: ExperimentConfig, store: RunStore, budget: int, invocation: dict[str, str]) -> None:
+    """Store the larger config and append to the ``extensions`` attribute (JSON list: budget before
+    and after, trials and selections at that moment, time, command), in one index rewrite; the
+    end-of-run selections are then made again on the larger data (`_finish`)."""
+    from varisk_cli.store.run import now_iso
+
+    ext = json.loads(str(store.attrs.get("extensions", "[]")))
+    ext.append({"from_budget": budget, "to_budget": sum(p.trials for p in phase_specs(cfg)), "n_trials": store.n_trials,
+                "selections_before": max(store.selection_ids(), default=-1), "at": now_iso(),
+                "command": invocation.get("command", "")})
+    store.update_attrs({"config": cfg.to_yaml(), "config_hash": cfg.digest(), "status": "running",
+                        "extensions": json.dumps(ext)})
 
 
 def _loop(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, spec: Any, policy: Any, ex: Executor,
@@ -293,7 +329,10 @@ def _finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Ex
     """End-of-run selections: the algorithm's own (BO's greedy PI pick) and CB per κ of `evaluation`."""
     from varisk_cli.offline import evaluate_selection, reselect_run
 
-    existing = {str(store.selection(s).get("label", "")) for s in store.selection_ids()}
+    # after an extension only the selections made since count: the earlier ones saw fewer trials
+    ext = json.loads(str(store.attrs.get("extensions", "[]")))
+    since = int(ext[-1]["selections_before"]) if ext else -1
+    existing = {str(store.selection(s).get("label", "")) for s in store.selection_ids() if s > since}
     out: list[int] = []
     history = store.history()
     _store_final_model(cfg, store, history)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from varisk_cli import __version__
-from varisk_cli.cli import evaluate, inspect, render, report, reselect, run, trials, validate
+from varisk_cli.cli import diff, evaluate, inspect, render, report, reselect, run, trials, validate
 
 app = typer.Typer(
     name="varisk",
@@ -36,6 +36,7 @@ app.command("render")(render.command)
 app.command("ls")(inspect.ls)
 app.command("show")(inspect.show)
 app.command("trials")(trials.command)
+app.command("diff")(diff.command)
 app.command("tasks")(inspect.tasks)
 app.command("algorithms")(inspect.algorithms)
 

@@ -94,6 +94,9 @@ def _single(config: Path, extra: list[str], resume: bool, force: bool, out: Path
 
 def _done(result: Any, resume: bool, hint: bool = True) -> None:
     c = console()
+    if result.extended_from is not None:
+        c.print(f"extended {result.run_dir} from a budget of {result.extended_from} to {result.n_trials} trials "
+                "(recorded in the run's `extensions` attribute; end-of-run selections made again)", markup=False)
     if resume and result.resumed_from == result.n_trials and not result.selections:
         c.print(f"{result.run_dir}: already complete ({result.n_trials} trials) — nothing to do", markup=False)
     else:

@@ -12,25 +12,12 @@ from typing import Any
 import numpy as np
 import yaml
 
+from varisk_cli.api import flatten
 from varisk_cli.report.data import best_so_far
 from varisk_cli.store.run import RunStore
 
 #: Config keys that do not make two runs different experiments.
 _IGNORED = ("name", "seed", "output", "executor")
-
-
-def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(d, dict):
-        out: dict[str, Any] = {}
-        for k, v in d.items():
-            out |= _flat(v, f"{prefix}.{k}" if prefix else str(k))
-        return out
-    if isinstance(d, list) and d and all(isinstance(x, dict) for x in d):
-        out = {}
-        for i, v in enumerate(d):
-            out |= _flat(v, f"{prefix}.{i}")
-        return out
-    return {prefix: json.dumps(d, sort_keys=True)}
 
 
 def _experiment(store: RunStore) -> dict[str, Any]:
@@ -48,7 +35,7 @@ def groups(stores: list[RunStore]) -> list[dict[str, Any]]:
         exp = _experiment(s)
         key = json.dumps(exp, sort_keys=True)
         keyed.setdefault(key, []).append(s)
-        flat[key] = _flat(exp)
+        flat[key] = flatten(exp)
     keys = list(keyed)
     varying = sorted({k for a in keys for k in flat[a] if len({flat[b].get(k) for b in keys}) > 1})
     out = []

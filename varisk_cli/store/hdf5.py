@@ -167,6 +167,8 @@ def append_index(path: Path, rows: Mapping[str, np.ndarray], shard_rel: str, mod
         for trial in rows["trial"]:
             f["rollouts"][str(int(trial))] = h5py.ExternalLink(shard_rel, f"/rollouts/{int(trial)}")
         for trial in model_trials:
+            if str(trial) in f["models"]:  # an extended run's end-of-run model (the file stays in models/)
+                del f["models"][str(trial)]
             f["models"][str(trial)] = h5py.ExternalLink(shard_rel, f"/models/{trial}")
         for k, v in attrs.items():
             f.attrs[k] = v

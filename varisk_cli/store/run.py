@@ -148,6 +148,11 @@ class RunStore:
         hdf5.append_index(self.index_path, _empty_rows(self), "", [], {"status": status, "updated": now_iso()})
         self._index = None
 
+    def update_attrs(self, attrs: Mapping[str, Any]) -> None:
+        """Set root attributes of the index in one atomic rewrite (e.g. the config of an extended run)."""
+        hdf5.append_index(self.index_path, _empty_rows(self), "", [], {**attrs, "updated": now_iso()})
+        self._index = None
+
     def rebuild_index(self) -> int:
         """After a crash: drop temporary files, re-create the index from the shards on disk.
 
@@ -177,9 +182,13 @@ class RunStore:
         self._next_shard, self._n = None, None
         for sub, group, root in ((MODELS, "models", "/model"), (SELECTIONS, "selections", "/selection"),
                                  (EVALUATIONS, "evaluations", "/evaluation")):
+            linked = set(hdf5.read_index(self.index_path)["links"].get(group, []))
             for p in sorted((self.dir / sub).glob("*.h5")):
                 key = p.stem.split("_")[-1].lstrip("0") or "0"
-                hdf5.add_link(self.index_path, group, key, f"{sub}/{p.name}", root)
+                # an extended run's end-of-run model at the old N yields to the proposal snapshot
+                # its first new decision stored in a shard (both were fitted on the same trials)
+                if key not in linked:
+                    hdf5.add_link(self.index_path, group, key, f"{sub}/{p.name}", root)
         self._index = None
         return n
 

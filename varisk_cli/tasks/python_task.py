@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import inspect
 import math
-import sys
 import traceback
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -78,8 +78,8 @@ class PythonTask(Task):
     def provenance(self) -> dict[str, str]:
         """Where the user's function came from: its module file and the sha256 of that file's
         source, so an edit to the function between two runs shows in `varisk diff`."""
-        mod = sys.modules.get(self.params.function.partition(":")[0])
-        path = getattr(mod, "__file__", None)
+        glob = getattr(self._fn, "__globals__", None)
+        path = glob.get("__file__") if isinstance(glob, dict) else getattr(inspect.getmodule(self._fn), "__file__", None)
         if not path:
             return {"user_module": self.params.function, "user_module_path": "unknown", "user_module_sha256": "unknown"}
         try:
