@@ -44,7 +44,9 @@ def test_1d_model_sections_and_figures(report_1d: dict) -> None:
     assert set(files) == {"model", "criteria", "kappa_sweep_0", "evaluation_0"}
     assert all(_is_png(p) for p in files.values()) and set(files.values()) <= set(s["figures"])
     assert s["model"]["source"] == "snapshot" and s["model"]["kind"] == "vhgp"
-    assert set(s["model"]["criterion_optima"]) == {"EI", "ERI κ=-2", "ERI κ=2", "CB κ=-2", "CB κ=0", "CB κ=2"}
+    # drawn at the run's own κ (evaluation.kappas = -1, 0, 1), not the thesis' ±2
+    assert s["model"]["criterion_kappas"] == [-1.0, 1.0]
+    assert set(s["model"]["criterion_optima"]) == {"EI", "ERI κ=-1", "ERI κ=1", "CB κ=-1", "CB κ=0", "CB κ=1"}
     assert all(0.0 <= x <= 1.0 for x in s["model"]["criterion_optima"].values())
     assert s["model"]["sensitivity"]["f"] == {"x": 1.0}
     html = Path(report_1d["html"]).read_text()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated
 
@@ -72,17 +73,17 @@ def command(
             t.add_row(f"{r['kappa']:g}", *[_pm(v) for v in r["theta"].values()], _pm(r["pred_mean"]), _pm(r["eval_mean"]),
                       _pm(r["eval_sd"]), f"{r['failed']}/{r['rollouts']}")
         c.print(t)
-        fb = g["final_best_so_far"]
-        if fb["median"] is not None:
-            c.print(f"best cost so far at the last trial: median {fb['median']:.4g} (quartiles {fb['q25']:.4g} … {fb['q75']:.4g})", markup=False)
+        fb = g["final_curve"]
+        if fb["median"] is not None and math.isfinite(fb["median"]):
+            what = "predicted mean at the incumbent" if g["curve_kind"] == "incumbent" else "running median of the costs"
+            c.print(f"{what} at the last trial: median over seeds {fb['median']:.4g} "
+                    f"(quartiles {fb['q25']:.4g} … {fb['q75']:.4g})", markup=False)
     for m in result.get("missing_members", []):
         c.print(f"not run yet (left out): {m}", markup=False)
     c.print(f"report: {result['html']}", markup=False)
 
 
 def _pm(d: dict[str, float]) -> str:
-    import math
-
     if not math.isfinite(d["mean"]):
         return "—"
     return f"{d['mean']:.4g}" + (f" ± {d['sd']:.2g}" if math.isfinite(d["sd"]) else "")

@@ -13,7 +13,7 @@ import numpy as np
 import yaml
 
 from varisk_cli.api import flatten
-from varisk_cli.report.data import best_so_far
+from varisk_cli.report.data import running_median
 from varisk_cli.store.run import RunStore
 
 #: Config keys that do not make two runs different experiments.
@@ -46,7 +46,7 @@ def groups(stores: list[RunStore]) -> list[dict[str, Any]]:
     return out
 
 
-def _picks(store: RunStore) -> tuple[int | None, dict[float, dict[str, Any]]]:
+def end_of_run_picks(store: RunStore) -> tuple[int | None, dict[float, dict[str, Any]]]:
     """The run's end-of-run selection (label "evaluation"; else its latest selection with κ) as
     κ → {theta (D,), pred_mean, pred_sd, eval_mean, eval_sd, n_failed, n} (eval_* NaN when that
     selection was not evaluated)."""
@@ -90,7 +90,7 @@ def seed_table(stores: list[RunStore]) -> list[dict[str, Any]]:
     predicted mean and sd, evaluated mean and sd — each {"mean", "sd"} over the seeds — and the
     failed evaluation rollouts summed over seeds (with the total count of rollouts)."""
     names = stores[0].theta_names
-    picks = [_picks(s)[1] for s in stores]
+    picks = [end_of_run_picks(s)[1] for s in stores]
     common = sorted(set.intersection(*(set(p) for p in picks))) if picks and all(picks) else []
     rows = []
     for k in common:
@@ -108,15 +108,37 @@ def seed_table(stores: list[RunStore]) -> list[dict[str, Any]]:
     return rows
 
 
-def curve_quartiles(stores: list[RunStore]) -> dict[str, np.ndarray]:
-    """Best cost so far per trial, as the median and quartiles over the runs, shape (N,) each, N
-    the shortest run's trial count; also the per-run curves (R, N)."""
-    curves = [best_so_far(np.asarray(s.trials()["cost"], dtype=float)) for s in stores]
+def run_curve(store: RunStore) -> tuple[np.ndarray, str]:
+    """Per trial (N,): the model's predicted mean at its incumbent after that trial (the latest
+    snapshot fitted on trials up to it, `model_data.incumbent_curve`; NaN before the first), or,
+    for a run without snapshots, the running median of the costs. Returns the curve and its kind
+    ("incumbent" or "median")."""
+    from varisk_cli.report.model_data import incumbent_curve
+
+    cost = np.asarray(store.trials()["cost"], dtype=float)
+    inc = incumbent_curve(store)
+    if inc is None:
+        return running_median(cost), "median"
+    out = np.full(len(cost), np.nan)
+    for k, m in zip(inc["trial"], inc["mean"], strict=True):
+        out[max(int(k) - 1, 0):] = m  # a snapshot at decision k was fitted on trials 0 … k-1
+    return out, "incumbent"
+
+
+def curve_quartiles(stores: list[RunStore]) -> dict[str, Any]:
+    """`run_curve` of every run, as the median and quartiles over the runs, shape (N,) each, N the
+    shortest run's trial count; ``kind`` "incumbent" when every run has model snapshots, else
+    every run's running median of costs is used; also the per-run curves (R, N)."""
+    per = [run_curve(s) for s in stores]
+    kind = "incumbent" if all(k == "incumbent" for _, k in per) else "median"
+    curves = [c if kind == "incumbent" else running_median(np.asarray(s.trials()["cost"], dtype=float))
+              for (c, _), s in zip(per, stores, strict=True)]
     n = min(len(c) for c in curves)
     c = np.array([x[:n] for x in curves])
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"), __import__("warnings").catch_warnings():
+        __import__("warnings").simplefilter("ignore", RuntimeWarning)
         q25, q50, q75 = (np.nanpercentile(c, q, axis=0) if c.size else np.zeros(0) for q in (25, 50, 75))
-    return {"trial": np.arange(n), "q25": q25, "median": q50, "q75": q75, "curves": c}
+    return {"trial": np.arange(n), "q25": q25, "median": q50, "q75": q75, "curves": c, "kind": kind}
 
 
 def summary(stores: list[RunStore]) -> list[dict[str, Any]]:
@@ -128,7 +150,7 @@ def summary(stores: list[RunStore]) -> list[dict[str, Any]]:
         q = curve_quartiles(g["stores"])
         out.append({"label": g["label"], "differs": g["differs"], "runs": [str(s.dir) for s in g["stores"]],
                     "seeds": [int(s.attrs.get("seed", 0)) for s in g["stores"]], "picks": seed_table(g["stores"]),
-                    "final_best_so_far": {"median": float(q["median"][-1]) if q["median"].size else None,
+                    "curve_kind": q["kind"], "final_curve": {"median": float(q["median"][-1]) if q["median"].size else None,
                                           "q25": float(q["q25"][-1]) if q["q25"].size else None,
                                           "q75": float(q["q75"][-1]) if q["q75"].size else None}})
     return out

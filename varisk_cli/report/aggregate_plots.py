@@ -25,16 +25,18 @@ def _pm(d: dict[str, float], fmt: str = ".4g") -> str:
 
 
 def curves_figure(groups: list[dict[str, Any]], path: Path, title: str) -> Path:
-    """Median (line) and quartiles (band) over seeds of the best cost so far, one colour per group."""
+    """Median (line) and quartiles (band) over seeds of `aggregate.run_curve`, one colour per group."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 3.6), dpi=110)
+    kinds = set()
     for i, g in enumerate(groups):
         q = aggregate.curve_quartiles(g["stores"])
+        kinds.add(q["kind"])
         col = _COLOURS[i % len(_COLOURS)]
         ax.fill_between(q["trial"], q["q25"], q["q75"], color=col, alpha=0.2, lw=0)
         ax.plot(q["trial"], q["median"], "-", color=col, lw=1.6, label=f"{g['label']} ({len(g['stores'])} seeds)")
     ax.set_xlabel("trial")
-    ax.set_ylabel("best cost so far")
+    ax.set_ylabel("predicted mean cost at the incumbent" if kinds == {"incumbent"} else "running median of the costs")
     ax.set_title(title)
     ax.legend(fontsize=8, loc="upper right", title="median, band: quartiles", title_fontsize=8)
     fig.tight_layout()
@@ -76,9 +78,14 @@ def sections(stores: list[RunStore], out: Path) -> tuple[list[tuple[str, str]], 
     if not groups:
         return [], []
     tables = [aggregate.seed_table(g["stores"]) for g in groups]
-    curves = curves_figure(groups, out / "seeds_learning.png", "best cost so far over seeds")
-    html = figure(curves, "Best cost so far per trial: median over the seeds of each group (line) and the quartiles "
-                          "(band). Each point is the lowest single noisy rollout cost seen so far.")
+    curves = curves_figure(groups, out / "seeds_learning.png", "learning curves over seeds")
+    kinds = {aggregate.curve_quartiles(g["stores"])["kind"] for g in groups}
+    what = ("the model's predicted mean cost at its incumbent (the trial it rates best) after each trial"
+            if kinds == {"incumbent"} else
+            "the running median of the trial costs (some runs of a group store no model snapshots)" if kinds == {"median"} else
+            "per group, the model's predicted mean at its incumbent, or the running median of the costs where a run "
+            "stores no model snapshots")
+    html = figure(curves, f"Learning curves: {what}; line: median over the seeds of each group, band: quartiles.")
     names = stores[0].theta_names
     rows = []
     for g, tab in zip(groups, tables, strict=True):

@@ -22,14 +22,26 @@ def run_sections(store: RunStore, out: Path, tag: str | None = None) -> tuple[li
     t = store.trials()
     figures: list[tuple[Path, str]] = []
     cost = np.asarray(t["cost"], dtype=float)
+    from varisk_cli.report.model_data import incumbent_curve
+
+    inc = incumbent_curve(store)
     lc = plots.learning_curve(cost, np.asarray(t["failed"]), np.asarray(t["phase"]), out / f"{name}_learning.png",
-                              f"{name}: cost per trial")
-    figures.append((lc, "Cost per trial and best so far; dashed lines separate the phases."))
+                              f"{name}: cost per trial", inc)
+    figures.append((lc, "Cost of each trial (one noisy rollout; × failed) and the running median of the costs"
+                        + ("; black: the model's predicted mean cost at its incumbent (the trial it rates best) after "
+                           "each decision, band ± 2 c* (uncertainty of that mean) — the estimate of the best policy's "
+                           "expected cost, not the luckiest draw" if inc is not None else
+                           " (the run stored no model snapshots, so there is no model estimate of the best policy)")
+                        + ". Dashed lines separate the phases."))
+    if inc is not None:
+        summary["incumbent"] = {"trial": inc["trial"].tolist(), "pred_mean": inc["mean"].tolist(),
+                                "latent_sd": inc["latent_sd"].tolist()}
     stats = grid_statistics(store)
     if stats is not None and stats["theta"].shape[1] <= 2:
         g = plots.grid_figure(stats, out / f"{name}_grid.png", f"{name}: sample mean and sd per grid point")
+        lo_n, hi_n = int(stats["n"].min()), int(stats["n"].max())
         figures.append((g, f"Sample mean and sd of the cost at each of {len(stats['theta'])} grid points "
-                           f"({int(stats['n'].min())}-{int(stats['n'].max())} rollouts each)."))
+                           f"({lo_n if lo_n == hi_n else f'{lo_n} to {hi_n}'} rollouts each)."))
         summary["grid"] = {"points": len(stats["theta"]), "best_mean_theta": stats["theta"][int(np.nanargmin(stats["mean"]))].tolist(),
                            "best_mean": float(np.nanmin(stats["mean"]))}
     from varisk_cli.report import extras

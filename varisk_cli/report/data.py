@@ -39,11 +39,27 @@ def trial_summary(store: RunStore) -> dict[str, Any]:
     }
 
 
-def best_so_far(cost: np.ndarray) -> np.ndarray:
-    """Running minimum of the finite costs, shape (N,) (NaN until the first finite one)."""
-    c = np.where(np.isfinite(cost), cost, np.inf)
-    out = np.minimum.accumulate(c) if c.size else c
-    return np.where(np.isinf(out), np.nan, out)
+def running_median(cost: np.ndarray, window: int | None = None, points: int = 1000) -> np.ndarray:
+    """Median of the finite costs among the last ``window`` trials (default max(5, N // 10)),
+    shape (N,): what the search is sampling now, robust to single noisy draws (NaN while none).
+    For N > ``points`` it is computed at ``points`` evenly spaced trials and interpolated between
+    them (a display curve: 40,000 windows of 4,000 would take ~20 s)."""
+    n = len(cost)
+    w = window or max(5, n // 10)
+    at = np.arange(n) if n <= points else np.unique(np.linspace(0, n - 1, points).round().astype(int))
+    val = np.full(len(at), np.nan)
+    for j, i in enumerate(at):
+        c = cost[max(0, i - w + 1): i + 1]
+        c = c[np.isfinite(c)]
+        if c.size:
+            val[j] = float(np.median(c))
+    if n <= points:
+        return val
+    ok = np.isfinite(val)
+    out = np.interp(np.arange(n), at[ok], val[ok]) if ok.any() else np.full(n, np.nan)
+    if ok.any():
+        out[: at[ok][0]] = np.nan
+    return out
 
 
 def grid_statistics(store: RunStore) -> dict[str, Any] | None:

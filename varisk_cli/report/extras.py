@@ -89,22 +89,43 @@ def model_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, An
                  + "); trials are projected onto the slice.")
     if rm.policy.n_constraints and rm.dim >= 2:
         where += " Infeasible θ (policy constraints) is left blank."
-    path = model_plots.model_figure(rm, points, out / f"{name}_model.png", f"{name}: cost model over θ")
+    flags = model_data.extrapolation(rm, points)
+    path = model_plots.model_figure(rm, points, out / f"{name}_model.png", f"{name}: cost model over θ", flags)
     files["model"] = str(path)
-    sel_txt = (f" Stars: θ* of the stored selections ({len(points)} picks), coloured by κ." if points else "")
+    sel_txt = (f" Stars: θ* of the stored selections ({len(points)} picks), coloured by κ and labelled with it "
+               "(picks at the same θ share one label)." if points else "")
     if len(points) < len(sel):
         sel_txt += f" {len(sel) - len(points)} pick(s) made under other cost weights are not shown."
+    flagged = [(p, f) for p, f in zip(points, flags, strict=True) if f["flag"]]
+    if flagged:
+        sel_txt += (f" Orange ring and “!”: {len(flagged)} pick(s) where the model extrapolates (farther than "
+                    f"{model_data.EXTRAPOLATION_LENGTHSCALES:g} length-scale from every trial, or latent variance above "
+                    f"{100 * model_data.PRIOR_SHARE:.0f} % of the prior's): their predicted sd is mostly the prior's, "
+                    "not evidence of low or high risk.")
+    sd_text = model_data.sd_label(rm.kind)
     html = figure(path, f"{rm.describe()}" + (f" ({note})" if note else "") + ". "
-                  + ("Predicted mean with ± 2 sd of the cost (√V_q, eq. 4.10; wide band) and ± 2 c* (latent mean, "
-                     "narrow band)" if rm.dim == 1 else "Predicted mean (left) and sd √V_q (eq. 4.10, right)")
+                  + (f"Predicted mean with ± 2 × the {sd_text} (wide band) and ± 2 c* (latent mean, narrow band)"
+                     if rm.dim == 1 else f"Predicted mean (left) and the {sd_text} (right)")
                   + "; filled circles: trials the model was fitted on, hollow: trials it was not, ×: failed trials."
                   + sel_txt + where)
+    info["extrapolation"] = [{"selection": p["selection"], "kappa": p["kappa"], **f} for p, f in zip(points, flags, strict=True)]
+    if flagged:
+        html += ("<p class='warn'>⚠ Picks where the model extrapolates — evaluate them before trusting their "
+                 "predicted risk:</p>" + table(["selection", "κ", "θ*", "distance (length-scales)", "c*² / prior", "why"],
+                                               [(p["selection"], p["kappa"], ", ".join(f"{k}={v:.4g}" for k, v in p["theta"].items()),
+                                                 f["distance"], f["prior_share"], f["why"]) for p, f in flagged], left=1))
     if rm.dim == 1:
-        cpath, best = model_plots.criterion_figure(rm, out / f"{name}_criteria.png", f"{name}: selection criteria over θ")
+        own = model_data.run_kappas(store)
+        kappas = own or model_data.CURVE_KAPPAS
+        cpath, best = model_plots.criterion_figure(rm, out / f"{name}_criteria.png", f"{name}: selection criteria over θ",
+                                                   kappas)
         files["criteria"] = str(cpath)
         info["criterion_optima"] = best
+        info["criterion_kappas"] = list(kappas)
         html += figure(cpath, "EI and ERI(κ) (eq. 4.20, 4.39; ξ = 0, each scaled to max 1 as in Fig. 4.2) and CB(κ) = E + κ s "
-                              "(eq. 4.41) from the same model; dots mark each criterion's optimum over θ.")
+                              f"(eq. 4.41) from the same model, at the run's κ = {', '.join(f'{k:g}' for k in kappas)}"
+                              + ("" if own else " (the thesis' ±2: the run names no κ in evaluation.kappas)")
+                              + "; dots mark each criterion's optimum over θ.")
         html += table(["criterion", f"optimum {rm.names[0]}"], list(best.items()))
     secs = [(f"{name}: cost model", html)]
     ls = model_data.lengthscales(rm)
@@ -190,29 +211,52 @@ def evaluation_sections(store: RunStore, out: Path, name: str, summary: dict[str
 def comparison(stores: list[RunStore], out: Path) -> tuple[list[tuple[str, str]], dict[str, Any]]:
     """Runs side by side: one table, best-so-far curves on one figure, a table of the runs' models,
     and, per task, the runs' models over θ on one scale (1-D and 2-D runs of the same parameters)."""
-    from varisk_cli.report.data import best_so_far, trial_summary
+    from varisk_cli.report.aggregate import run_curve
+    from varisk_cli.report.data import trial_summary
 
     plt = plots._plt()
     fig, ax = plt.subplots(figsize=(7, 3.6), dpi=110)
     rows = []
     for store in stores:
         s = trial_summary(store)
-        cost = np.asarray(store.trials()["cost"], dtype=float)
-        ax.plot(best_so_far(cost), label=str(s["name"]))
+        curve, kind = run_curve(store)
+        ax.plot(curve, "-" if kind == "incumbent" else ":", label=f"{s['name']} ({'model incumbent' if kind == 'incumbent' else 'running median'})")
         rows.append((s["name"], s["task"], s["algorithm"], s["n_trials"], s["failed"],
                      None if s["best"] is None else s["best"]["cost"]))
     ax.set_xlabel("trial")
-    ax.set_ylabel("best cost so far")
-    ax.legend(fontsize=8)
+    ax.set_ylabel("cost")
+    ax.legend(fontsize=7)
     fig.tight_layout()
-    path = out / "comparison_best_so_far.png"
+    path = out / "comparison_learning.png"
     fig.savefig(path)
     plt.close(fig)
-    html = table(["run", "task", "algorithm", "trials", "failed", "best cost"], rows, left=3) + figure(path, "Best cost so far, all runs.")
+    html = table(["run", "task", "algorithm", "trials", "failed", "best cost"], rows, left=3) + _joint_table(stores) + figure(path, "All runs: solid, the model's predicted mean cost at its incumbent after each trial; dotted, "
+                                                                                   "for runs without model snapshots, the running median of the trial costs.")
     summary: dict[str, Any] = {"comparison": [list(r) for r in rows], "comparison_figure": str(path)}
     model_html, model_summary = _compare_models(stores, out)
     summary.update(model_summary)
     return [("comparison", html + model_html)], summary
+
+
+def _joint_table(stores: list[RunStore]) -> str:
+    """Selections and evaluations of all runs in one table: per run and κ of its end-of-run
+    selection, θ*, the predicted mean and sd there, and the evaluated sample mean, sd and failures."""
+    from varisk_cli.report.aggregate import end_of_run_picks
+
+    rows = []
+    for store in stores:
+        sid, picks = end_of_run_picks(store)
+        for k, r in sorted(picks.items()):
+            rows.append((store.attrs.get("name"), sid, k, ", ".join(f"{n}={v:.4g}" for n, v in zip(store.theta_names, r["theta"], strict=True)),
+                         r["pred_mean"], r["pred_sd"], r["eval_mean"] if r["n"] else None, r["eval_sd"] if r["n"] else None,
+                         f"{r['n_failed']}/{r['n']}" if r["n"] else None))
+    if not rows:
+        return ""
+    return ("<h3>selections and evaluations, all runs</h3>"
+            + table(["run", "selection", "κ", "θ*", "predicted mean", "predicted sd", "evaluated mean", "evaluated sd", "failed"],
+                    rows, left=1)
+            + "<p>Per run, its end-of-run selection (label “evaluation”, else its latest selection with κ): the model's "
+              "prediction at θ* and, where that selection was evaluated, the sample mean and sd of the new rollouts.</p>")
 
 
 def _compare_models(stores: list[RunStore], out: Path) -> tuple[str, dict[str, Any]]:

@@ -14,7 +14,8 @@ h1{font-size:1.6rem;margin-bottom:.2rem} h2{font-size:1.25rem;margin-top:2rem;bo
 h3{font-size:1.05rem} table{border-collapse:collapse;margin:.5rem 0 1rem 0;font-size:.9rem}
 th,td{border:1px solid #ddd;padding:.25rem .6rem;text-align:right} th{background:#f4f4f4} td.l,th.l{text-align:left}
 figure{margin:1rem 0} figure img{max-width:100%;border:1px solid #eee} figcaption{font-size:.85rem;color:#555}
-.meta{color:#666;font-size:.85rem}
+.meta{color:#666;font-size:.85rem} nav{font-size:.9rem;columns:2} nav h3{margin:.2rem 0} a.top{font-size:.7rem;color:#999;
+font-weight:normal;text-decoration:none} .warn{color:#b35900}
 """
 
 
@@ -44,7 +45,11 @@ def figure(path: Path, caption: str) -> str:
 
 
 def page(title: str, sections: Sequence[tuple[str, str]], meta: str = "") -> str:
-    body = "".join(f"<h2>{html.escape(h)}</h2>{content}" for h, content in sections)
+    """The whole page: title, a table of contents linking every section, the sections."""
+    body = "".join(f"<h2 id='s{i}'>{html.escape(h)} <a class='top' href='#contents'>↑ contents</a></h2>{content}"
+                   for i, (h, content) in enumerate(sections))
+    toc = "".join(f"<li><a href='#s{i}'>{html.escape(h)}</a></li>" for i, (h, _) in enumerate(sections))
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
             f"<style>{CSS}</style></head><body><h1>{html.escape(title)}</h1>"
-            f"<p class='meta'>{html.escape(meta)}</p>{body}</body></html>")
+            f"<p class='meta'>{html.escape(meta)}</p><nav id='contents'><h3>Contents</h3><ol>{toc}</ol></nav>"
+            f"{body}</body></html>")

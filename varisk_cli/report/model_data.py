@@ -128,6 +128,39 @@ def run_model(store: RunStore, *, max_refit: int = MAX_REFIT) -> tuple[RunModel 
                     X_fit=X_all[ok], **common), note.rstrip("; ")
 
 
+def incumbent_curve(store: RunStore, max_snapshots: int = 200) -> dict[str, Array] | None:
+    """The model's own estimate of the best policy so far, per stored snapshot (a decision's
+    model, and the end-of-run fit): the predicted mean E_q[Ĵ] (eq. 4.9) at the incumbent, the
+    data point minimising it (μ_best of Alg. 1/2, eq. 4.36 with κ = 0), and the latent sd c* there
+    — unlike the lowest single rollout, not pulled down by one lucky noisy draw.
+
+    Returns:
+        trial (K,): trials the snapshot was fitted on (its decision index), mean (K,),
+        latent_sd (K,); None when the run stored no snapshot that can be rebuilt. At most
+        ``max_snapshots`` snapshots, evenly spread, are rebuilt.
+    """
+    from varisk_cli.models import model_from_state
+
+    keys = store.model_trials()
+    if len(keys) > max_snapshots:
+        keys = [keys[int(i)] for i in np.unique(np.linspace(0, len(keys) - 1, max_snapshots).round())]
+    out: list[tuple[int, float, float]] = []
+    for k in keys:
+        try:
+            state = store.model_snapshot(k)
+            model = model_from_state(state)
+            X = np.asarray(state["X"], dtype=float)
+            m = model.moments(X.reshape(len(np.atleast_1d(state["y"])), -1))
+        except (ModelError, KeyError, ValueError):
+            continue
+        i, mu, _ = criteria.incumbent(m, 0.0)
+        out.append((int(k), mu, float(np.sqrt(max(float(m.c2[i]), 0.0)))))
+    if not out:
+        return None
+    a = np.array(out, dtype=float)
+    return {"trial": a[:, 0].astype(int), "mean": a[:, 1], "latent_sd": a[:, 2]}
+
+
 def predictive(rm: RunModel, theta: Array) -> dict[str, Array]:
     """Predictive moments at θ (M, D), physical units.
 
@@ -156,6 +189,48 @@ def lengthscales(rm: RunModel) -> dict[str, Any]:
         out[key] = ls
         out[f"sens_{key}"] = inv / inv.max()
         out[f"physical_{key}"] = ls * rm.box.scale
+    return out
+
+
+def sd_label(kind: str) -> str:
+    """What a model's predicted sd is, honestly: a VHGP's √V_q (eq. 4.10) includes a modelled,
+    θ-dependent cost noise; a plain GP's √(c*² + σ_n²) has one constant noise for every θ."""
+    if kind == "vhgp":
+        return "predicted sd √V_q (eq. 4.10: latent + modelled cost noise r(θ))"
+    return "predicted sd √(c*² + σ_n²) (plain GP: one constant noise, cost spread not modelled)"
+
+
+#: A selection is flagged as extrapolated when it lies farther than this many length-scales (ℓ_f,
+#: unit-scaled) from every trial the model saw, or when its latent variance c*² is more than this
+#: share of the prior's (the data explain less than a tenth of it). Not lower: with few, very
+#: noisy trials c*² stays above half the prior's even at a trial (0.83 in a 9-trial GP run).
+EXTRAPOLATION_LENGTHSCALES = 1.0
+PRIOR_SHARE = 0.9
+
+
+def extrapolation(rm: RunModel, points: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per selected θ* (rows of `selection_points`): ``distance`` (length-scale-weighted distance
+    ‖(x* − x_i)/ℓ_f‖ to the nearest model data point, unit space), ``prior_share`` (c*²(θ*) over
+    the prior latent variance, the c*² far from all data), ``flag`` and ``why`` (text).
+    Thresholds: `EXTRAPOLATION_LENGTHSCALES`, `PRIOR_SHARE`."""
+    if not points:
+        return []
+    ls = np.asarray(getattr(rm.model, "lengthscales_", np.ones(rm.dim)), dtype=float).reshape(-1)
+    theta = np.array([[p["theta"][n] for n in rm.names] for p in points], dtype=float)
+    x = rm.box.to_unit(theta)
+    d = np.sqrt((((x[:, None, :] - rm.X_fit[None, :, :]) / ls) ** 2).sum(axis=2)).min(axis=1)
+    far = np.full((1, rm.dim), 1e3)
+    prior_c2 = float(rm.model.moments(far).c2[0])
+    c2 = np.asarray(rm.model.moments(x).c2, dtype=float)
+    share = c2 / prior_c2 if prior_c2 > 0 else np.zeros(len(points))
+    out = []
+    for i in range(len(points)):
+        why = []
+        if d[i] > EXTRAPOLATION_LENGTHSCALES:
+            why.append(f"{d[i]:.2g} length-scales from the nearest trial")
+        if share[i] > PRIOR_SHARE:
+            why.append(f"c*² is {100 * share[i]:.0f} % of the prior's")
+        out.append({"distance": float(d[i]), "prior_share": float(share[i]), "flag": bool(why), "why": "; ".join(why)})
     return out
 
 
@@ -202,6 +277,18 @@ def grid_2d(rm: RunModel, n: int = 60) -> dict[str, Any]:
         bad = np.array([bool(rm.policy.violation(th)) for th in theta]).reshape(n, n)
         mean, sd = np.where(bad, np.nan, mean), np.where(bad, np.nan, sd)
     return {"dims": (i, j), "xs": xs, "ys": ys, "mean": mean, "sd": sd, "fixed": fixed}
+
+
+def run_kappas(store: RunStore) -> tuple[float, ...]:
+    """The risk factors a run selects for (its config's ``evaluation.kappas`` other than 0, at
+    most four, sorted); empty when it names none."""
+    import yaml
+
+    cfg = yaml.safe_load(store.config_yaml) or {}
+    ks = sorted({float(k) for k in (cfg.get("evaluation") or {}).get("kappas", []) if float(k) != 0.0})
+    if len(ks) > 4:
+        ks = [ks[0], ks[len(ks) // 3], ks[2 * len(ks) // 3], ks[-1]]
+    return tuple(ks)
 
 
 def criterion_curves(rm: RunModel, x: Array, kappas: tuple[float, ...] = CURVE_KAPPAS) -> dict[str, Array]:

@@ -62,8 +62,11 @@ def _data_points(ax: Any, rm: RunModel, xi: int, yi: int | None, y: Array | None
 
 
 def _selections(ax: Any, points: list[dict[str, Any]], name_x: str, name_y: str | None,
-                mean_at: Any = None) -> Any:
-    """θ* of the selections, coloured by κ (coolwarm: blue risk-seeking, red risk-averse)."""
+                mean_at: Any = None, flags: list[dict[str, Any]] | None = None) -> Any:
+    """θ* of the selections, coloured by κ (coolwarm: blue risk-seeking, red risk-averse).
+
+    Picks at the same place are drawn once and annotated with all their κ; a pick flagged by
+    `model_data.extrapolation` gets a "!" and an orange ring; stars are not clipped at the frame."""
     if not points:
         return None
     k = np.array([p["kappa"] for p in points], dtype=float)
@@ -71,11 +74,30 @@ def _selections(ax: Any, points: list[dict[str, Any]], name_x: str, name_y: str 
     lim = max(float(np.abs(kk).max()), 1e-9)
     x = np.array([p["theta"][name_x] for p in points])
     y = np.array([p["theta"][name_y] for p in points]) if name_y is not None else mean_at(x)
-    return ax.scatter(x, y, c=kk, cmap="coolwarm", vmin=-lim, vmax=lim, marker="*", s=150, edgecolors=DARK,
-                      linewidths=0.7, zorder=5, clip_on=False, label="selected θ*(κ)")
+    sc = ax.scatter(x, y, c=kk, cmap="coolwarm", vmin=-lim, vmax=lim, marker="*", s=150, edgecolors=DARK,
+                    linewidths=0.7, zorder=5, clip_on=False, label="selected θ*(κ)")
+    # coinciding picks (closer than 1.5 % of the axis span): one label listing their κ
+    xr = float(np.ptp(ax.get_xlim())) or 1.0
+    yr = float(np.ptp(np.concatenate([y, ax.get_ylim()]))) or 1.0
+    done: set[int] = set()
+    for i in range(len(points)):
+        if i in done:
+            continue
+        same = [j for j in range(len(points)) if abs(x[j] - x[i]) < 0.015 * xr and abs(y[j] - y[i]) < 0.015 * yr]
+        done.update(same)
+        ks = sorted({float(kk[j]) for j in same})
+        text = "κ=" + ",".join(f"{v:g}" for v in ks)
+        flagged = flags is not None and any(flags[j]["flag"] for j in same)
+        if flagged:
+            ax.scatter([x[i]], [y[i]], s=420, facecolors="none", edgecolors=ORANGE, linewidths=1.6, zorder=4, clip_on=False)
+            text = "! " + text
+        ax.annotate(text, (x[i], y[i]), xytext=(7, 7), textcoords="offset points", fontsize=7,
+                    color=ORANGE if flagged else DARK, zorder=6, annotation_clip=False)
+    return sc
 
 
-def model_figure(rm: RunModel, points: list[dict[str, Any]], path: Path, title: str) -> Path:
+def model_figure(rm: RunModel, points: list[dict[str, Any]], path: Path, title: str,
+                 flags: list[dict[str, Any]] | None = None) -> Path:
     """The model over θ. D = 1: predicted mean, ±2 sd of the cost (√V_q, eq. 4.10) and ±2 c* (the
     latent mean's uncertainty), with the trials and the selected θ* (as Fig. 4.3). D ≥ 2: heatmaps
     of the predicted mean and sd (as Fig. 4.4b), trials and θ* overlaid; for D > 2 a slice through
@@ -85,11 +107,12 @@ def model_figure(rm: RunModel, points: list[dict[str, Any]], path: Path, title: 
         g = model_data.grid_1d(rm)
         fig, ax = plt.subplots(figsize=(7.5, 4.0), dpi=110, layout="constrained")
         x, m = g["x"], g["mean"]
-        ax.fill_between(x, m - 2 * g["sd"], m + 2 * g["sd"], color=BLUE, alpha=0.18, label="± 2 sd (cost, eq. 4.10)")
+        ax.fill_between(x, m - 2 * g["sd"], m + 2 * g["sd"], color=BLUE, alpha=0.18,
+                        label="± 2 sd of the cost (√V_q, eq. 4.10)" if rm.kind == "vhgp" else "± 2 √(c*² + σ_n²) (GP: constant noise)")
         ax.fill_between(x, m - 2 * g["latent_sd"], m + 2 * g["latent_sd"], color=BLUE, alpha=0.35, label="± 2 c* (latent mean)")
         ax.plot(x, m, "-", color=DARK, lw=1.5, label="predicted mean")
         _data_points(ax, rm, 0, None, rm.cost)
-        sc = _selections(ax, points, rm.names[0], None, lambda t: model_data.predictive(rm, t[:, None])["mean"])
+        sc = _selections(ax, points, rm.names[0], None, lambda t: model_data.predictive(rm, t[:, None])["mean"], flags)
         ax.set_xlabel(rm.names[0])
         ax.set_ylabel("cost")
         ax.legend(fontsize=7, loc="best")
@@ -100,11 +123,12 @@ def model_figure(rm: RunModel, points: list[dict[str, Any]], path: Path, title: 
         i, j = g["dims"]
         fig, axes = plt.subplots(1, 2, figsize=(11, 4.3), dpi=110, layout="constrained")
         extent = (g["xs"][0], g["xs"][-1], g["ys"][0], g["ys"][-1])
-        for ax, values, lab in zip(axes, (g["mean"], g["sd"]), ("predicted mean", "predicted sd (√V, eq. 4.10)"), strict=True):
+        sd_lab = "predicted sd √V_q (eq. 4.10)" if rm.kind == "vhgp" else "predicted sd √(c*² + σ_n²) (GP: constant noise)"
+        for ax, values, lab in zip(axes, (g["mean"], g["sd"]), ("predicted mean", sd_lab), strict=True):
             im = ax.imshow(values, origin="lower", aspect="auto", extent=extent, cmap="viridis")
             fig.colorbar(im, ax=ax, label="cost")
             _data_points(ax, rm, i, j)
-            sc = _selections(ax, points, rm.names[i], rm.names[j])
+            sc = _selections(ax, points, rm.names[i], rm.names[j], flags=flags)
             ax.set_xlim(extent[0], extent[1])
             ax.set_ylim(extent[2], extent[3])
             ax.set_xlabel(rm.names[i])
@@ -121,7 +145,8 @@ def model_figure(rm: RunModel, points: list[dict[str, Any]], path: Path, title: 
     return _save(fig, path)
 
 
-def criterion_figure(rm: RunModel, path: Path, title: str) -> tuple[Path, dict[str, float]]:
+def criterion_figure(rm: RunModel, path: Path, title: str,
+                     kappas: tuple[float, ...] = model_data.CURVE_KAPPAS) -> tuple[Path, dict[str, float]]:
     """Selection criteria over θ for a 1-D run (as Fig. 4.2): EI and ERI(κ) (each scaled to a
     maximum of 1 for display, as in the thesis) above, CB(κ) below; each curve's optimum marked.
 
@@ -131,7 +156,7 @@ def criterion_figure(rm: RunModel, path: Path, title: str) -> tuple[Path, dict[s
     plt = _plt()
     g = model_data.grid_1d(rm)
     x = g["x"]
-    curves = model_data.criterion_curves(rm, x)
+    curves = model_data.criterion_curves(rm, x, kappas)
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.6), dpi=110, layout="constrained", sharex=True)
     best: dict[str, float] = {}
     eri_colours = iter([BLUE, RED, GREEN, ORANGE])
@@ -245,7 +270,15 @@ def evaluation_figure(ev: dict[str, Any], path: Path, title: str) -> Path:
     if any_lost:
         _no_cost_band(ax, 0.83, 0.91)
     ax.set_ylabel("cost")
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4, frameon=False)
+    handles, names = ax.get_legend_handles_labels()
+    if ev.get("tests"):
+        from matplotlib.lines import Line2D
+
+        handles += [Line2D([], [], ls="none", marker="$★$", ms=9, color=DARK),
+                    Line2D([], [], ls="none", marker="$▲$", ms=8, color=DARK)]
+        names += ["mean significantly lower than the column to the left (Welch, p < 0.05)",
+                  "variance significantly lower than the column to the left (F-test, p < 0.05)"]
+    ax.legend(handles, names, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, frameon=False)
     ax.set_title(title)
     return _save(fig, path)
 

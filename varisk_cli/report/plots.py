@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from varisk_cli.report.data import best_so_far
+from varisk_cli.report.data import running_median
 
 
 def _plt() -> Any:
@@ -19,22 +19,43 @@ def _plt() -> Any:
     return plt
 
 
-def learning_curve(cost: np.ndarray, failed: np.ndarray, phase: np.ndarray, path: Path, title: str) -> Path:
-    """Cost per trial (failed trials marked ×) and the best so far, phases shaded."""
+#: Above this many trials the learning curve draws the trials' costs as a density (hexbin).
+DENSITY_ABOVE = 2000
+
+
+def learning_curve(cost: np.ndarray, failed: np.ndarray, phase: np.ndarray, path: Path, title: str,
+                   incumbent: dict[str, np.ndarray] | None = None, cost_label: str = "cost") -> Path:
+    """Cost per trial (failed trials ×), the running median of the costs, and — for runs with
+    model snapshots — the model's predicted mean at its incumbent after each decision with ± 2 c*
+    (`model_data.incumbent_curve`); dashed lines separate the phases. No "best so far": the
+    lowest single rollout of a noisy cost is a lucky draw, not a policy's cost."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 3.6), dpi=110)
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=110)
     x = np.arange(len(cost))
     ok = ~failed.astype(bool)
-    ax.plot(x[ok], cost[ok], "o", ms=4, color="#4477aa", label="trial cost")
-    if (~ok).any():
-        ax.plot(x[~ok], cost[~ok], "x", ms=6, color="#cc3311", label="failed")
-    ax.plot(x, best_so_far(cost), "-", color="#222222", lw=1.5, label="best so far")
+    fin = ok & np.isfinite(cost)
+    if len(cost) > DENSITY_ABOVE and fin.any():
+        hb = ax.hexbin(x[fin], cost[fin], gridsize=(90, 30), bins="log", cmap="Blues", mincnt=1, linewidths=0)
+        fig.colorbar(hb, ax=ax, label="trials per cell", pad=0.01)
+        ax.plot([], [], "h", color="#4477aa", label=f"trial costs ({int(fin.sum())}, density)")
+        if (~ok).any():
+            ax.plot([], [], " ", label=f"{int((~ok).sum())} failed trials (not drawn)")
+    else:
+        ax.plot(x[ok], cost[ok], "o", ms=3.5, color="#4477aa", alpha=0.6, label="trial cost (one rollout)")
+        if (~ok).any():
+            ax.plot(x[~ok], cost[~ok], "x", ms=6, color="#cc3311", label="failed")
+    med = running_median(cost)
+    ax.plot(x, med, "-", color="#999999", lw=1.5, label=f"running median (last {max(5, len(cost) // 10)} trials)")
+    if incumbent is not None:
+        t, m, s = incumbent["trial"] - 0.5, incumbent["mean"], incumbent["latent_sd"]
+        ax.fill_between(t, m - 2 * s, m + 2 * s, step="post", color="#222222", alpha=0.15, lw=0)
+        ax.step(t, m, where="post", color="#222222", lw=1.6, label="model: predicted mean at its incumbent (± 2 c*)")
     for p in np.unique(phase)[1:]:
         ax.axvline(np.argmax(phase == p) - 0.5, color="#999999", lw=0.8, ls="--")
     ax.set_xlabel("trial")
-    ax.set_ylabel("cost")
+    ax.set_ylabel(cost_label)
     ax.set_title(title)
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -1,0 +1,81 @@
+"""What the report must not get wrong (issue 14.4): the learning curve is the model's estimate at
+its incumbent, not the luckiest rollout; criteria at the run's κ; extrapolated picks flagged; GP
+and VHGP sd labelled for what they are; a table of contents; a joint table in comparisons."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from report_runs import make_run
+
+from varisk_cli import criteria
+from varisk_cli.models import model_from_state
+from varisk_cli.report import data, model_data
+from varisk_cli.report.build import build_report
+from varisk_cli.store.run import RunStore
+
+
+@pytest.fixture(scope="module")
+def bo_1d(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("bo")
+    return make_run(folder, algorithm={"name": "bo", "model": {"kind": "gp", "restarts": 1},
+                                       "phases": [{"criterion": "random", "trials": 6}, {"criterion": "ei", "trials": 3}]},
+                    evaluation={"kappas": [-1.5, 1.5], "repeats": 3})
+
+
+def test_incumbent_curve_is_the_snapshots_predicted_minimum(bo_1d: Path) -> None:
+    store = RunStore.open(bo_1d)
+    inc = model_data.incumbent_curve(store)
+    assert inc is not None and inc["trial"].tolist() == store.model_trials()
+    for k, mean, sd in zip(inc["trial"], inc["mean"], inc["latent_sd"], strict=True):
+        state = store.model_snapshot(int(k))
+        m = model_from_state(state).moments(np.asarray(state["X"], dtype=float).reshape(-1, 1))
+        i = int(np.argmin(m.mean))
+        assert mean == pytest.approx(float(m.mean[i])) and sd == pytest.approx(float(np.sqrt(m.c2[i])))
+        assert i == criteria.incumbent(m, 0.0)[0]
+
+
+def test_running_median_ignores_failures_and_one_lucky_draw() -> None:
+    cost = np.array([1.0, 1.0, -50.0, 1.0, np.nan, 1.0])
+    assert data.running_median(cost, 5).tolist()[3:] == [1.0, 1.0, 1.0]
+    big = np.random.default_rng(0).normal(size=5000)
+    exact = data.running_median(big, 50, points=10_000)
+    approx = data.running_median(big, 50, points=1000)
+    assert np.nanmax(np.abs(exact - approx)) < 0.5 and np.isfinite(approx).all()
+
+
+def test_report_sections(bo_1d: Path, tmp_path: Path) -> None:
+    rep = build_report([RunStore.open(bo_1d)], tmp_path)
+    s = rep["runs"][0]
+    assert s["model"]["criterion_kappas"] == [-1.5, 1.5] and "CB κ=1.5" in s["model"]["criterion_optima"]
+    assert s["incumbent"]["trial"] == RunStore.open(bo_1d).model_trials()
+    html = Path(rep["html"]).read_text()
+    assert "plain GP: one constant noise" in html and "eq. 4.10: latent + modelled" not in html
+    headings = re.findall(r"<h2 id='(s\d+)'>", html)
+    assert headings and all(f"href='#{h}'" in html for h in headings)
+    assert "not the luckiest draw" in html
+
+
+def test_extrapolation_flags_far_and_prior_dominated_picks(bo_1d: Path) -> None:
+    rm, _ = model_data.run_model(RunStore.open(bo_1d))
+    assert rm is not None
+    near = {"theta": {"x": float(rm.theta[0, 0])}, "kappa": 0.0}
+    far = {"theta": {"x": 50.0}, "kappa": -2.0}  # outside the box: nothing the model saw is near
+    f_near, f_far = model_data.extrapolation(rm, [near, far])
+    assert f_near["distance"] == pytest.approx(0.0, abs=1e-9) and f_near["prior_share"] < f_far["prior_share"]
+    assert f_near["flag"] == (f_near["prior_share"] > model_data.PRIOR_SHARE)
+    assert f_far["flag"] and f_far["distance"] > 1 and f_far["prior_share"] == pytest.approx(1.0, abs=1e-6)
+    assert "length-scales" in f_far["why"] and "prior" in f_far["why"]
+
+
+def test_comparison_has_a_joint_selection_evaluation_table(bo_1d: Path, tmp_path: Path) -> None:
+    other = make_run(tmp_path, name="u", seed=2, algorithm={"name": "random", "phases": [{"criterion": "random", "trials": 6}]},
+                     evaluation={"kappas": [-1.5, 1.5], "repeats": 2})
+    rep = build_report([RunStore.open(bo_1d), RunStore.open(other)], tmp_path / "rep")
+    html = Path(rep["html"]).read_text()
+    assert "selections and evaluations, all runs" in html
+    table = html.split("selections and evaluations, all runs")[1].split("</table>")[0]
+    assert table.count("<tr>") == 1 + 4  # header + 2 runs × 2 κ
