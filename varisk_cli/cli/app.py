@@ -11,7 +11,7 @@ app = typer.Typer(
     name="varisk",
     help="Variable-risk policy search: learn cost distributions from few rollouts, pick policies for any risk attitude.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
 )
 

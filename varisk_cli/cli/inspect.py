@@ -24,6 +24,9 @@ def _summary(store: Any) -> dict[str, Any]:
         "run": str(store.dir), "name": a.get("name"), "task": a.get("task"), "algorithm": a.get("algorithm"),
         "status": a.get("status"), "created": a.get("created"), "seed": int(a.get("seed", 0)),
         "n_trials": store.n_trials, "failed": int(np.sum(t["failed"])), "diverged": int(np.sum(t["diverged"])),
+        # a failed episode has a cost (the robot fell); a failed call has none (the function raised)
+        "failed_episodes": int(np.sum(np.asarray(t["failed"], dtype=bool) & np.isfinite(cost))),
+        "errors": int(np.sum(np.asarray(t["failed"], dtype=bool) & ~np.isfinite(cost))),
         "best_trial": best, "best_cost": float(cost[best]) if best is not None else None,
         "best_theta": dict(zip(store.theta_names, map(float, t["theta"][best]), strict=True)) if best is not None else None,
         "selections": store.selection_ids(), "evaluations": store.evaluation_ids(),
@@ -54,16 +57,18 @@ def ls(
     from rich.table import Table
 
     table = Table(title=f"runs in {folder}")
-    for col in ("name", "task", "algorithm", "trials", "failed", "best cost", "status", "created"):
+    for col in ("name", "task", "algorithm", "trials", "failed episodes", "errors", "best cost", "status", "created"):
         table.add_column(col)
     for r in rows:
         best = "—" if r["best_cost"] is None else f"{r['best_cost']:.4g}"
-        table.add_row(str(r["name"]), str(r["task"]), str(r["algorithm"]), str(r["n_trials"]), str(r["failed"]),
-                      best, str(r["status"]), str(r["created"]))
+        table.add_row(str(r["name"]), str(r["task"]), str(r["algorithm"]), str(r["n_trials"]), str(r["failed_episodes"]),
+                      str(r["errors"]), best, str(r["status"]), str(r["created"]))
     c = console()
-    c.print(table)
+    c.print(table, markup=False)
+    c.print("failed episodes: the episode ran and failed (e.g. the robot fell; the cost is stored); errors: no cost "
+            "(a user function raised or returned NaN; `varisk show RUN --trial N` shows the error text)", markup=False)
     for b in broken:
-        c.print(f"[yellow]unreadable:[/] {b['run']}: {b['error']}")
+        c.print(f"unreadable: {b['run']}: {b['error']}", markup=False)
 
 
 @guarded
@@ -129,12 +134,13 @@ def tasks(as_json: Annotated[bool, typer.Option("--json", help="Machine-readable
         return
     from rich.table import Table
 
-    table = Table(title="tasks")
-    for col in ("name", "policies", "cost terms", "summary"):
-        table.add_column(col)
+    table = Table(title="tasks (parameters: task.params, with defaults; `varisk tasks --json` has their descriptions)")
+    for col in ("name", "policies", "cost terms", "parameters", "summary"):
+        table.add_column(col, overflow="fold")
     for r in rows:
-        table.add_row(r["name"], ", ".join(r["policies"]), ", ".join(r["terms"]) or "(from params.terms)", r["summary"])
-    console().print(table)
+        params = ", ".join(f"{k}={v['default']}" for k, v in r["params"].items()) or "—"
+        table.add_row(r["name"], ", ".join(r["policies"]), ", ".join(r["terms"]) or "(from params.terms)", params, r["summary"])
+    console().print(table, markup=False)
 
 
 @guarded
