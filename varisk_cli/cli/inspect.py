@@ -138,8 +138,8 @@ def tasks(as_json: Annotated[bool, typer.Option("--json", help="Machine-readable
     for col in ("name", "policies", "cost terms", "parameters", "summary"):
         table.add_column(col, overflow="fold")
     for r in rows:
-        params = ", ".join(f"{k}={v['default']}" for k, v in r["params"].items()) or "—"
-        table.add_row(r["name"], ", ".join(r["policies"]), ", ".join(r["terms"]) or "(from params.terms)", params, r["summary"])
+        shown = ", ".join(f"{k}={v['default']}" for k, v in r["params"].items()) or "—"
+        table.add_row(r["name"], ", ".join(r["policies"]), ", ".join(r["terms"]) or "(from params.terms)", shown, r["summary"])
     console().print(table, markup=False)
 
 
