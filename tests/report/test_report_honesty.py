@@ -79,3 +79,12 @@ def test_comparison_has_a_joint_selection_evaluation_table(bo_1d: Path, tmp_path
     assert "selections and evaluations, all runs" in html
     table = html.split("selections and evaluations, all runs")[1].split("</table>")[0]
     assert table.count("<tr>") == 1 + 4  # header + 2 runs × 2 κ
+
+
+def test_axis_labels_carry_the_policys_units() -> None:
+    from varisk_cli.factory import make_policy
+
+    bb = make_policy({"kind": "bang_bang", "bounds": {"t1": [0.0, 1.5], "t2": [0.0, 1.5]}, "settings": {}})
+    assert [bb.label(n) for n in bb.names] == ["t1 (s)", "t2 (s)"]
+    sc = make_policy({"kind": "scalar", "bounds": {"x": [0.0, 1.0]}, "settings": {}})
+    assert sc.label("x") == "x"

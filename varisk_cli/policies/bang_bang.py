@@ -68,6 +68,7 @@ class BangBang(Policy):
 
     kind = "bang_bang"
     required_names = ("t1", "t2")
+    units: ClassVar[dict[str, str]] = {"t1": "s", "t2": "s"}
     #: The thesis' policy space, 0 <= t1, t2 <= 1.5 s.
     default_bounds: ClassVar[dict[str, tuple[float, float]]] = {"t1": (0.0, 1.5), "t2": (0.0, 1.5)}
 

@@ -39,6 +39,8 @@ class Policy:
     default_bounds: ClassVar[dict[str, tuple[float, float]]] = {}
     #: Kind-specific settings: ``key -> (default, description)`` (validated by the config layer).
     settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {}
+    #: Physical unit of each parameter (for axis labels); a name not listed has none.
+    units: ClassVar[dict[str, str]] = {}
 
     def __init__(self, bounds: Mapping[str, Sequence[float]], **settings: Any) -> None:
         self.names: tuple[str, ...] = tuple(bounds)
@@ -49,6 +51,11 @@ class Policy:
     @property
     def dim(self) -> int:
         return len(self.names)
+
+    def label(self, name: str) -> str:
+        """``name (unit)`` for an axis, or the bare name when the parameter has no unit."""
+        unit = self.units.get(name)
+        return f"{name} ({unit})" if unit else name
 
     @property
     def n_constraints(self) -> int:

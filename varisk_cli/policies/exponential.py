@@ -62,6 +62,7 @@ class ExponentialPower(Policy):
 
     kind = "exponential"
     required_names = ("lam_left", "lam_right", "lam_lateral")
+    units: ClassVar[dict[str, str]] = {"lam_left": "1/s", "lam_right": "1/s", "lam_lateral": "1/s"}
     settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {
         "retract_below": (0.25, "retract the arms once every power fraction τ_i(t) is below this"),
     }

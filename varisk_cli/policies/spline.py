@@ -125,6 +125,7 @@ class CubicSpline(Policy):
 
     kind = "spline"
     required_names = ("alpha_shoulder", "alpha_elbow", "t_wp", "t_f")
+    units: ClassVar[dict[str, str]] = {"alpha_shoulder": "rad", "alpha_elbow": "rad", "t_wp": "s", "t_f": "s"}
     settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {
         "nominal_shoulder": (0.0, "shoulder-pitch angle of the start and end pose (rad)"),
         "nominal_elbow": (0.0, "elbow-pitch angle of the start and end pose (rad)"),

@@ -38,6 +38,11 @@ def run_sections(store: RunStore, out: Path, tag: str | None = None) -> tuple[li
                                 "latent_sd": inc["latent_sd"].tolist()}
     stats = grid_statistics(store)
     if stats is not None and stats["theta"].shape[1] <= 2:
+        from varisk_cli.factory import make_policy
+        from varisk_cli.offline import stored_config
+
+        policy = make_policy(stored_config(store).to_dict()["policy"])
+        stats["labels"] = [policy.label(n) for n in stats["names"]]
         g = plots.grid_figure(stats, out / f"{name}_grid.png", f"{name}: sample mean and sd per grid point")
         lo_n, hi_n = int(stats["n"].min()), int(stats["n"].max())
         figures.append((g, f"Sample mean and sd of the cost at each of {len(stats['theta'])} grid points "

@@ -163,7 +163,7 @@ def sweep_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, An
     html = ""
     for sw in sweeps:
         sid = sw["selection"]
-        path = model_plots.kappa_sweep_figure(sw, store.theta_names, policy.lower, policy.upper,
+        path = model_plots.kappa_sweep_figure(sw, [policy.label(n) for n in store.theta_names], policy.lower, policy.upper,
                                               out / f"{name}_kappa_sweep_{sid}.png",
                                               f"{name}: selection {sid} ({sw['criterion']}) against κ")
         summary["figure_files"][f"kappa_sweep_{sid}"] = str(path)

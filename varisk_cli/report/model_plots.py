@@ -113,7 +113,7 @@ def model_figure(rm: RunModel, points: list[dict[str, Any]], path: Path, title: 
         ax.plot(x, m, "-", color=DARK, lw=1.5, label="predicted mean")
         _data_points(ax, rm, 0, None, rm.cost)
         sc = _selections(ax, points, rm.names[0], None, lambda t: model_data.predictive(rm, t[:, None])["mean"], flags)
-        ax.set_xlabel(rm.names[0])
+        ax.set_xlabel(rm.policy.label(rm.names[0]))
         ax.set_ylabel("cost")
         ax.legend(fontsize=7, loc="best")
         if sc is not None:
@@ -131,8 +131,8 @@ def model_figure(rm: RunModel, points: list[dict[str, Any]], path: Path, title: 
             sc = _selections(ax, points, rm.names[i], rm.names[j], flags=flags)
             ax.set_xlim(extent[0], extent[1])
             ax.set_ylim(extent[2], extent[3])
-            ax.set_xlabel(rm.names[i])
-            ax.set_ylabel(rm.names[j])
+            ax.set_xlabel(rm.policy.label(rm.names[i]))
+            ax.set_ylabel(rm.policy.label(rm.names[j]))
             ax.set_title(lab, fontsize=10)
         if sc is not None:
             fig.colorbar(sc, ax=axes.tolist(), label="κ of θ*", location="bottom", shrink=0.4)
@@ -179,7 +179,7 @@ def criterion_figure(rm: RunModel, path: Path, title: str,
     bottom.set_ylabel("cost")
     bottom.set_title("confidence bound E + κ·s (minimised)", fontsize=10)
     bottom.legend(fontsize=7)
-    bottom.set_xlabel(rm.names[0])
+    bottom.set_xlabel(rm.policy.label(rm.names[0]))
     fig.suptitle(title)
     return _save(fig, path), best
 
@@ -297,14 +297,14 @@ def comparison_model_figure(models: list[tuple[str, RunModel]], path: Path, titl
             ax.plot(g["x"], g["mean"], "-", color=DARK, lw=1.3, label="predicted mean")
             _data_points(ax, rm, 0, None, rm.cost)
             ax.set_title(f"{name} ({rm.kind.upper()}, {rm.n_fit} points)", fontsize=9)
-            ax.set_xlabel(rm.names[0])
+            ax.set_xlabel(rm.policy.label(rm.names[0]))
             axes[-1].plot(g["x"], g["sd"], "-", lw=1.5, label=name)
         axes[0].set_ylabel("cost")
         axes[0].legend(fontsize=7)
         for ax in axes[1:-1]:
             ax.sharey(axes[0])
         axes[-1].set_title("predicted sd", fontsize=9)
-        axes[-1].set_xlabel(models[0][1].names[0])
+        axes[-1].set_xlabel(models[0][1].policy.label(models[0][1].names[0]))
         axes[-1].set_ylabel("cost sd")
         axes[-1].legend(fontsize=7)
     else:
@@ -321,8 +321,8 @@ def comparison_model_figure(models: list[tuple[str, RunModel]], path: Path, titl
             ax.set_xlim(extent[0], extent[1])
             ax.set_ylim(extent[2], extent[3])
             ax.set_title(f"{name} ({rm.kind.upper()}, {rm.n_fit} points)", fontsize=9)
-            ax.set_xlabel(rm.names[i])
-            ax.set_ylabel(rm.names[j])
+            ax.set_xlabel(rm.policy.label(rm.names[i]))
+            ax.set_ylabel(rm.policy.label(rm.names[j]))
         fig.colorbar(im, ax=axes[0].tolist(), label="predicted sd (cost)")
     fig.suptitle(title)
     return _save(fig, path)

@@ -65,7 +65,8 @@ def learning_curve(cost: np.ndarray, failed: np.ndarray, phase: np.ndarray, path
 def grid_figure(stats: dict[str, Any], path: Path, title: str) -> Path:
     """Sample mean and sd of the cost per grid point: curves (1-D) or heatmaps (2-D)."""
     plt = _plt()
-    theta, mean, sd, names = stats["theta"], stats["mean"], stats["sd"], stats["names"]
+    theta, mean, sd = stats["theta"], stats["mean"], stats["sd"]
+    names = stats.get("labels", stats["names"])  # with units where the policy knows them
     if theta.shape[1] == 1:
         fig, ax = plt.subplots(figsize=(7, 3.6), dpi=110)
         order = np.argsort(theta[:, 0])
