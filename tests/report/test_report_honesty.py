@@ -65,10 +65,10 @@ def test_extrapolation_flags_far_and_prior_dominated_picks(bo_1d: Path) -> None:
     near = {"theta": {"x": float(rm.theta[0, 0])}, "kappa": 0.0}
     far = {"theta": {"x": 50.0}, "kappa": -2.0}  # outside the box: nothing the model saw is near
     f_near, f_far = model_data.extrapolation(rm, [near, far])
-    assert f_near["distance"] == pytest.approx(0.0, abs=1e-9) and f_near["prior_share"] < f_far["prior_share"]
-    assert f_near["flag"] == (f_near["prior_share"] > model_data.PRIOR_SHARE)
+    # at a trial c*² is below the noise variance, so the mean's uncertainty is less than half of V_q
+    assert f_near["distance"] == pytest.approx(0.0, abs=1e-9) and f_near["latent_share"] < 0.5 and not f_near["flag"]
     assert f_far["flag"] and f_far["distance"] > 1 and f_far["prior_share"] == pytest.approx(1.0, abs=1e-6)
-    assert "length-scales" in f_far["why"] and "prior" in f_far["why"]
+    assert "length-scales" in f_far["why"] and f_far["latent_share"] > f_near["latent_share"]
 
 
 def test_comparison_has_a_joint_selection_evaluation_table(bo_1d: Path, tmp_path: Path) -> None:
@@ -88,3 +88,24 @@ def test_axis_labels_carry_the_policys_units() -> None:
     assert [bb.label(n) for n in bb.names] == ["t1 (s)", "t2 (s)"]
     sc = make_policy({"kind": "scalar", "bounds": {"x": [0.0, 1.0]}, "settings": {}})
     assert sc.label("x") == "x"
+
+
+def test_a_pick_where_only_the_models_ignorance_is_large_is_flagged() -> None:
+    """Trials only in x < 0.3 of a smooth, low-noise cost; at x = 1 the predicted variance is the
+    latent c*² (the model does not know the mean there), at a trial it is the noise."""
+    from varisk_cli.algorithms._modelling import fit_model
+    from varisk_cli.factory import make_policy
+    from varisk_cli.scaling import UnitBox
+
+    policy = make_policy({"kind": "scalar", "bounds": {"x": [0.0, 1.0]}, "settings": {}})
+    box = UnitBox(policy.lower, policy.upper)
+    rng = np.random.default_rng(1)
+    theta = rng.uniform(0.0, 0.3, size=(15, 1))
+    cost = np.sin(6 * theta[:, 0]) + 0.01 * rng.standard_normal(15)
+    model = fit_model(box.to_unit(theta), cost, {"kind": "gp", "restarts": 2}, rng=rng)
+    rm = model_data.RunModel(model, "gp", "refit", None, 15, ["x"], policy, box, theta, cost, np.zeros(15, bool),
+                             np.ones(15, bool), box.to_unit(theta))
+    at_trial, corner = model_data.extrapolation(rm, [{"theta": {"x": float(theta[0, 0])}}, {"theta": {"x": 1.0}}])
+    assert not at_trial["flag"] and at_trial["latent_share"] < 0.5
+    assert corner["flag"] and corner["latent_share"] > model_data.LATENT_SHARE
+    assert "uncertainty about the mean" in corner["why"]

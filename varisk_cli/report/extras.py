@@ -99,9 +99,9 @@ def model_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, An
     flagged = [(p, f) for p, f in zip(points, flags, strict=True) if f["flag"]]
     if flagged:
         sel_txt += (f" Orange ring and “!”: {len(flagged)} pick(s) where the model extrapolates (farther than "
-                    f"{model_data.EXTRAPOLATION_LENGTHSCALES:g} length-scale from every trial, or latent variance above "
-                    f"{100 * model_data.PRIOR_SHARE:.0f} % of the prior's): their predicted sd is mostly the prior's, "
-                    "not evidence of low or high risk.")
+                    f"{model_data.EXTRAPOLATION_LENGTHSCALES:g} length-scale from every trial, or more than "
+                    f"{100 * model_data.LATENT_SHARE:.0f} % of the predicted variance is the model's uncertainty about "
+                    "the mean): their predicted sd is ignorance, not evidence of a risky or a safe policy.")
     sd_text = model_data.sd_label(rm.kind)
     html = figure(path, f"{rm.describe()}" + (f" ({note})" if note else "") + ". "
                   + (f"Predicted mean with ± 2 × the {sd_text} (wide band) and ± 2 c* (latent mean, narrow band)"
@@ -111,9 +111,9 @@ def model_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, An
     info["extrapolation"] = [{"selection": p["selection"], "kappa": p["kappa"], **f} for p, f in zip(points, flags, strict=True)]
     if flagged:
         html += ("<p class='warn'>⚠ Picks where the model extrapolates — evaluate them before trusting their "
-                 "predicted risk:</p>" + table(["selection", "κ", "θ*", "distance (length-scales)", "c*² / prior", "why"],
+                 "predicted risk:</p>" + table(["selection", "κ", "θ*", "distance (length-scales)", "c*² / V_q", "why"],
                                                [(p["selection"], p["kappa"], ", ".join(f"{k}={v:.4g}" for k, v in p["theta"].items()),
-                                                 f["distance"], f["prior_share"], f["why"]) for p, f in flagged], left=1))
+                                                 f["distance"], f["latent_share"], f["why"]) for p, f in flagged], left=1))
     if rm.dim == 1:
         own = model_data.run_kappas(store)
         kappas = own or model_data.CURVE_KAPPAS

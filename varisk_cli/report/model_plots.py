@@ -80,6 +80,7 @@ def _selections(ax: Any, points: list[dict[str, Any]], name_x: str, name_y: str 
     xr = float(np.ptp(ax.get_xlim())) or 1.0
     yr = float(np.ptp(np.concatenate([y, ax.get_ylim()]))) or 1.0
     done: set[int] = set()
+    ring_label: str | None = "! θ* where the model extrapolates"
     for i in range(len(points)):
         if i in done:
             continue
@@ -89,7 +90,9 @@ def _selections(ax: Any, points: list[dict[str, Any]], name_x: str, name_y: str 
         text = "κ=" + ",".join(f"{v:g}" for v in ks)
         flagged = flags is not None and any(flags[j]["flag"] for j in same)
         if flagged:
-            ax.scatter([x[i]], [y[i]], s=420, facecolors="none", edgecolors=ORANGE, linewidths=1.6, zorder=4, clip_on=False)
+            ax.scatter([x[i]], [y[i]], s=420, facecolors="none", edgecolors=ORANGE, linewidths=1.6, zorder=4, clip_on=False,
+                       label=ring_label)
+            ring_label = None
             text = "! " + text
         ax.annotate(text, (x[i], y[i]), xytext=(7, 7), textcoords="offset points", fontsize=7,
                     color=ORANGE if flagged else DARK, zorder=6, annotation_clip=False)
