@@ -109,3 +109,14 @@ def test_a_pick_where_only_the_models_ignorance_is_large_is_flagged() -> None:
     assert not at_trial["flag"] and at_trial["latent_share"] < 0.5
     assert corner["flag"] and corner["latent_share"] > model_data.LATENT_SHARE
     assert "uncertainty about the mean" in corner["why"]
+
+
+def test_filmstrip_frames_show_the_impact() -> None:
+    from varisk_cli.report.filmstrip import frame_times
+    from varisk_cli.tasks.base import Rollout
+
+    r = Rollout(terms={}, info={"window_start": 2.0})
+    t = frame_times(r, 8, 1.5) - 2.0
+    assert t[0] == pytest.approx(-0.1) and t[-1] == pytest.approx(1.5) and np.all(np.diff(t) > 0)
+    assert np.sum(np.abs(t) <= 0.12 + 1e-12) >= 3 and np.min(np.abs(t)) < 0.05  # one frame at the contact
+    assert frame_times(r, 3, 0.4)[0] - 2.0 == pytest.approx(-0.1) and len(frame_times(r, 3, 0.4)) == 3

@@ -8,7 +8,7 @@ while a MuJoCo control callback copies ``qpos`` at every physics step; the repla
 compared with the stored one, which tells whether the simulator changed since the run.
 `render_frames` draws chosen instants with MuJoCo's offscreen renderer (``mujoco.Renderer``:
 EGL or OSMesa, selected by the ``MUJOCO_GL`` environment variable before mujoco is imported) from a
-fixed side camera; `write_strip` lays them out left to right with their times, frames after a
+side camera that follows the robot; `write_strip` lays them out left to right with their times, frames after a
 failure outlined in red (as in Fig. 3.4); `write_gif` writes an animation.
 """
 
@@ -89,10 +89,20 @@ def replay(task: UbotTask, theta: Array, seed: int) -> Replay:
     return Replay(task.rollouts(res)[0], np.array(keys) * params.timestep, np.stack([steps[k] for k in keys]))
 
 
-def frame_times(rollout: Rollout, n: int, duration: float, before: float = 0.1) -> Array:
-    """(n,) instants from ``before`` s ahead of the detected impact to ``duration`` s after it (s)."""
+def frame_times(rollout: Rollout, n: int, duration: float, before: float = 0.1, impact_span: float = 0.12) -> Array:
+    """(n,) instants (s) from ``before`` s ahead of the detected impact to ``duration`` s after it.
+
+    For n ≥ 4 the first third of the frames fall within ``impact_span`` s of the impact (the bob
+    closing in, contact, the push), the rest evenly up to ``duration`` — evenly spaced frames
+    straddle the impact with none showing it. Frames stay sorted and distinct.
+    """
     start = rollout.info["window_start"]
-    return np.asarray(start - before + np.linspace(0.0, duration + before, n))
+    if n < 4 or duration <= impact_span:
+        return np.asarray(start - before + np.linspace(0.0, duration + before, n))
+    k = max(3, n // 3)
+    near = np.linspace(-before, impact_span, k)
+    far = np.linspace(impact_span, duration, n - k + 1)[1:]
+    return np.asarray(start + np.concatenate([near, far]))
 
 
 def make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
@@ -123,32 +133,55 @@ def _render_model(task: UbotTask) -> mujoco.MjModel:
     return m
 
 
+def _camera_targets(m: mujoco.MjModel, d: mujoco.MjData) -> tuple[Array, Array]:
+    """World x–z extents (2,), (2,) of the robot's bodies and, when it hangs within 0.6 m of them,
+    the bob: what a frame must show."""
+    bob = m.body("bob").id
+    robot = [b for b in range(1, m.nbody) if b != bob]
+    pts = [d.xpos[b][[0, 2]] for b in robot]
+    bob_xz = d.geom_xpos[m.geom("bob").id][[0, 2]]
+    lo, hi = np.min(pts, axis=0), np.max(pts, axis=0)
+    if float(np.max(np.maximum(lo - bob_xz, bob_xz - hi))) < 0.6:
+        lo, hi = np.minimum(lo, bob_xz), np.maximum(hi, bob_xz)
+    return lo, hi
+
+
 def render_frames(task: UbotTask, rep: Replay, times: Array | Sequence[float], *, width: int = 360,
                   height: int = 480) -> list[Array]:
-    """Images (height, width, 3) uint8 of the replayed episode at ``times`` (s), fixed side camera.
+    """Images (height, width, 3) uint8 of the replayed episode at ``times`` (s), from the side.
 
-    The camera looks along +y at the robot (it faces right, the pendulum hangs on the left),
-    centred on the range of base positions over ``times`` so every frame shares one viewpoint.
+    The camera looks along +y (the robot faces right, the pendulum hangs on the left) and follows
+    the robot frame by frame: it centres on the robot's bodies (and the bob while it is within
+    0.6 m of them); one distance for the strip, as close as lets every frame's bodies fit with a
+    0.25 m margin, between a 1.0 m and a 1.6 m wide view — so a fallen robot stays large and is
+    seen lying on the floor, where one fixed shot over the base's whole travel left it ~10 % of
+    the frame. The checker floor shows how far it moved.
     """
     m = _render_model(task)
     d = mujoco.MjData(m)
     idx = [int(np.clip(np.searchsorted(rep.times, t, side="right") - 1, 0, len(rep.times) - 1)) for t in times]
-    base = m.joint("root").qposadr[0]
-    xs = rep.qpos[idx, base]
+    # visible half-width at distance r is r·tan(fovy/2)·width/height (and r·tan(fovy/2) high)
+    tan_half = math.tan(math.radians(m.vis.global_.fovy) / 2.0)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = (0.5 * (xs.min() + xs.max()) - 0.1, 0.0, 0.4)
-    # half the visible width is distance·tan(fovy/2)·width/height; leave 0.5 m around the base's range
-    # for the pendulum behind and a robot lying on the floor ahead
-    half_width = math.tan(math.radians(m.vis.global_.fovy) / 2.0) * width / height
-    cam.distance = max(1.7, (0.5 * float(xs.max() - xs.min()) + 0.5) / half_width)
-    cam.azimuth, cam.elevation = 90.0, -12.0
+    cam.azimuth, cam.elevation = 90.0, -8.0
+    extents = []
+    for i in idx:
+        d.qpos[:] = rep.qpos[i]
+        mujoco.mj_forward(m, d)
+        extents.append(_camera_targets(m, d))
+    # one distance for the whole strip (so sizes compare across frames): the closest that fits
+    # every frame's robot (+ bob) with a margin, between a 1.0 m and a 1.6 m wide view
+    need = max(max((0.5 * float(hi[0] - lo[0]) + 0.25) / (tan_half * width / height),
+                   (0.5 * max(float(hi[1]), 0.0) + 0.2) / tan_half) for lo, hi in extents)
+    cam.distance = float(np.clip(need, 0.5 / (tan_half * width / height), 0.8 / (tan_half * width / height)))
     renderer = make_renderer(m, height, width)
     try:
         images = []
-        for i in idx:
+        for i, (lo, hi) in zip(idx, extents, strict=True):
             d.qpos[:] = rep.qpos[i]
             mujoco.mj_forward(m, d)
+            cam.lookat[:] = (0.5 * float(lo[0] + hi[0]), 0.0, max(0.5 * max(float(hi[1]), 0.0), 0.25))
             renderer.update_scene(d, camera=cam)
             images.append(renderer.render().copy())
     finally:
@@ -166,8 +199,12 @@ def write_strip(path: Path, images: Sequence[Array], times: Array | Sequence[flo
 
     t0 = rollout.info["window_start"]
     fail = rollout.info["fail_time"]
+    import textwrap
+
     n = len(images)
-    fig, axes = plt.subplots(1, n, figsize=(1.9 * n, 3.0), squeeze=False)
+    # wrap the title to the strip's width (about 11 characters per inch at 9 pt) instead of cutting it
+    lines = textwrap.wrap(title, width=max(30, int(11 * 1.9 * n)))
+    fig, axes = plt.subplots(1, n, figsize=(1.9 * n, 3.0 + 0.17 * len(lines)), squeeze=False)
     for ax, img, t in zip(axes[0], images, times, strict=True):
         ax.imshow(img)
         ax.set_xticks([])
@@ -177,8 +214,8 @@ def write_strip(path: Path, images: Sequence[Array], times: Array | Sequence[flo
             spine.set_edgecolor("red" if failed else "0.6")
             spine.set_linewidth(3.0 if failed else 0.8)
         ax.set_title(f"t = {t - t0:+.2f} s", fontsize=9, color="red" if failed else "black")
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+    fig.suptitle("\n".join(lines), fontsize=9)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.05 * len(lines)))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
