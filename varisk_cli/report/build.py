@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import html as _html
 from pathlib import Path
 from typing import Any
 
@@ -91,7 +90,8 @@ def build_report(stores: list[RunStore], out: Path) -> dict[str, Any]:
         if seed_summary:
             cmp_summary["across_seeds"] = seed_summary
         summaries.append(cmp_summary)
-    title = "varisk report: " + ", ".join(_html.escape(str(s["name"])) for s in summaries if "name" in s)
+    named = [str(s["name"]) for s in summaries if "name" in s]
+    title = "varisk report: " + (", ".join(named) if len(named) <= 4 else f"{len(named)} runs ({named[0]} … {named[-1]})")
     meta = " | ".join(f"{s['name']}: {s['run']}" for s in summaries if "run" in s)
     html_path = out / "index.html"
     html_path.write_text(page(title, sections, meta))
