@@ -80,6 +80,7 @@ def show(
 ) -> None:
     """Summarise RUN: config, provenance, trials, selections."""
     import numpy as np
+    from rich.markup import escape
 
     from varisk_cli.store.run import RunStore
 
@@ -104,7 +105,7 @@ def show(
         else:
             c = console()
             for k, v in row.items():
-                c.print(f"[bold]{k}[/]: {json.dumps(v, default=str)}")
+                c.print(f"[bold]{k}[/]: {escape(json.dumps(v, default=str))}")
         return
     summary = _summary(store)
     summary["provenance"] = store.provenance()
@@ -114,7 +115,7 @@ def show(
         return
     c = console()
     for k, v in summary.items():
-        c.print(f"[bold]{k}[/]: {v if not isinstance(v, dict) else json.dumps(v, default=str)}")
+        c.print(f"[bold]{k}[/]: {escape(str(v) if not isinstance(v, dict) else json.dumps(v, default=str))}")
 
 
 @guarded
@@ -146,6 +147,8 @@ def tasks(as_json: Annotated[bool, typer.Option("--json", help="Machine-readable
 @guarded
 def algorithms(as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False) -> None:
     """List the algorithms, their settings and the criteria their phases may use (with defaults)."""
+    from rich.markup import escape
+
     from varisk_cli.algorithms.registry import algorithm_names, get_algorithm_class
 
     rows: list[dict[str, Any]] = []
@@ -159,7 +162,7 @@ def algorithms(as_json: Annotated[bool, typer.Option("--json", help="Machine-rea
         return
     c = console()
     for r in rows:
-        c.print(f"[bold]{r['name']}[/]: {r['doc']}")
+        c.print(f"[bold]{r['name']}[/]: {escape(r['doc'])}")
         for k, v in r["settings"].items():
             c.print(f"    {k} = {v['default']!r}: {v['doc']}", markup=False)
         for crit, settings in r["phases"].items():
