@@ -36,7 +36,7 @@ from varisk_cli.seeding import proposal_rng, rollout_seed
 from varisk_cli.store.lock import RunLock
 from varisk_cli.store.provenance import provenance
 from varisk_cli.store.run import RunStore, is_run
-from varisk_cli.store.schema import INDEX, INDEX_LOCK, LOCK, SHARDS, TMP_SUFFIX
+from varisk_cli.store.schema import END_STEPS, INDEX, INDEX_LOCK, LOCK, SHARDS, TMP_SUFFIX
 from varisk_cli.tasks.base import Rollout, total_cost
 
 Progress = Callable[[int, int, str], None]
@@ -88,6 +88,8 @@ class RunResult:
     resumed_from: int
     selections: list[int]
     seconds: float
+    #: set when ``--resume`` extended the run to a larger budget: the budget it had before
+    extended_from: int | None = None
 
 
 def run_dir_for(cfg: ExperimentConfig, out: str | Path | None = None) -> Path:
@@ -135,8 +137,9 @@ def _check_writable(run_dir: Path) -> None:
             return
 
 
-def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> None:
-    """Refuse anything that would modify or lose data the user did not ask to replace."""
+def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> int | None:
+    """Refuse anything that would modify or lose data the user did not ask to replace. Returns
+    the stored budget when ``--resume`` extends the run (only the last phase's trials grew)."""
     if resume and force:
         raise UserError("--resume/--force", "--resume continues a run and --force replaces it", "give only one of them")
     _check_writable(run_dir)
@@ -153,16 +156,39 @@ def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: boo
             raise UserError("--resume", f"the config stored in {run_dir} no longer validates ({exc.render()})",
                             "start a new run under another name") from None
         if old != cfg.comparable():
+            budget = _extension(old, cfg.comparable())
+            if budget is not None:
+                return budget
             diff = _first_difference(old, cfg.comparable())
             raise UserError("--resume", f"the config differs from the one stored in {run_dir} (first difference: {diff})",
-                            "resume with the stored config (varisk show RUN --config), or start a new run under another name")
-        return
+                            "resume with the stored config (varisk show RUN --config), or start a new run under another name; "
+                            "the one change --resume accepts is more trials in the last phase (it extends the run)")
+        return None
     if exists and not force:
         what = "a varisk run" if is_run(run_dir) else "a folder that is not empty"
         raise UserError("output", f"{run_dir} already holds {what}",
                         "pass --resume to continue it, --force to replace it, or change `name`/output.dir")
     if exists and force and not is_run(run_dir):
         raise UserError("--force", f"{run_dir} is not a varisk run; refusing to delete it", "choose another name or output.dir")
+    return None
+
+
+def check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> int | None:
+    """Raise the UserError `execute` would raise for this target, before anything runs (a sweep
+    checks all its members first); the stored budget when ``--resume`` would extend the run."""
+    return _check_target(cfg, run_dir, resume, force)
+
+
+def _extension(old: dict[str, Any], new: dict[str, Any]) -> int | None:
+    """The stored total budget when ``new`` differs from ``old`` only by more trials in the last
+    phase — a run extended that way is the run of the larger budget (the phases before are the
+    same, and a proposal depends only on the history, the seed and the decision index) — else None."""
+    po, pn = old["algorithm"]["phases"], new["algorithm"]["phases"]
+    if len(po) != len(pn) or not po or int(pn[-1]["trials"]) <= int(po[-1]["trials"]):
+        return None
+    grown = json.loads(json.dumps(old))
+    grown["algorithm"]["phases"][-1]["trials"] = pn[-1]["trials"]
+    return sum(int(p["trials"]) for p in po) if grown == new else None
 
 
 def _first_difference(a: Any, b: Any, path: str = "") -> str:
@@ -230,14 +256,16 @@ def _series(r: Rollout, keep: bool) -> dict[str, np.ndarray]:
 
 def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force: bool = False,
             executor: Executor | None = None, progress: Progress | None = None, note: Note | None = None,
-            wait: float = 0.0) -> RunResult:
+            wait: float = 0.0, invocation: dict[str, str] | None = None) -> RunResult:
     """Run (or resume) the experiment into ``run_dir``. Raises UserError for bad targets.
 
     ``note`` receives what the user should be told (a stale lock taken over, a damaged shard
-    quarantined); ``wait`` is how many seconds to wait for another writer's run lock.
+    quarantined); ``wait`` is how many seconds to wait for another writer's run lock;
+    ``invocation``: provenance entries of the command that started the run (command line,
+    overrides), stored with the rest of the provenance when the run is created.
     """
     started = time.time()
-    _check_target(cfg, run_dir, resume, force)
+    _check_target(cfg, run_dir, resume, force)  # checked again under the run lock (`_execute`)
     # Everything that can still reject the input is built before anything touches the disk.
     spec = task_spec(cfg)
     task = build_task(spec)
@@ -249,7 +277,7 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
     ex = executor or make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
     try:
         return _execute(cfg, run_dir, resume, force, ex, spec, task, policy, algorithm, weights, term_names,
-                        progress, note or (lambda msg: None), wait, started)
+                        progress, note or (lambda msg: None), wait, started, invocation or {})
     finally:
         if own:
             ex.close()
@@ -257,7 +285,8 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
 
 def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex: Executor, spec: Any,
              task: Any, policy: Any, algorithm: Algorithm, weights: dict[str, float], term_names: list[str],
-             progress: Progress | None, note: Note, wait: float, started: float) -> RunResult:
+             progress: Progress | None, note: Note, wait: float, started: float,
+             invocation: dict[str, str]) -> RunResult:
     made = not run_dir.exists()
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -267,7 +296,8 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
     command = "varisk run --resume" if resume else "varisk run --force" if force else "varisk run"
     with RunLock(run_dir / LOCK, wait=wait, command=command, note=note), _STOP.installed():
         try:
-            _check_target(cfg, run_dir, resume, force)  # again: another writer may have changed it meanwhile
+            # again: another writer may have changed it meanwhile
+            extends = _check_target(cfg, run_dir, resume, force)
             if force or _leftovers_only(run_dir):
                 with RunStore(run_dir).lock:
                     _clear(run_dir)
@@ -276,11 +306,13 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
                 resumed_from, notes = store.rebuild_index(list(policy.names), term_names, weights)
                 for msg in notes:
                     note(msg)
+                if extends is not None:
+                    _record_extension(cfg, store, extends, invocation)
             else:
                 store = RunStore.create(
                     run_dir, name=cfg.name, config_yaml=cfg.to_yaml(), config_hash=cfg.digest(), seed=cfg.seed,
                     task=cfg.task.name, algorithm=cfg.algorithm.name, theta_names=list(policy.names),
-                    term_names=term_names, weights=weights, provenance=provenance(task.provenance()),
+                    term_names=term_names, weights=weights, provenance=provenance(task.provenance() | invocation),
                 )
                 resumed_from = 0
         except UserError:
@@ -293,7 +325,23 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
         selections = _finish(cfg, store, algorithm, ex, spec, progress)
         if store.attrs.get("status") != "complete":
             store.set_status("complete")
-    return RunResult(run_dir, store.n_trials, resumed_from, selections, time.time() - started)
+    return RunResult(run_dir, store.n_trials, resumed_from, selections, time.time() - started, extends)
+
+
+def _record_extension(cfg: ExperimentConfig, store: RunStore, budget: int, invocation: dict[str, str]) -> None:
+    """Store the larger config and append to the ``extensions`` attribute (JSON list: budget before
+    and after, trials, selections and end-of-run steps at that moment, time, command), and clear
+    the end-of-run step markers, in one index swap: the end-of-run steps (model, selections,
+    evaluation) are then all done again on the larger data (`_finish`), each once, so a kill
+    during them is resumed like any other run's."""
+    from varisk_cli.store.run import now_iso
+
+    ext = json.loads(str(store.attrs.get("extensions", "[]")))
+    ext.append({"from_budget": budget, "to_budget": sum(p.trials for p in phase_specs(cfg)), "n_trials": store.n_trials,
+                "selections_before": max(store.selection_ids(), default=-1), "end_steps_before": store.end_steps(),
+                "at": now_iso(), "command": invocation.get("command", "")})
+    store.update_attrs({"config": cfg.to_yaml(), "config_hash": cfg.digest(), "status": "running",
+                        "extensions": json.dumps(ext), END_STEPS: "{}"})
 
 
 def _check_not_all_failed(store: RunStore) -> None:
@@ -374,7 +422,7 @@ def _finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Ex
     from varisk_cli.offline import evaluate_selection, reselect_run
 
     if store.attrs.get("status") == "complete":
-        return [s for s in store.selection_ids()]
+        return []  # nothing left to do (an extension sets the status back to running)
     steps = store.end_steps()
     history = store.history()
     if "model" not in steps:

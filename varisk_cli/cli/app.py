@@ -5,13 +5,13 @@ from __future__ import annotations
 import typer
 
 from varisk_cli import __version__
-from varisk_cli.cli import evaluate, inspect, render, report, reselect, run, validate
+from varisk_cli.cli import diff, evaluate, inspect, render, report, reselect, run, trials, validate
 
 app = typer.Typer(
     name="varisk",
     help="Variable-risk policy search: learn cost distributions from few rollouts, pick policies for any risk attitude.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
 )
 
@@ -35,6 +35,8 @@ app.command("report")(report.command)
 app.command("render")(render.command)
 app.command("ls")(inspect.ls)
 app.command("show")(inspect.show)
+app.command("trials")(trials.command)
+app.command("diff")(diff.command)
 app.command("tasks")(inspect.tasks)
 app.command("algorithms")(inspect.algorithms)
 

@@ -192,6 +192,12 @@ class RunStore:
             hdf5.set_attrs(self.index_path, {"status": status, "updated": now_iso(), **extra})
         self._index = None
 
+    def update_attrs(self, attrs: Mapping[str, Any]) -> None:
+        """Set root attributes of the index in one atomic swap (e.g. the config of an extended run)."""
+        with self.lock:
+            hdf5.set_attrs(self.index_path, {**attrs, "updated": now_iso()})
+        self._index = None
+
     def rebuild_index(self, theta_names: list[str] | None = None, term_names: list[str] | None = None,
                       weights: Mapping[str, float] | None = None) -> tuple[int, list[str]]:
         """After a crash: re-create the index from the files on disk, then swap it in.
@@ -276,8 +282,14 @@ class RunStore:
         for sub, group, root, _prefix in _RECORDS:
             kept[group] = set()
             linked = set((old_links or {}).get(group, []))
+            from_shards = {key for g, key, _rel, _obj in links if g == group}
             for p in sorted((self.dir / sub).glob("*.h5")):
                 key = p.stem.split("_")[-1].lstrip("0") or "0"
+                if key in from_shards:
+                    # an extended run's end-of-run model at the old N yields to the proposal snapshot
+                    # its first new decision stored in a shard (both were fitted on the same trials);
+                    # the file stays in models/, unlinked, as `append_index` left it
+                    continue
                 if old_links is not None and key not in linked:
                     p.unlink()  # written, never linked: its writer died before committing it
                 elif not hdf5.record_ok(p, root):
@@ -286,6 +298,7 @@ class RunStore:
                 else:
                     links.append((group, key, f"{sub}/{p.name}", root))
                     kept[group].add(key)
+            kept[group] |= from_shards  # an end-of-run step may name a model a shard holds (`_store_final_model`)
         steps = self.end_steps()
         group_of = {"model": "models", "final": "selections", "selection": "selections", "evaluation": "evaluations"}
         return {step: v for step, v in steps.items()

@@ -16,7 +16,9 @@ running in a daemon thread and the trial is failed when the time is up.
 
 from __future__ import annotations
 
+import hashlib
 import importlib
+import inspect
 import math
 import numbers
 import signal
@@ -24,6 +26,7 @@ import threading
 import traceback
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -150,6 +153,19 @@ class PythonTask(Task):
     @classmethod
     def weights_for(cls, params: Any) -> dict[str, float]:
         return dict.fromkeys(params.terms, 1.0)
+
+    def provenance(self) -> dict[str, str]:
+        """Where the user's function came from: its module file and the sha256 of that file's
+        source, so an edit to the function between two runs shows in `varisk diff`."""
+        glob = getattr(self._fn, "__globals__", None)
+        path = glob.get("__file__") if isinstance(glob, dict) else getattr(inspect.getmodule(self._fn), "__file__", None)
+        if not path:
+            return {"user_module": self.params.function, "user_module_path": "unknown", "user_module_sha256": "unknown"}
+        try:
+            digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        except OSError:
+            digest = "unreadable"
+        return {"user_module": self.params.function, "user_module_path": str(path), "user_module_sha256": digest}
 
     def rollout(self, theta: Array, rng: np.random.Generator) -> Rollout:
         nan_terms = dict.fromkeys(self.params.terms, math.nan)
