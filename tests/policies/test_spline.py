@@ -82,7 +82,7 @@ def test_feasible_splines_respect_the_speed_limit(seed: int) -> None:
 
 
 def test_tight_constraint_reaches_the_speed_limit() -> None:
-    p = policy(smoothing=1e-6, speed_factor=1.5)
+    p = policy(smoothing=1e-6, speed_factor=1.5, tolerance=0.0)  # the exact boundary: no rounding tolerance ε
     delta = 0.9
     t_wp = 1.5 * np.hypot(delta, 1e-6) / p.max_speed
     theta = np.array([NOMINAL[0] + delta, NOMINAL[1], t_wp, 2 * t_wp])
