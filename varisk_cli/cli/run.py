@@ -46,7 +46,8 @@ def command(
         extra.append(f"executor.address={address}")
     resume_cmd = shlex.join(["varisk", "run", str(config), *given, *_options(workers, executor, address, seed, out),
                              *(["-m"] if multirun else []), *(["--name-template", name_template] if name_template else []),
-                             *(["--sweep-name", sweep_name] if sweep_name else []), "--resume"])
+                             *(["--sweep-name", sweep_name] if sweep_name else []),
+                             *(["--wait", f"{wait:g}"] if wait else []), "--resume"])
     if not multirun and (name_template or sweep_name):
         raise UserError("--name-template/--sweep-name", "these options name the members of a sweep", "add -m, or drop them")
     try:
