@@ -11,6 +11,7 @@ from report_runs import make_run, python_task, random_phase
 from typer.testing import CliRunner
 
 from varisk_cli.cli.app import app
+from varisk_cli.errors import UserError
 from varisk_cli.report import model_data, model_plots
 from varisk_cli.report.build import build_report
 from varisk_cli.report.extras import selection_rows
@@ -44,7 +45,9 @@ def test_1d_model_sections_and_figures(report_1d: dict) -> None:
     assert set(files) == {"model", "criteria", "kappa_sweep_0", "evaluation_0"}
     assert all(_is_png(p) for p in files.values()) and set(files.values()) <= set(s["figures"])
     assert s["model"]["source"] == "snapshot" and s["model"]["kind"] == "vhgp"
-    assert set(s["model"]["criterion_optima"]) == {"EI", "ERI κ=-2", "ERI κ=2", "CB κ=-2", "CB κ=0", "CB κ=2"}
+    # drawn at the run's own κ (evaluation.kappas = -1, 0, 1), not the thesis' ±2
+    assert s["model"]["criterion_kappas"] == [-1.0, 1.0]
+    assert set(s["model"]["criterion_optima"]) == {"EI", "ERI κ=-1", "ERI κ=1", "CB κ=-1", "CB κ=0", "CB κ=1"}
     assert all(0.0 <= x <= 1.0 for x in s["model"]["criterion_optima"].values())
     assert s["model"]["sensitivity"]["f"] == {"x": 1.0}
     html = Path(report_1d["html"]).read_text()
@@ -167,7 +170,9 @@ def test_3d_run_is_sliced_through_the_best_point(tmp_path: Path) -> None:
 
 
 def test_run_without_model_data_reports_with_a_note(tmp_path: Path) -> None:
-    run = make_run(tmp_path, task=python_task("always_fails"), algorithm=random_phase(4))
+    with pytest.raises(UserError, match="all 4 trials failed"):  # the run ends `failed`, and is still reported
+        make_run(tmp_path, task=python_task("always_fails"), algorithm=random_phase(4))
+    run = tmp_path / "results" / "t"
     rep = build_report([RunStore.open(run)], tmp_path / "rep")
     s = rep["runs"][0]
     assert "a model needs at least 2" in s["model_note"] and "model" not in s

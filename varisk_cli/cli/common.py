@@ -18,7 +18,7 @@ EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-def _err_console() -> Any:
+def err_console() -> Any:
     from rich.console import Console
 
     return Console(stderr=True, highlight=False, soft_wrap=True)
@@ -31,6 +31,12 @@ def console() -> Any:
     return Console(highlight=False, width=None if sys.stdout.isatty() else 160)
 
 
+def escape(text: str) -> str:
+    from rich.markup import escape as _escape
+
+    return _escape(text)
+
+
 def guarded(fn: F) -> F:
     """Turn domain errors into clean exits: UserError → 2, Ctrl-C → 130, anything else → 1."""
 
@@ -41,21 +47,34 @@ def guarded(fn: F) -> F:
         try:
             return fn(*args, **kwargs)
         except UserError as exc:
-            _err_console().print(f"[bold red]error:[/] {exc.render()}", markup=True)
+            # the message quotes what the user typed and names extras like 'varisk[dask]': never markup
+            err_console().print(f"[bold red]error:[/] {escape(exc.render())}", markup=True)
             raise typer.Exit(EXIT_USAGE) from None
         except KeyboardInterrupt:
-            _err_console().print("interrupted: finished trials are stored; continue with `varisk run CFG --resume`")
+            err_console().print("interrupted: what finished before the interrupt is stored", markup=False)
             raise typer.Exit(EXIT_INTERRUPTED) from None
         except typer.Exit:
             raise
         except Exception as exc:
+            from varisk_cli.store.hdf5 import CorruptStore
+
+            if isinstance(exc, CorruptStore) and not os.environ.get("VARISK_DEBUG"):
+                err_console().print(f"[bold red]error:[/] RUN: a file of the run store is damaged: {escape(str(exc))}. "
+                                    "`varisk run CONFIG --resume` moves damaged files to the run's quarantine/ "
+                                    "folder and redoes what they held.", markup=True)
+                raise typer.Exit(EXIT_USAGE) from None
             if os.environ.get("VARISK_DEBUG"):
                 raise
-            _err_console().print(f"[bold red]varisk failed:[/] {type(exc).__name__}: {exc}\n"
+            err_console().print(f"[bold red]varisk failed:[/] {escape(f'{type(exc).__name__}: {exc}')}\n"
                                  "(set VARISK_DEBUG=1 for the traceback)")
             raise typer.Exit(EXIT_FAILURE) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def note(message: str) -> None:
+    """Tell the user something they should know that is not an error (on standard error)."""
+    err_console().print(f"[bold yellow]note:[/] {escape(message)}", markup=True)
 
 
 def print_json(obj: Any) -> None:

@@ -24,6 +24,9 @@ def _summary(store: Any) -> dict[str, Any]:
         "run": str(store.dir), "name": a.get("name"), "task": a.get("task"), "algorithm": a.get("algorithm"),
         "status": a.get("status"), "created": a.get("created"), "seed": int(a.get("seed", 0)),
         "n_trials": store.n_trials, "failed": int(np.sum(t["failed"])), "diverged": int(np.sum(t["diverged"])),
+        # a failed episode has a cost (the robot fell); a failed call has none (the function raised)
+        "failed_episodes": int(np.sum(np.asarray(t["failed"], dtype=bool) & np.isfinite(cost))),
+        "errors": int(np.sum(np.asarray(t["failed"], dtype=bool) & ~np.isfinite(cost))),
         "best_trial": best, "best_cost": float(cost[best]) if best is not None else None,
         "best_theta": dict(zip(store.theta_names, map(float, t["theta"][best]), strict=True)) if best is not None else None,
         "selections": store.selection_ids(), "evaluations": store.evaluation_ids(),
@@ -54,16 +57,18 @@ def ls(
     from rich.table import Table
 
     table = Table(title=f"runs in {folder}")
-    for col in ("name", "task", "algorithm", "trials", "failed", "best cost", "status", "created"):
+    for col in ("name", "task", "algorithm", "trials", "failed episodes", "errors", "best cost", "status", "created"):
         table.add_column(col)
     for r in rows:
         best = "—" if r["best_cost"] is None else f"{r['best_cost']:.4g}"
-        table.add_row(str(r["name"]), str(r["task"]), str(r["algorithm"]), str(r["n_trials"]), str(r["failed"]),
-                      best, str(r["status"]), str(r["created"]))
+        table.add_row(str(r["name"]), str(r["task"]), str(r["algorithm"]), str(r["n_trials"]), str(r["failed_episodes"]),
+                      str(r["errors"]), best, str(r["status"]), str(r["created"]))
     c = console()
-    c.print(table)
+    c.print(table, markup=False)
+    c.print("failed episodes: the episode ran and failed (e.g. the robot fell; the cost is stored); errors: no cost "
+            "(a user function raised or returned NaN; `varisk show RUN --trial N` shows the error text)", markup=False)
     for b in broken:
-        c.print(f"[yellow]unreadable:[/] {b['run']}: {b['error']}")
+        c.print(f"unreadable: {b['run']}: {b['error']}", markup=False)
 
 
 @guarded
@@ -75,6 +80,7 @@ def show(
 ) -> None:
     """Summarise RUN: config, provenance, trials, selections."""
     import numpy as np
+    from rich.markup import escape
 
     from varisk_cli.store.run import RunStore
 
@@ -99,7 +105,7 @@ def show(
         else:
             c = console()
             for k, v in row.items():
-                c.print(f"[bold]{k}[/]: {json.dumps(v, default=str)}")
+                c.print(f"[bold]{k}[/]: {escape(json.dumps(v, default=str))}")
         return
     summary = _summary(store)
     summary["provenance"] = store.provenance()
@@ -109,7 +115,7 @@ def show(
         return
     c = console()
     for k, v in summary.items():
-        c.print(f"[bold]{k}[/]: {v if not isinstance(v, dict) else json.dumps(v, default=str)}")
+        c.print(f"[bold]{k}[/]: {escape(str(v) if not isinstance(v, dict) else json.dumps(v, default=str))}")
 
 
 @guarded
@@ -129,17 +135,20 @@ def tasks(as_json: Annotated[bool, typer.Option("--json", help="Machine-readable
         return
     from rich.table import Table
 
-    table = Table(title="tasks")
-    for col in ("name", "policies", "cost terms", "summary"):
-        table.add_column(col)
+    table = Table(title="tasks (parameters: task.params, with defaults; `varisk tasks --json` has their descriptions)")
+    for col in ("name", "policies", "cost terms", "parameters", "summary"):
+        table.add_column(col, overflow="fold")
     for r in rows:
-        table.add_row(r["name"], ", ".join(r["policies"]), ", ".join(r["terms"]) or "(from params.terms)", r["summary"])
-    console().print(table)
+        shown = ", ".join(f"{k}={v['default']}" for k, v in r["params"].items()) or "—"
+        table.add_row(r["name"], ", ".join(r["policies"]), ", ".join(r["terms"]) or "(from params.terms)", shown, r["summary"])
+    console().print(table, markup=False)
 
 
 @guarded
 def algorithms(as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False) -> None:
     """List the algorithms, their settings and the criteria their phases may use (with defaults)."""
+    from rich.markup import escape
+
     from varisk_cli.algorithms.registry import algorithm_names, get_algorithm_class
 
     rows: list[dict[str, Any]] = []
@@ -153,7 +162,7 @@ def algorithms(as_json: Annotated[bool, typer.Option("--json", help="Machine-rea
         return
     c = console()
     for r in rows:
-        c.print(f"[bold]{r['name']}[/]: {r['doc']}")
+        c.print(f"[bold]{r['name']}[/]: {escape(r['doc'])}")
         for k, v in r["settings"].items():
             c.print(f"    {k} = {v['default']!r}: {v['doc']}", markup=False)
         for crit, settings in r["phases"].items():

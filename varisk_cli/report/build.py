@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import html as _html
 from pathlib import Path
 from typing import Any
 
@@ -22,14 +21,31 @@ def run_sections(store: RunStore, out: Path, tag: str | None = None) -> tuple[li
     t = store.trials()
     figures: list[tuple[Path, str]] = []
     cost = np.asarray(t["cost"], dtype=float)
+    from varisk_cli.report.model_data import incumbent_curve
+
+    inc = incumbent_curve(store)
     lc = plots.learning_curve(cost, np.asarray(t["failed"]), np.asarray(t["phase"]), out / f"{name}_learning.png",
-                              f"{name}: cost per trial")
-    figures.append((lc, "Cost per trial and best so far; dashed lines separate the phases."))
+                              f"{name}: cost per trial", inc)
+    figures.append((lc, "Cost of each trial (one noisy rollout; × failed) and the running median of the costs"
+                        + ("; black: the model's predicted mean cost at its incumbent (the trial it rates best) after "
+                           "each decision, band ± 2 c* (uncertainty of that mean) — the estimate of the best policy's "
+                           "expected cost, not the luckiest draw" if inc is not None else
+                           " (the run stored no model snapshots, so there is no model estimate of the best policy)")
+                        + ". Dashed lines separate the phases."))
+    if inc is not None:
+        summary["incumbent"] = {"trial": inc["trial"].tolist(), "pred_mean": inc["mean"].tolist(),
+                                "latent_sd": inc["latent_sd"].tolist()}
     stats = grid_statistics(store)
     if stats is not None and stats["theta"].shape[1] <= 2:
+        from varisk_cli.factory import make_policy
+        from varisk_cli.offline import stored_config
+
+        policy = make_policy(stored_config(store).to_dict()["policy"])
+        stats["labels"] = [policy.label(n) for n in stats["names"]]
         g = plots.grid_figure(stats, out / f"{name}_grid.png", f"{name}: sample mean and sd per grid point")
+        lo_n, hi_n = int(stats["n"].min()), int(stats["n"].max())
         figures.append((g, f"Sample mean and sd of the cost at each of {len(stats['theta'])} grid points "
-                           f"({int(stats['n'].min())}-{int(stats['n'].max())} rollouts each)."))
+                           f"({lo_n if lo_n == hi_n else f'{lo_n} to {hi_n}'} rollouts each)."))
         summary["grid"] = {"points": len(stats["theta"]), "best_mean_theta": stats["theta"][int(np.nanargmin(stats["mean"]))].tolist(),
                            "best_mean": float(np.nanmin(stats["mean"]))}
     from varisk_cli.report import extras
@@ -66,12 +82,16 @@ def build_report(stores: list[RunStore], out: Path) -> dict[str, Any]:
         sections += s
         summaries.append(summary)
     if len(stores) > 1:
-        from varisk_cli.report import extras
+        from varisk_cli.report import aggregate_plots, extras
 
         cmp_sections, cmp_summary = extras.comparison(stores, out)
-        sections = cmp_sections + sections
+        seed_sections, seed_summary = aggregate_plots.sections(stores, out)
+        sections = seed_sections + cmp_sections + sections
+        if seed_summary:
+            cmp_summary["across_seeds"] = seed_summary
         summaries.append(cmp_summary)
-    title = "varisk report: " + ", ".join(_html.escape(str(s["name"])) for s in summaries if "name" in s)
+    named = [str(s["name"]) for s in summaries if "name" in s]
+    title = "varisk report: " + (", ".join(named) if len(named) <= 4 else f"{len(named)} runs ({named[0]} … {named[-1]})")
     meta = " | ".join(f"{s['name']}: {s['run']}" for s in summaries if "run" in s)
     html_path = out / "index.html"
     html_path.write_text(page(title, sections, meta))
