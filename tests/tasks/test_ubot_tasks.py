@@ -198,3 +198,19 @@ def test_config_rejects_unknown_sim_field(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="no_such_field"):
         load_config(path, ["task.params.sim={no_such_field: 1}"])
 
+
+
+def test_spline_angles_are_offsets_from_the_arm_pose() -> None:
+    """With the arms held forward the spline's waypoint is an offset from that pose (thesis: θ_low
+    and θ_high lie on the speed boundary with Δα = α), and a spline that stays put is fixed arms."""
+    forward = [0.6, 0.0, 0.0, 0.4, 0.6, 0.0, 0.0, 0.4]
+    task = impact(momentum=6.7, sim={"arm_initial": forward})
+    ref = task.controller(SPLINES[:1])
+    theta = SPLINES[0]
+    pos, _ = ref._pitch(np.array([0]), float(theta[2]))[0]  # at t_wp: the waypoint
+    np.testing.assert_allclose(pos, np.array([0.6, 0.4]) + theta[:2])
+    held = impact(momentum=6.7, fixed_arms=True, sim={"arm_initial": forward}).rollout(SPLINES[2], np.random.default_rng(3))
+    still = task.rollout(SPLINES[2], np.random.default_rng(3))
+    assert_same(held, still)
+    with pytest.raises(UserError, match="arm_initial"):
+        impact(sim={"arm_initial": [0.6, 0.0, 0.0, 0.4, 0.5, 0.0, 0.0, 0.4]})

@@ -71,15 +71,26 @@ class HoldArms:
         return ref
 
 
-def retraction_power(q: Array, qd: Array, q_nominal: Array, params: UbotParams) -> Array:
+def retraction_power(q: Array, qd: Array, q_nominal: Array, params: UbotParams, *, kp: float | None = None,
+                     kd: float | None = None) -> Array:
     """The fixed low-gain linear position controller that retracts the arms in power mode (sec. 4.4.3),
     as power-mode commands (B, 8) in [-1, 1].
 
-    Joint torque τ = k_p (q_nominal − q) − k_d q̇ (`retract_kp`, `retract_kd`) is produced by the terminal
+    Joint torque τ = k_p (q_nominal − q) − k_d q̇ (`retract_kp`, `retract_kd`, or ``kp``/``kd``: the
+    drivers' own `arm_kp`/`arm_kd` hold the pose before a response) is produced by the terminal
     voltage v = R·τ/(K·G) + K·G·q̇ (current τ/(K·G) plus back-EMF), divided by the supply voltage.
     Shapes: q, qd (B, 8); q_nominal (8,) or (B, 8).
     """
+    kp = params.retract_kp if kp is None else kp
+    kd = params.retract_kd if kd is None else kd
     kg = params.arm_motorconst * params.arm_gear
-    tau = params.retract_kp * (q_nominal - q) - params.retract_kd * qd
+    tau = kp * (q_nominal - q) - kd * qd
     volts = params.arm_motor_resistance * tau / kg + kg * qd
     return np.clip(volts / params.supply_voltage, -1.0, 1.0)
+
+
+def hold_power(q: Array, qd: Array, q_nominal: Array, params: UbotParams) -> Array:
+    """Power-mode commands (B, 8) that hold the arms at ``q_nominal`` the way the pd-mode drivers do
+    (τ = `arm_kp`·(q_nominal − q) − `arm_kd`·q̇): before an arm response the robot stands in the same
+    `varisk_cli.sim.model.rest_pose` whichever mode its arm motors are driven in."""
+    return retraction_power(q, qd, q_nominal, params, kp=params.arm_kp, kd=params.arm_kd)

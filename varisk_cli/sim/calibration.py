@@ -106,8 +106,8 @@ TARGETS: dict[str, Target] = {
     "arms_14": Target(0.0, 0.0, "no arm policy recovers at 14 Ns (6.3)"),
 }
 
-#: Arm responses of ch. 3 tried at 6.7 Ns: [alpha_shoulder, alpha_elbow, t_wp, t_f] from the arms
-#: hanging (θ_high of sec. 3.4 and two longer backward swings).
+#: Arm responses of ch. 3 tried at 6.7 Ns: [alpha_shoulder, alpha_elbow, t_wp, t_f] as offsets from
+#: the arm pose (θ_high of sec. 3.4 and two longer backward swings).
 SPLINES = ((-0.562, -0.562, 0.16, 1.478), (-0.9, -0.5, 0.25, 1.2), (-1.2, -0.3, 0.32, 1.0))
 #: Exponential policies [lam_left, lam_right, lam_lateral] tried at 9.9 Ns.
 EXPONENTIALS = ((1, 1, 15), (2, 2, 15), (4, 4, 15), (8, 8, 15), (15, 15, 15), (8, 2, 15), (2, 2, 2), (4, 4, 1),

@@ -33,7 +33,14 @@ import numpy as np
 
 from varisk_cli.sim.arms import ArmController, ArmObs
 from varisk_cli.sim.lqr import BalanceLqr, design_lqr
-from varisk_cli.sim.model import UbotIndex, build_model, initial_state, model_index, release_angle
+from varisk_cli.sim.model import (
+    UbotIndex,
+    balance_pitch,
+    build_model,
+    initial_state,
+    model_index,
+    release_angle,
+)
 from varisk_cli.sim.motors import motor_current, ordered_sum, supply_power, terminal_power, terminal_voltage
 from varisk_cli.sim.params import UbotParams
 
@@ -51,7 +58,7 @@ class BatchResult:
 
     Attributes:
         t: (T,) sample times (s).
-        pitch: (B, T) torso pitch (rad, positive forward), true value.
+        pitch: (B, T) torso pitch from the balance posture (rad, positive forward; `balance_pitch`), true value.
         pitch_rate: (B, T) torso pitch rate (rad/s), true value.
         wheel_x: (B, T) wheel position r·(φ + θ) (m), true value.
         wheel_v: (B, T) wheel velocity (m/s), true value.
@@ -113,6 +120,10 @@ class _Loop:
         p = params
         b = len(rngs)
         self.p, self.lqr, self.ix, self.controller = p, lqr, ix, controller
+        # pitch is measured from the balance posture; the accelerometer's reading at rest there
+        # (gravity along the tilted sensor axis, -g sin θ₀) is the detector's zero
+        self.pitch0 = balance_pitch(p)
+        self.acc_rest = -9.81 * math.sin(self.pitch0) if self.pitch0 != 0.0 else 0.0
         self.momentum = np.empty(b)
         self.sway_phase = np.empty(b)
         noise = np.empty((b, n_ticks, _N_NOISE))
@@ -160,6 +171,8 @@ class _Loop:
         qs = ix.quat_sensor
         w, x, y, z = sens[:, qs], sens[:, qs + 1], sens[:, qs + 2], sens[:, qs + 3]
         pitch = np.arctan2(2.0 * (w * y - x * z), 1.0 - 2.0 * (x * x + y * y))
+        if self.pitch0 != 0.0:
+            pitch = pitch - self.pitch0
         rate = sens[:, ix.gyro_sensor + 1]
         noise = self.noise[tick]
 
@@ -167,7 +180,7 @@ class _Loop:
         if newly_failed.any():
             self.fail_time[newly_failed] = t
             self.failed |= newly_failed
-        hit = np.isinf(self.detect_time) & (sens[:, ix.acc_sensor] + noise[2] > p.impact_accel_threshold)
+        hit = np.isinf(self.detect_time) & (sens[:, ix.acc_sensor] - self.acc_rest + noise[2] > p.impact_accel_threshold)
         if hit.any():
             self.detect_time[hit] = t
 

@@ -63,21 +63,134 @@ def _motor_xml(joint: str, gear: float, k: float, r: float, i_max: float, inputs
             f'resistance="{r:.9g}" saturation="0 {i_max:.9g} 0" input="{inputs}" controller="{controller}"/>')
 
 
-def bob_pivot(p: UbotParams) -> np.ndarray:
-    """World position of the pendulum hinge, shape (3,) (m): the hanging bob rests `bob_gap` behind
-    the upright torso's back at `impact_height`."""
-    x = -(p.torso_size[0] / 2.0 + p.bob_radius + p.bob_gap)
+def bob_pivot(p: UbotParams, pitch0: float = 0.0) -> np.ndarray:
+    """World position of the pendulum hinge, shape (3,) (m): the hanging bob rests `bob_gap` (along
+    the torso's normal) behind the torso's back at `impact_height`, the robot standing in its balance
+    posture, pitched by ``pitch0`` (rad, positive forward) about the wheel axle (see `balance_pitch`)."""
+    u = -p.torso_size[0] / 2.0  # the back face, torso frame x
+    if pitch0 == 0.0:
+        x = u - (p.bob_radius + p.bob_gap)
+    else:
+        s, c = math.sin(pitch0), math.cos(pitch0)
+        w = (p.impact_height - p.wheel_radius + u * s) / c  # torso-frame height of the strike point
+        x = u * c + w * s - (p.bob_radius + p.bob_gap) / c
     return np.array([x, 0.0, p.impact_height + p.pendulum_length])
 
 
-def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd") -> str:
+@dataclass(frozen=True)
+class RestPose:
+    """The robot standing still at t = 0 (`rest_pose`).
+
+    Attributes:
+        pitch: θ₀, the balance pitch (rad, positive forward): the centre of mass is over the axle.
+        arm_q: (8,) arm joint angles at rest, `ARM_JOINTS` order: `UbotParams.arm_initial` less the
+            sag under gravity against the joint PD drivers.
+        qpos: (nq,) the whole configuration (bob hanging, base at the height where the wheel
+            contacts carry the weight).
+    """
+
+    pitch: float
+    arm_q: tuple[float, ...]
+    qpos: tuple[float, ...]
+
+
+def _pitch_quat(pitch: float) -> tuple[float, float, float, float]:
+    return (math.cos(pitch / 2.0), 0.0, math.sin(pitch / 2.0), 0.0)
+
+
+@functools.lru_cache(maxsize=16)
+def rest_pose(p: UbotParams) -> RestPose:
+    """The static equilibrium the robot starts each episode in, with its joint PD drivers holding
+    `UbotParams.arm_initial` and the LQR at rest.
+
+    Two conditions, solved together by fixed-point iteration (each converges in a few steps):
+    (1) every arm joint's driver torque balances gravity, τ_j(q) = g_j(q, θ) (MuJoCo's actuator
+    force against the bias force at zero velocity), so the arms sag below their PD set-points;
+    (2) the centre of mass is over the wheel axle: the robot above the axle is rigid for this
+    purpose (trunk yaw 0, arms held), so turning it by Δθ about the axle moves its centre of mass
+    c = (c_x, c_z) (relative to the axle) to c_x cos Δθ + c_z sin Δθ = 0, Δθ = atan2(−c_x, c_z).
+    Arms hanging give no sag and θ₀ = 0; arms held forward lean the robot back.
+    """
+    m = mujoco.MjModel.from_xml_string(ubot_xml(p, "pd", pitch0=0.0))
+    ix = model_index(m)
+    d = mujoco.MjData(m)
+    ref = np.asarray(p.arm_initial, dtype=float)
+    root = int(m.joint("root").qposadr[0])
+    dofs = ix.arm_v - ix.qvel  # arm joints' dof addresses
+    adr = ix.arm_q - 1  # and qpos addresses (the state vector starts with the time)
+    base = m.body("base").id
+    qpos = m.qpos0.copy()
+    qpos[root + 2] += 1.0  # clear of the floor: only gravity and the drivers act on the arms
+    d.ctrl[ix.arm_ctrl[:, 0]] = ref * p.arm_gear
+
+    def residual(q: np.ndarray, pitch: float) -> tuple[np.ndarray, float]:
+        qpos[adr] = q
+        qpos[root + 3:root + 7] = _pitch_quat(pitch)
+        d.qpos[:] = qpos
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        cx, _, cz = d.subtree_com[base] - d.xpos[base]
+        return d.qfrc_actuator[dofs] - d.qfrc_bias[dofs], math.atan2(-cx, cz)
+
+    q, pitch = ref.copy(), 0.0
+    torque, turn = residual(q, pitch)
+    if np.abs(torque).max() > 1e-12 or abs(turn) > 1e-12:
+        eps = 1e-6  # each joint's driver stiffness, by a central difference
+        stiff = np.empty(8)
+        for k in range(8):
+            e = np.zeros(8)
+            e[k] = eps
+            stiff[k] = (residual(q - e, 0.0)[0][k] - residual(q + e, 0.0)[0][k]) / (2.0 * eps)
+        for _ in range(200):
+            q = q + torque / stiff
+            pitch += turn
+            torque, turn = residual(q, pitch)
+            if np.abs(torque).max() < 1e-10 and abs(turn) < 1e-13:
+                break
+        else:
+            raise ValueError("no rest pose: the arm drivers cannot hold UbotParams.arm_initial against gravity")
+    # the bob hangs behind the tilted torso only in the model built for this pitch
+    standing = m if pitch == 0.0 else mujoco.MjModel.from_xml_string(ubot_xml(p, "pd", pitch0=pitch))
+    return RestPose(pitch, tuple(float(x) for x in q), tuple(float(x) for x in _standing_qpos(standing, p, q, pitch)))
+
+
+def _standing_qpos(m: mujoco.MjModel, p: UbotParams, arm_q: np.ndarray, pitch: float) -> np.ndarray:
+    """qpos with the arms at ``arm_q``, the base pitched by ``pitch`` about the axle and at the height
+    where the soft wheel contacts carry the weight (bisection on the vertical acceleration, arm
+    drivers holding `UbotParams.arm_initial`), so an episode starts without a drop."""
+    d = mujoco.MjData(m)
+    ix = model_index(m)
+    d.ctrl[ix.arm_ctrl[:, 0]] = np.asarray(p.arm_initial, dtype=float) * p.arm_gear
+    qpos = m.qpos0.copy()
+    qpos[ix.arm_q - 1] = arm_q  # the state vector's addresses start after the time
+    root = int(m.joint("root").qposadr[0])
+    if pitch != 0.0:
+        qpos[root + 3:root + 7] = _pitch_quat(pitch)
+    z_adr = root + 2
+    lo, hi = qpos[z_adr] - 0.01, qpos[z_adr]
+    for _ in range(50):
+        qpos[z_adr] = 0.5 * (lo + hi)
+        d.qpos[:] = qpos
+        mujoco.mj_forward(m, d)
+        lo, hi = (qpos[z_adr], hi) if d.qacc[2] > 0.0 else (lo, qpos[z_adr])
+    qpos[z_adr] = 0.5 * (lo + hi)
+    return qpos
+
+
+def balance_pitch(p: UbotParams) -> float:
+    """θ₀ of `rest_pose`: the pitch the robot stands at and the LQR regulates to (rad)."""
+    return rest_pose(p).pitch
+
+
+def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd", pitch0: float | None = None) -> str:
     """MJCF text of the robot + pendulum.
 
     ``arm_mode="pd"``: the arm motors take (position, velocity) set-points, tracked by a PD law in
     torque space inside the motor driver (`arm_kp`, `arm_kd`), with back-EMF and the 13.1 V limit.
     ``arm_mode="power"``: the arm motors take a raw terminal voltage (sec. 4.4.3).
     The trunk always holds its set-point; the wheels take a torque command (LQR, current-controlled
-    driver limited by the supply voltage and `wheel_current_limit`).
+    driver limited by the supply voltage and `wheel_current_limit`). The bob hangs for the balance
+    posture ``pitch0`` (default: `balance_pitch`).
     """
     r = p.wheel_radius
     dx, wy, hz = p.torso_size
@@ -98,7 +211,7 @@ def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd") -> str:
         [f'<actuatorfrc name="frc_{m}" actuator="{m}"/>' for m in MOTORS]
         + [f'<actuatorvel name="vel_{m}" actuator="{m}"/>' for m in MOTORS]
     )
-    pivot = bob_pivot(p)
+    pivot = bob_pivot(p, balance_pitch(p) if pitch0 is None else pitch0)
     wheel_armature = p.wheel_rotor_inertia * p.wheel_gear**2
     shoulder_y = wy / 2.0 + 0.04
     ts, td = p.bob_timeconst, p.bob_dampratio
@@ -266,21 +379,12 @@ def build_model(p: UbotParams, arm_mode: ArmMode = "pd") -> mujoco.MjModel:
 
 
 def upright_qpos(m: mujoco.MjModel, p: UbotParams) -> np.ndarray:
-    """qpos (nq,) of the upright robot at rest, arms at `UbotParams.arm_initial`, bob hanging, with
-    the base at the height where the soft wheel contacts carry the weight (bisection on the vertical
-    acceleration), so an episode starts without a drop."""
-    d = mujoco.MjData(m)
-    qpos = m.qpos0.copy()
-    for name, angle in zip(ARM_JOINTS, p.arm_initial, strict=True):
-        qpos[m.joint(name).qposadr[0]] = angle
-    z_adr = int(m.joint("root").qposadr[0]) + 2
-    lo, hi = qpos[z_adr] - 0.01, qpos[z_adr]
-    for _ in range(50):
-        qpos[z_adr] = 0.5 * (lo + hi)
-        d.qpos[:] = qpos
-        mujoco.mj_forward(m, d)
-        lo, hi = (qpos[z_adr], hi) if d.qacc[2] > 0.0 else (lo, qpos[z_adr])
-    qpos[z_adr] = 0.5 * (lo + hi)
+    """qpos (nq,) of the robot at rest (`rest_pose`): balance pitch, arms sagged from
+    `UbotParams.arm_initial`, bob hanging, wheels carrying the weight. ``m`` may be either arm mode
+    (both have the same bodies and joints)."""
+    qpos = np.array(rest_pose(p).qpos)
+    if qpos.shape != (m.nq,):
+        raise ValueError(f"model has nq={m.nq}, the rest pose {qpos.size}: build the model from the same UbotParams")
     return qpos
 
 

@@ -1,14 +1,14 @@
 """Arm controllers that execute the learned policies of the uBot-5 experiments (`ArmController`s).
 
 `SplineArms` (sec. 3.3.3): both arms follow the symmetric cubic-spline shoulder/elbow-pitch
-reference of `varisk_cli.policies.spline` (eqs. 3.1-3.5), tracked by the fixed joint PD controllers
+reference of `varisk_cli.policies.spline` (eqs. 3.1-3.5), its angles offsets from the arm pose, tracked by the fixed joint PD controllers
 of the motor drivers ("pd" mode); roll and yaw hold their initial angles.
 
 `ExponentialArms` (sec. 4.4.3): each joint group gets the commanded motor power τ_i(t) = e^{−λ_i t}
 of `varisk_cli.policies.exponential` as a signed terminal-voltage fraction ("power" mode), in the
 direction `direction` says for that joint; once every τ_i(t) < r the arms are retracted to the
-nominal pose by the low-gain controller `varisk_cli.sim.arms.retraction_power` (which also holds
-them before the response starts).
+nominal pose by the low-gain controller `varisk_cli.sim.arms.retraction_power`; before the response
+starts the drivers hold the rest pose with their usual PD gains (`varisk_cli.sim.arms.hold_power`).
 
 Both are evaluated once per control tick for a batch of B episodes whose responses start at
 different times. Episodes are grouped by their response time and each group is evaluated with one
@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from varisk_cli.policies import exponential, spline
-from varisk_cli.sim.arms import ArmObs, retraction_power
+from varisk_cli.sim.arms import ArmObs, hold_power, retraction_power
 from varisk_cli.sim.model import ArmMode
 from varisk_cli.sim.params import UbotParams
 
@@ -36,6 +36,7 @@ ELBOW = [3, 7]
 #: Joint group of every arm joint for the exponential policy: 0 left pitch (shoulder pitch, elbow),
 #: 1 right pitch, 2 lateral (shoulder roll and yaw of both arms, mirrored by the joint axes).
 POWER_GROUP = [0, 2, 2, 0, 1, 2, 2, 1]
+_ZERO = np.zeros(2)
 
 
 def by_response_time(t_response: Array, fn: Callable[[Array, float], Array], out: Array) -> Array:
@@ -59,10 +60,14 @@ def by_response_time(t_response: Array, fn: Callable[[Array, float], Array], out
 class SplineArms:
     """PD references (B, 2, 8) from the cubic-spline policy θ (B, 4) (sec. 3.3.3).
 
+    The waypoint angles are offsets from the nominal pose, as in the thesis: its θ_low and θ_high
+    lie on the joint-speed boundary of eqs. 3.8-3.9 with Δα = α (`varisk_cli.policies.spline`).
+
     Args:
         thetas: (B, 4) [alpha_shoulder, alpha_elbow, t_wp, t_f] per episode.
         params: the simulation parameters (the non-pitch joints hold `UbotParams.arm_initial`).
-        nominal: (2,) nominal [shoulder, elbow] pitch of both arms (rad): the spline's start and end.
+        nominal: (2,) nominal [shoulder, elbow] pitch of both arms (rad): the spline's start and end,
+            the zero of its waypoint angles.
     """
 
     mode: ArmMode = "pd"
@@ -78,7 +83,8 @@ class SplineArms:
         return out
 
     def _pitch(self, idx: Array, t: float) -> Array:
-        pos, vel = spline.reference(self.thetas[idx], t, self.nominal)  # (n, 2) each
+        pos, vel = spline.reference(self.thetas[idx], t, _ZERO)  # (n, 2) each, offsets from the pose
+        pos = pos + self.nominal
         return np.stack([pos, vel], axis=1)  # (n, 2 [pos, vel], 2 [shoulder, elbow])
 
     def __call__(self, obs: ArmObs) -> Array:
@@ -128,5 +134,10 @@ class ExponentialArms:
         tau = by_response_time(obs.t_response, self._power, np.zeros((b, 3)))
         powered = (obs.t_response >= 0.0) & np.any(tau >= self.retract_below, axis=1)
         drive = self.direction * tau[:, POWER_GROUP]
-        retract = retraction_power(obs.q, obs.qd, self.nominal, self.params)
-        return np.where(powered[:, None], drive, retract)
+        if (obs.t_response >= 0.0).all():
+            hold = retraction_power(obs.q, obs.qd, self.nominal, self.params)
+        else:  # before its response an episode's drivers hold the rest pose; after it they retract
+            hold = np.where((obs.t_response >= 0.0)[:, None],
+                            retraction_power(obs.q, obs.qd, self.nominal, self.params),
+                            hold_power(obs.q, obs.qd, self.nominal, self.params))
+        return np.where(powered[:, None], drive, hold)

@@ -6,7 +6,8 @@ of s.d. 0.1 Ns, see `varisk_cli.tasks._ubot`). About 50 ms after the IMU detects
 θ = [alpha_shoulder, alpha_elbow, t_wp, t_f] (`varisk_cli.policies.spline`, eqs. 3.1-3.5, zero
 waypoint velocities), tracked by the fixed joint PD drivers; the constraints 3.6-3.9 are checked
 before anything is simulated. The fixed-arm control policy of sec. 3.4 is any θ whose waypoint is
-the nominal pose, e.g. [0, 0, 0.5, 1.0] (the reference then never moves), or ``fixed_arms: true``.
+the nominal pose, [0, 0, t_wp, t_f] (the waypoint angles are offsets from the robot's arm pose,
+`UbotParams.arm_initial`; the reference then never moves), or ``fixed_arms: true``.
 
 Cost (eq. 3.10), over the T = 3.5 s window after the impact sampled at 100 Hz (`_ubot`)::
 
@@ -80,14 +81,18 @@ class UbotImpact(UbotTask):
     def __init__(self, params: Any, policy: Policy) -> None:
         super().__init__(params, policy)
         assert isinstance(policy, CubicSpline)
-        self.nominal = policy.nominal
-        initial = np.asarray(self.sim_params.arm_initial)
-        for name, cols, j in (("nominal_shoulder", SHOULDER_PITCH, 0), ("nominal_elbow", ELBOW, 1)):
-            if not np.all(initial[cols] == self.nominal[j]):
+        for name, j in (("nominal_shoulder", 0), ("nominal_elbow", 1)):
+            if policy.nominal[j] != 0.0:
                 raise UserError(f"policy.settings.{name}",
-                                "the spline's nominal pose must be the robot's initial arm pose, for both arms",
-                                f"set it to {initial[cols[0]]:g} (UbotParams.arm_initial) or change task.params.sim",
-                                value=float(self.nominal[j]))
+                                "the uBot-5 spline's angles are offsets from the robot's arm pose "
+                                "(UbotParams.arm_initial), so its nominal pose is 0",
+                                "leave nominal_shoulder and nominal_elbow out; move the pose with "
+                                "task.params.sim.arm_initial", value=float(policy.nominal[j]))
+        initial = np.asarray(self.sim_params.arm_initial)
+        self.nominal = initial[[SHOULDER_PITCH[0], ELBOW[0]]]
+        if not (np.all(initial[SHOULDER_PITCH] == self.nominal[0]) and np.all(initial[ELBOW] == self.nominal[1])):
+            raise UserError("task.params.sim.arm_initial", "the spline moves both arms alike, so both need the "
+                            "same shoulder and elbow pitch", "give both arms the same pose", list(initial))
 
     def controller(self, thetas: Array) -> ArmController:
         return SplineArms(thetas, self.sim_params, self.nominal)
