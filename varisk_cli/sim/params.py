@@ -261,7 +261,9 @@ SOURCES: dict[str, Source] = {
     "hand_mass": Source("identified", "0.20 × arm_mass (spherical endpoint and its mount)", (0.2, 0.6)),
     "upper_arm_length": Source("assumed", "hand hangs ~3 cm above the floor", (0.18, 0.24)),
     "forearm_length": Source("assumed", "hand hangs ~3 cm above the floor", (0.18, 0.24)),
-    "arm_initial": Source("assumed", "arms hanging; the thesis fixes the initial pose across trials (3.3.2)"),
+    "arm_initial": Source("assumed", "arms hanging; the thesis fixes the initial pose across trials (3.3.2); the "
+                          "real robot holds them forward (6.5), which measured no gain in arm authority here "
+                          "(experiments/ubot_calibration/arm_pose.py); any pose stands in its rest pose"),
     "hand_radius": Source("assumed", "spherical endpoint contact", (0.02, 0.04)),
     "supply_voltage": Source("thesis", "13.1 V system voltage (3.3.3)", (13.1, 13.1)),
     "arm_gear": Source("class", "planetary gearhead ratio of a 25-30 mm arm drive", (100.0, 250.0)),
