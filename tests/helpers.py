@@ -80,3 +80,29 @@ def store_snapshot(run: Path) -> dict[str, Any]:
         "selections": {s: plain(store.selection(s)) for s in store.selection_ids()},
         "evaluations": {e: plain(store.evaluation(e)) for e in store.evaluation_ids()},
     }
+
+
+class Crash(BaseException):
+    """Stands for a kill: not an Exception, so nothing on the way catches it."""
+
+
+class CommitCrasher:
+    """Replacements for ``hdf5._commit`` that raise `Crash` right before (``when="before"``) or right
+    after (``"after"``) the k-th commit from now; a crash right after commit k leaves the disk as a
+    crash right before commit k + 1 does."""
+
+    def __init__(self, real_commit: Any) -> None:
+        self.real_commit = real_commit
+        self.count = 0
+
+    def at(self, k: int, when: str) -> Any:
+        self.count = 0
+
+        def crashing(tmp: Path, final: Path) -> None:
+            self.count += 1
+            if self.count == k and when == "before":
+                raise Crash
+            self.real_commit(tmp, final)
+            if self.count == k:
+                raise Crash
+        return crashing

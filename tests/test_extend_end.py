@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -17,7 +16,7 @@ from varisk_cli.runner import execute
 from varisk_cli.store import hdf5
 from varisk_cli.store.run import RunStore
 
-from helpers import store_snapshot, write_config
+from helpers import CommitCrasher, Crash, store_snapshot, write_config
 
 STEPS = {"model", "final", "selection", "evaluation"}
 
@@ -31,10 +30,6 @@ def _config(folder: Path) -> Path:
         evaluation={"kappas": [1.0], "repeats": 3},
         output={"dir": str(folder / "results"), "shard_size": 2},
     )
-
-
-class _Crash(BaseException):
-    """Stands for a kill: not an Exception, so nothing on the way catches it."""
 
 
 def test_an_extension_redoes_the_end_steps_once_and_a_crash_in_it_is_resumed(tmp_path: Path,
@@ -78,26 +73,15 @@ def test_an_extension_redoes_the_end_steps_once_and_a_crash_in_it_is_resumed(tmp
     again = execute(big, run, resume=True)
     assert again.selections == [] and again.extended_from is None and store_snapshot(run) == reference
 
-    count = [0]
-
-    def crash_at(k: int, when: str) -> Any:
-        def crashing(tmp: Path, final: Path) -> None:
-            count[0] += 1
-            if count[0] == k and when == "before":
-                raise _Crash
-            real_commit(tmp, final)
-            if count[0] == k:
-                raise _Crash
-        return crashing
+    crasher = CommitCrasher(real_commit)
 
     # commit 1 is the resume's index rebuild, 2 the extension record, then trials and end steps
     for k, when in [*((k, "before") for k in range(1, len(calls) + 1)), (len(calls), "after")]:
         work = tmp_path / f"c{k}{when}"
         shutil.copytree(base, work)
         wrun = work / "results" / "ext"
-        count[0] = 0
-        monkeypatch.setattr(hdf5, "_commit", crash_at(k, when))
-        with pytest.raises(_Crash):
+        monkeypatch.setattr(hdf5, "_commit", crasher.at(k, when))
+        with pytest.raises(Crash):
             execute(big, wrun, resume=True)
         monkeypatch.setattr(hdf5, "_commit", real_commit)
         RunStore.open(wrun)  # readable after the crash

@@ -22,7 +22,7 @@ from varisk_cli.runner import execute
 from varisk_cli.store import hdf5
 from varisk_cli.store.run import RunStore
 
-from helpers import TESTS, store_snapshot, write_config
+from helpers import TESTS, CommitCrasher, Crash, store_snapshot, write_config
 
 
 def _config(folder: Path, sleep: float = 0.0, repeats: int = 6) -> Path:
@@ -35,10 +35,6 @@ def _config(folder: Path, sleep: float = 0.0, repeats: int = 6) -> Path:
         evaluation={"kappas": [1.0], "repeats": repeats},
         output={"dir": str(folder / "results"), "shard_size": 2},
     )
-
-
-class _Crash(BaseException):
-    """Stands for a kill: not an Exception, so nothing on the way catches it."""
 
 
 def test_a_crash_at_every_end_of_run_write_is_finished_by_resume(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -65,20 +61,10 @@ def test_a_crash_at_every_end_of_run_write_is_finished_by_resume(tmp_path: Path,
     template = tmp_path / "template"
     template.mkdir()
     tcfg = load_config(_config(template))
-    count = [0]
+    crasher = CommitCrasher(real_commit)
 
-    def crash_at(k: int, when: str) -> Any:
-        def crashing(tmp: Path, final: Path) -> None:
-            count[0] += 1
-            if count[0] == k and when == "before":
-                raise _Crash
-            real_commit(tmp, final)
-            if count[0] == k:
-                raise _Crash
-        return crashing
-
-    monkeypatch.setattr(hdf5, "_commit", crash_at(n_loop + 1, "before"))
-    with pytest.raises(_Crash):
+    monkeypatch.setattr(hdf5, "_commit", crasher.at(n_loop + 1, "before"))
+    with pytest.raises(Crash):
         execute(tcfg, template / "results" / "end")
     # A crash right after commit k leaves the disk as a crash right before commit k + 1 does, so
     # "before" every commit plus "after" the last one covers every instant between writes.
@@ -86,9 +72,8 @@ def test_a_crash_at_every_end_of_run_write_is_finished_by_resume(tmp_path: Path,
         work = tmp_path / f"c{k}{when}"
         shutil.copytree(template, work)
         run = work / "results" / "end"
-        count[0] = 0
-        monkeypatch.setattr(hdf5, "_commit", crash_at(k + 2, when))  # commit 1 is the resume's index rebuild
-        with pytest.raises(_Crash):
+        monkeypatch.setattr(hdf5, "_commit", crasher.at(k + 2, when))  # commit 1 is the resume's index rebuild
+        with pytest.raises(Crash):
             execute(tcfg, run, resume=True)
         monkeypatch.setattr(hdf5, "_commit", real_commit)
         RunStore.open(run)  # readable after the crash
