@@ -542,6 +542,10 @@ def resolve(cfg: ExperimentConfig) -> ExperimentConfig:
     else:
         alg_cls = get_algorithm_class(cfg.algorithm.name)
         extra = {k: v for k, v in data["algorithm"].items() if k not in ("name", "phases")}
+        if "batch" in extra and "batch" not in alg_cls.settings_doc:
+            problems.append(UserError("algorithm.batch", f"algorithm {cfg.algorithm.name!r} takes no batch size: "
+                                      f"{alg_cls.no_batch}", "remove algorithm.batch (bo, vbo and rssgd take one)",
+                                      extra.pop("batch")))
         settings, probs = _check_settings("algorithm", extra, alg_cls.settings_doc)
         problems += probs
         phases = []

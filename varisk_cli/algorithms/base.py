@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from varisk_cli.errors import UserError
 from varisk_cli.policies.base import Policy
 
 Array = np.ndarray
@@ -95,6 +96,27 @@ class Proposal:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+def check_batch(name: str, batch: Any, phases: list[PhaseSpec], *, unbatched: tuple[str, ...] = ("random",)) -> int:
+    """The batch size q of ``algorithm.batch``: a whole number >= 1, at most any batched phase's trials.
+
+    Phases whose criterion is in ``unbatched`` (``random``: a phase's uniform draws are proposed
+    together already) are not limited by q.
+
+    Raises:
+        UserError: q < 1, not a whole number, or larger than a batched phase's trials.
+    """
+    if isinstance(batch, bool) or not isinstance(batch, (int, np.integer)) or int(batch) < 1:
+        raise UserError("algorithm.batch", f"{name} needs a batch size q of at least 1 (proposals per decision)",
+                        "give a whole number >= 1; 1 proposes one trial at a time", batch)
+    q = int(batch)
+    for ph in phases:
+        if ph.criterion not in unbatched and q > ph.trials:
+            raise UserError("algorithm.batch", f"batch {q} is larger than phase {ph.index} ({ph.criterion}), "
+                            f"which has {ph.trials} trials", f"lower algorithm.batch to at most {ph.trials}, or give "
+                            f"algorithm.phases.{ph.index}.trials at least {q}", q)
+    return q
+
+
 class Algorithm(ABC):
     """Base class: settings are stored unchanged at construction; state changes only in ``propose``.
 
@@ -111,6 +133,9 @@ class Algorithm(ABC):
     #: Phase criteria the algorithm understands and their settings:
     #: ``criterion -> {key -> (default, description)}`` (keys besides ``criterion`` and ``trials``).
     phase_doc: ClassVar[dict[str, dict[str, tuple[Any, str]]]] = {}
+    #: Why ``algorithm.batch`` does not apply to an algorithm that has no ``batch`` setting
+    #: (the config validator says it, naming the field).
+    no_batch: ClassVar[str] = "it has no batch rule"
 
     def __init__(self, policy: Policy, settings: Mapping[str, Any], phases: list[PhaseSpec]) -> None:
         self.policy = policy

@@ -51,6 +51,7 @@ class CMAES(Algorithm):
     """
 
     name = "cmaes"
+    no_batch = "its batch is a generation: set algorithm.popsize (λ) instead"
     settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {
         "sigma0": (0.3, "initial step size in the unit-scaled box [0, 1]^D"),
         "popsize": (0, "population size λ; 0: cma's default 4 + 3 ln D"),
@@ -174,6 +175,8 @@ class MeanVarianceBO(Algorithm):
     """
 
     name = "mvbo"
+    no_batch = ("its batch is the r replicates of each θ, dispatched together: set algorithm.repeats instead "
+                "(several θ per decision are not implemented for its replicate-based models)")
     settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {
         "model": ({"kind": "gp", "restarts": 10}, "settings of both GPs (kind gp; restarts, log_ls_prior)"),
         "repeats": (5, "r: rollouts of every proposed θ"),

@@ -5,6 +5,8 @@ optimum as warm start), EI with ξ = xi·σ_f (Lizotte scaling; xi = 0.1 in 3.3.
 40 random starts under the policy's constraints. After the last trial, `finalize` returns the
 greedy policy maximising the probability of improvement (eq. 3.11),
 PI(θ) = Φ((μ_best − E[Ĵ(θ)]) / s(θ)), μ_best = min_i E[Ĵ(θ_i)] over the data.
+``batch: q`` proposes q EI trials per decision as VBO does (kriging believer / constant liar on
+the GP, `varisk_cli.algorithms.fantasies`).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 
 from varisk_cli.algorithms.base import History
 from varisk_cli.algorithms.registry import register_algorithm
-from varisk_cli.algorithms.vbo import MIN_DATA, ModelBased
+from varisk_cli.algorithms.vbo import BATCH_DOC, LIE_DOC, MIN_DATA, ModelBased
 from varisk_cli.modelling import (
     criterion_params,
     optimize_criterion,
@@ -36,6 +38,8 @@ class BO(ModelBased):
         "model": ({"kind": "gp", "restarts": 30},
                   "cost model: kind (gp | vhgp), restarts, log_ls_prior [mean, sd] of log length-scales"),
         "starts": (40, "random restarts of the EI optimisation (40 in 3.3.3)"),
+        "batch": (1, BATCH_DOC),
+        "batch_lie": ("mean", LIE_DOC),
     }
     phase_doc: ClassVar[dict[str, dict[str, tuple[Any, str]]]] = {
         "random": {},

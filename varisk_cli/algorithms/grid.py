@@ -52,6 +52,7 @@ class Grid(Algorithm):
     """
 
     name = "grid"
+    no_batch = "it proposes a phase's grid points together already (they are dispatched to the executor at once)"
     settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {}
     phase_doc: ClassVar[dict[str, dict[str, tuple[Any, str]]]] = {
         "grid": {

@@ -37,6 +37,7 @@ class RandomSearch(Algorithm):
     """
 
     name = "random"
+    no_batch = "it proposes a phase's trials together already (they are dispatched to the executor at once)"
     settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {}
     phase_doc: ClassVar[dict[str, dict[str, tuple[Any, str]]]] = {"random": {}}
 

@@ -22,6 +22,16 @@ updated policy. Perturbation covariance Σ = diag(sd²):
 * ``lengthscale``: sd_d = σ ℓ_d / (Π_k ℓ_k)^{1/D} with ℓ the local critic's length-scales, the
   ratio clipped to [0.2, 5] (thesis 7.1; isotropic while the critic is the global baseline).
 
+Batches (``batch: q > 1``, issue 15): an update draws q perturbations z_1..z_q around the same
+u_c, the runner evaluates them together, and the next update averages their terms,
+
+    Δu = −(η / r̃_θ) (1/q') Σ_j (Ĵ_{θ+z_j} − J̃_θ + κ (r̃_{θ+z_j} − r̃_θ)) z_j,
+
+over the q' members with a finite cost: the multi-sample weight-perturbation estimate with the
+critic as the shared baseline (eq. 5.4 with a baseline, Williams 1992; 5.2.2), whose variance
+falls as 1/q for the same step. The members record the decision (``info.batch``) that identifies
+them. ``batch: 1`` is Alg. 3 as before, draw for draw.
+
 State: the policy u_c used for a trial is stored, in physical units, in ``Proposal.info["center"]``
 and read back from ``history.info`` of the phase's last trial; the critic's ``state()`` is the
 snapshot (warm start of the next critic fit). `finalize` returns the final policy.
@@ -36,7 +46,7 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.spatial import cKDTree
 
-from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
+from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal, check_batch
 from varisk_cli.algorithms.random import random_proposals
 from varisk_cli.algorithms.registry import register_algorithm
 from varisk_cli.errors import UserError
@@ -84,6 +94,8 @@ class RSSGD(Algorithm):
         "perturbation": ("isotropic", "isotropic | diagonal | lengthscale (see the module docstring)"),
         "sigma_diag": ([], "per-parameter perturbation sds (unit-scaled) for perturbation=diagonal"),
         "min_neighbors": (5, "fewest trials in the ε-ball for a local critic; fewer: global baseline"),
+        "batch": (1, "q: perturbations per update, dispatched together and averaged in the update "
+                     "(module docstring); 1: Alg. 3 as in the thesis"),
     }
     phase_doc: ClassVar[dict[str, dict[str, tuple[Any, str]]]] = {"rssgd": {}, "random": {}}
 
@@ -101,6 +113,7 @@ class RSSGD(Algorithm):
         self.step_range = (lo, hi)
         self.kappa = float(s.get("kappa", 0.0))
         self.min_neighbors = int(s.get("min_neighbors", 5))
+        self.batch = check_batch(self.name, s.get("batch", 1), phases)
         self.perturbation = str(s.get("perturbation", "isotropic"))
         if self.perturbation not in PERTURBATIONS:
             raise UserError("algorithm.perturbation", f"unknown perturbation {self.perturbation!r}",
@@ -151,24 +164,35 @@ class RSSGD(Algorithm):
         if rows.size == 0:
             return CriticStep(self.box.to_unit(self.theta0), np.nan, np.nan, np.nan, 0.0, "none", 0, None)
         last = int(rows[-1])
+        if "batch" in history.info[last]:  # the members of the last batch (same decision)
+            members = [int(i) for i in rows if history.info[int(i)].get("batch") == history.info[last]["batch"]]
+        else:
+            members = [last]
         center = self.box.to_unit(np.asarray(history.info[last]["center"], dtype=float))
-        z = self.box.to_unit(history.theta[last]) - center
-        j_hat = float(history.cost[last])
+        Z = np.array([self.box.to_unit(history.theta[i]) - center for i in members])
+        j_hat = history.cost[members].astype(float)
         model, n_local = self.critic(history, center, rng)
         if model is None:
             y = history.cost[np.isfinite(history.cost)]
             j_tilde = float(np.mean(y)) if y.size else np.nan
-            r_tilde = r_tilde_z = float(np.std(y)) if y.size else np.nan
+            r_tilde = float(np.std(y)) if y.size else np.nan
+            r_z = np.full(len(members), r_tilde)
             kind, ls = "global", None
         else:
-            mean, sd = predictive(model, np.vstack([center, center + z]))
-            j_tilde, r_tilde, r_tilde_z = float(mean[0]), float(sd[0]), float(sd[1])
+            mean, sd = predictive(model, np.vstack([center, center + Z]))
+            j_tilde, r_tilde, r_z = float(mean[0]), float(sd[0]), sd[1:]
             kind, ls = "local", np.asarray(model.lengthscales_, dtype=float)
+        r_tilde_z = float(r_z[0]) if len(members) == 1 else float(np.mean(r_z))
         lo, hi = self.step_range
         step = hi if not r_tilde > 0 else float(np.clip(self.eta / r_tilde, lo, hi))
-        if not np.isfinite(j_hat):
+        ok = np.isfinite(j_hat)
+        if not ok.any():
             return CriticStep(center, j_tilde, r_tilde, r_tilde_z, 0.0, kind, n_local, ls)
-        delta = -step * (j_hat - j_tilde + self.kappa * (r_tilde_z - r_tilde)) * z
+        if len(members) == 1:  # Alg. 3 (eq. 5.14), exactly as before batches existed
+            delta = -step * (float(j_hat[0]) - j_tilde + self.kappa * (float(r_z[0]) - r_tilde)) * Z[0]
+        else:  # the average over the batch's finite members (module docstring)
+            terms = (j_hat[ok] - j_tilde + self.kappa * (r_z[ok] - r_tilde))[:, None] * Z[ok]
+            delta = -step * terms.mean(axis=0)
         return CriticStep(self._feasible_unit(center + delta), j_tilde, r_tilde, r_tilde_z, step, kind,
                           n_local, ls)
 
@@ -183,17 +207,27 @@ class RSSGD(Algorithm):
 
     def propose(self, history: History, phase: PhaseSpec, n_max: int,
                 rng: np.random.Generator) -> list[Proposal]:
-        """One perturbed trial θ + z around the updated policy (``random`` phases: ``n_max`` uniform)."""
+        """``min(batch, n_max)`` perturbed trials θ + z_j around the updated policy (``random``
+        phases: ``n_max`` uniform); z_j is row j of one (q, D) standard-normal draw."""
         r_fit, r_z, r_rand = rng.spawn(3)
         if phase.criterion == "random":
             return random_proposals(self.policy, max(1, n_max), r_rand)
         st = self.update(history, phase.index, r_fit)
-        z = r_z.standard_normal(self.policy.dim) * self.perturbation_sd(st.lengthscales)
-        theta = self.box.from_unit(self._feasible_unit(st.center + z))
-        info = {"center": [float(v) for v in self.box.from_unit(st.center)], "critic": st.critic,
-                "n_local": st.n_local, "j_tilde": st.j_tilde, "r_tilde": st.r_tilde,
-                "r_tilde_z": st.r_tilde_z, "step": st.step}
-        return [Proposal(theta=theta, criterion="rssgd", kappa=self.kappa, info=info)]
+        n = max(1, min(self.batch, n_max))
+        sd = self.perturbation_sd(st.lengthscales)
+        zs = [r_z.standard_normal(self.policy.dim) * sd] if n == 1 else list(
+            r_z.standard_normal((n, self.policy.dim)) * sd)
+        center = [float(v) for v in self.box.from_unit(st.center)]
+        props = []
+        for j, z in enumerate(zs):
+            theta = self.box.from_unit(self._feasible_unit(st.center + z))
+            info: dict[str, Any] = {"center": center, "critic": st.critic, "n_local": st.n_local,
+                                    "j_tilde": st.j_tilde, "r_tilde": st.r_tilde, "r_tilde_z": st.r_tilde_z,
+                                    "step": st.step}
+            if n > 1:
+                info.update({"batch": len(history), "batch_member": j})
+            props.append(Proposal(theta=theta, criterion="rssgd", kappa=self.kappa, info=info))
+        return props
 
     def finalize(self, history: History, rng: np.random.Generator) -> list[dict[str, Any]]:
         """The learned policy: the update after the last trial of the last ``rssgd`` phase."""

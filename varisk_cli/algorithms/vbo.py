@@ -13,8 +13,13 @@ constraints with multi-start SLSQP:
 * ``random``: N0 uniform initial trials.
 
 ε-random sampling (4.3.4.2): with probability ``epsilon`` an ``ei``/``eri`` trial is drawn
-uniformly instead (recorded as criterion ``random`` with ``info.epsilon_random``). So is a
-model-based trial while fewer than `MIN_DATA` trials have a finite cost (``info.too_few_data``).
+uniformly instead (recorded with ``info.epsilon_random``). So is a model-based trial while fewer
+than `MIN_DATA` trials have a finite cost (``info.too_few_data``).
+
+Batches (``batch: q > 1``, issue 15): each decision of a model-based phase proposes q trials,
+which the runner evaluates together; members after the first optimise the criterion on the fit
+of that decision conditioned on the earlier members (kriging believer / constant liar,
+`varisk_cli.algorithms.fantasies`). ``batch: 1`` is Alg. 2 as before, draw for draw.
 """
 
 from __future__ import annotations
@@ -24,7 +29,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal
+from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal, check_batch
+from varisk_cli.algorithms.fantasies import LIES, Fantasised
 from varisk_cli.algorithms.random import random_proposals
 from varisk_cli.algorithms.registry import register_algorithm
 from varisk_cli.criteria import SPREADS
@@ -63,6 +69,12 @@ class ModelBased(Algorithm):
         self.model_settings = {**self.default_model, **dict(self.settings.get("model") or {})}
         build_model(self.model_settings)
         self.starts = int(self.settings.get("starts", self.default_starts))
+        self.batch = check_batch(self.name, self.settings.get("batch", 1), phases)
+        self.batch_lie = str(self.settings.get("batch_lie", "mean"))
+        if self.batch_lie not in LIES:
+            raise UserError("algorithm.batch_lie", f"unknown lie {self.batch_lie!r}",
+                            f"choose one of {list(LIES)}: mean (kriging believer) or max (constant liar)",
+                            self.batch_lie)
         known = set(self.phase_doc)
         for ph in phases:
             if ph.criterion not in known:
@@ -95,44 +107,83 @@ class ModelBased(Algorithm):
 
     def propose(self, history: History, phase: PhaseSpec, n_max: int,
                 rng: np.random.Generator) -> list[Proposal]:
-        """One model-based proposal (``random`` phases: ``n_max`` uniform ones)."""
+        """``min(batch, n_max)`` model-based proposals (``random`` phases: ``n_max`` uniform ones).
+
+        Member 0 is the proposal of ``batch: 1``, from the same rng children. Members j >= 1 take
+        their ε, κ, optimiser and uniform draws from children of a second spawn of the decision's
+        rng, and optimise the criterion on the one fit of the decision conditioned on members
+        0..j−1 (`Fantasised`, lie ``batch_lie``).
+        """
         r_eps, r_kappa, r_fit, r_opt, r_rand = rng.spawn(5)
         if phase.criterion == "random":
             return random_proposals(self.policy, max(1, n_max), r_rand)
         settings = {**{k: v[0] for k, v in self.phase_doc[phase.criterion].items()}, **phase.settings}
+        n = max(1, min(self.batch, n_max))
+        streams: list[list[np.random.Generator]] = [[r_eps, r_kappa, r_opt, r_rand]]
+        streams += [child.spawn(4) for child in (rng.spawn(n - 1) if n > 1 else [])]
+        fitted: list[tuple[Any, np.ndarray]] = []
+
+        def fit_once() -> tuple[Any, np.ndarray]:
+            if not fitted:
+                fitted.append(self.fit(history, r_fit))
+            return fitted[0]
+
+        props: list[Proposal] = []
+        for j, (re_, rk, ro, rr) in enumerate(streams):
+            pending = np.array([p.theta for p in props]) if props else None
+            prop = self._member(history, phase, settings, re_, rk, ro, rr, fit_once, pending)
+            if n > 1:
+                prop.info.update({"batch_member": j, "batch_lie": self.batch_lie})
+            props.append(prop)
+        return props
+
+    def _member(self, history: History, phase: PhaseSpec, settings: Mapping[str, Any],
+                r_eps: np.random.Generator, r_kappa: np.random.Generator, r_opt: np.random.Generator,
+                r_rand: np.random.Generator, fit_once: Any, pending: np.ndarray | None) -> Proposal:
+        """One proposal; ``pending`` (k, D): the batch's earlier members, physical units."""
         eps = float(settings.get("epsilon", 0.0))
         kappa_draw = float(r_kappa.standard_normal())
         if r_eps.random() < eps:
-            props = random_proposals(self.policy, 1, r_rand)
-            props[0].info = {"epsilon_random": True, "phase_criterion": phase.criterion}
-            return props
+            prop = random_proposals(self.policy, 1, r_rand)[0]
+            prop.info = {"epsilon_random": True, "phase_criterion": phase.criterion}
+            return prop
         if int(np.isfinite(history.cost).sum()) < MIN_DATA:
-            props = random_proposals(self.policy, 1, r_rand)
-            props[0].info = {"too_few_data": True, "phase_criterion": phase.criterion}
-            return props
+            prop = random_proposals(self.policy, 1, r_rand)[0]
+            prop.info = {"too_few_data": True, "phase_criterion": phase.criterion}
+            return prop
         crit, kappa = phase.criterion, float("nan")
         if crit == "rcb":
             kappa = float(settings.get("kappa_mean", 0.0)) + float(settings["kappa_sd"]) * kappa_draw
             crit = "cb"
         elif crit in ("cb", "eri"):
             kappa = float(settings["kappa"])
-        model, X = self.fit(history, r_fit)
-        params = criterion_params(crit, model, X, kappa=0.0 if np.isnan(kappa) else kappa,
+        model, X = fit_once()
+        box = unit_box(self.policy)
+        incumbents = X
+        if pending is not None:
+            F = box.to_unit(pending)
+            model = Fantasised(model, F, self.batch_lie)
+            incumbents = np.vstack([X, F])  # the fantasies count as data (Ginsbourger et al. 2010)
+        params = criterion_params(crit, model, incumbents, kappa=0.0 if np.isnan(kappa) else kappa,
                                   xi=float(settings.get("xi", 0.0)), alpha=settings.get("alpha"),
                                   spread=settings.get("spread"))
         u, value = optimize_criterion(crit, model, params, self.policy, starts=self.starts, rng=r_opt,
                                       candidates=X)
         theta = to_feasible_theta(self.policy, u)
-        mean, sd = predictive(model, unit_box(self.policy).to_unit(theta)[None])
+        mean, sd = predictive(model, box.to_unit(theta)[None])
         info: dict[str, Any] = {"criterion_value": value, "pred_mean": float(mean[0]),
                                 "pred_sd": float(sd[0]), "n_data": int(X.shape[0])}
         info.update({k: v if isinstance(v, str) else float(v) for k, v in params.items()})
-        return [Proposal(theta=theta, criterion=phase.criterion, kappa=kappa, info=info)]
+        return Proposal(theta=theta, criterion=phase.criterion, kappa=kappa, info=info)
 
 
 _SPREAD_DOC = ("what the spread prices: total (thesis, V_q = c*² + E e^g) or noise (the outcomes' "
                "spread E e^g only, not the model's uncertainty about the mean)")
 _MODEL_DOC = "cost model: kind (vhgp | gp), restarts, log_ls_prior [mean, sd] of log length-scales"
+BATCH_DOC = ("q: proposals per decision of a model-based phase, dispatched together (kriging believer / "
+             "constant liar, algorithms/fantasies.py); 1: one at a time (Alg. 1/2)")
+LIE_DOC = ("fantasy cost of a batch's pending trials: mean (kriging believer) or max (constant liar at the "
+           "largest observed cost; use it for cb/var/cvar phases)")
 
 
 @register_algorithm
@@ -143,6 +194,8 @@ class VBO(ModelBased):
     settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {
         "model": ({"kind": "vhgp", "restarts": 10}, _MODEL_DOC),
         "starts": (25, "random restarts of the criterion optimisation (25 in 4.3.1)"),
+        "batch": (1, BATCH_DOC),
+        "batch_lie": ("mean", LIE_DOC),
     }
     phase_doc: ClassVar[dict[str, dict[str, tuple[Any, str]]]] = {
         "random": {},
