@@ -33,6 +33,14 @@ def run_chunk(spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[
     return task.rollout_batch(np.asarray(thetas, dtype=float), [rng_from_seed(s) for s in seeds])
 
 
+def build_check(spec: TaskSpec) -> str:
+    """Build the task here and return where varisk was imported from (run on every Dask worker)."""
+    import varisk_cli
+
+    build_task(spec)
+    return str(varisk_cli.__file__)
+
+
 def _chunks(n: int, parts: int) -> list[slice]:
     parts = max(1, min(parts, n))
     edges = np.linspace(0, n, parts + 1).round().astype(int)
@@ -85,6 +93,7 @@ class DaskExecutor:
         except ImportError:
             raise UserError("--executor", "dask is not installed", "pip install 'varisk[dask]'") from None
         self._cluster: Any = None
+        self.address = address
         if address:
             try:
                 self._client = Client(address, timeout="10s")
@@ -97,6 +106,21 @@ class DaskExecutor:
                                          host="127.0.0.1", dashboard_address=None)
             self._client = Client(self._cluster)
             self.workers = workers
+
+    def check(self, spec: TaskSpec) -> None:
+        """Every worker must build the task (varisk, the user's module, the MJCF assets) before a
+        run is created: a worker that cannot is refused up front, with nothing written."""
+        if self._cluster is not None:
+            return  # local workers share this interpreter's installation
+        try:
+            self._client.run(build_check, spec)
+        except UserError as exc:
+            raise UserError("--address", f"a worker of the Dask cluster at {self.address} cannot build the task: "
+                            f"{exc.message}", "install varisk (pip install 'varisk[dask]') and the task's module on "
+                            "every worker, e.g. start `dask worker` with the same PYTHONPATH as varisk") from None
+        except ImportError as exc:
+            raise UserError("--address", f"a worker of the Dask cluster at {self.address} cannot import varisk: {exc}",
+                            "install varisk (pip install 'varisk[dask]') in every worker's environment") from None
 
     def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]:
         futs = [self._client.submit(run_chunk, spec, thetas[s], list(seeds[s]), pure=False)

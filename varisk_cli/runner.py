@@ -276,6 +276,9 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
     own = executor is None
     ex = executor or make_executor(cfg.executor.kind, cfg.executor.workers, cfg.executor.address)
     try:
+        check = getattr(ex, "check", None)
+        if check is not None:  # e.g. every Dask worker can build the task, before anything is written
+            check(spec)
         return _execute(cfg, run_dir, resume, force, ex, spec, task, policy, algorithm, weights, term_names,
                         progress, note or (lambda msg: None), wait, started, invocation or {})
     finally:

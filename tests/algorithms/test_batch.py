@@ -231,3 +231,28 @@ def test_serial_process_and_dask_give_identical_tables_for_q4(tmp_path: Path) ->
     assert list(tables["serial"]["batch_size"][4:]) == [4] * 12
     _same(tables["serial"], tables["process"])
     _same(tables["serial"], tables["dask"])
+
+
+@pytest.mark.slow
+def test_a_scheduler_whose_workers_cannot_build_the_task_is_refused_before_anything_runs() -> None:
+    from distributed import LocalCluster
+
+    from varisk_cli.errors import UserError
+    from varisk_cli.executors import DaskExecutor
+    from varisk_cli.factory import TaskSpec
+
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None)
+    try:
+        ex = DaskExecutor(1, cluster.scheduler_address)  # as `--address`: the workers are not ours
+        try:
+            good = TaskSpec("synthetic_two_minima", "{}", json.dumps({"kind": "scalar", "bounds": {"x": [0, 1]}}))
+            ex.check(good)
+            bad = TaskSpec("python", json.dumps({"function": "no_such_module_15:f", "terms": ["cost"]}),
+                           json.dumps({"kind": "scalar", "bounds": {"x": [0, 1]}}))
+            with pytest.raises(UserError, match="cannot build the task: cannot import module 'no_such_module_15'"):
+                ex.check(bad)
+        finally:
+            ex.close()
+    finally:
+        cluster.close()
