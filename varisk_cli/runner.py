@@ -158,6 +158,7 @@ def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: boo
         if old != cfg.comparable():
             budget = _extension(old, cfg.comparable())
             if budget is not None:
+                _check_batch_extension(old)
                 return budget
             diff = _first_difference(old, cfg.comparable())
             raise UserError("--resume", f"the config differs from the one stored in {run_dir} (first difference: {diff})",
@@ -189,6 +190,18 @@ def _extension(old: dict[str, Any], new: dict[str, Any]) -> int | None:
     grown = json.loads(json.dumps(old))
     grown["algorithm"]["phases"][-1]["trials"] = pn[-1]["trials"]
     return sum(int(p["trials"]) for p in po) if grown == new else None
+
+
+def _check_batch_extension(old: dict[str, Any]) -> None:
+    """An extension is the run of the larger budget only if the old last phase ended on a full
+    batch: otherwise that run would have proposed a larger batch at the old last decision."""
+    q = int(old["algorithm"].get("batch", 1) or 1)
+    last = old["algorithm"]["phases"][-1]
+    if q > 1 and last["criterion"] != "random" and int(last["trials"]) % q:
+        raise UserError("--resume", f"the last phase's {last['trials']} trials end inside a batch of algorithm.batch={q}, "
+                        "so the extended run would not be the run of the larger budget from the start (that run "
+                        "proposes a full batch where this one proposed a cut one)",
+                        f"start a new run with the larger budget, or extend a run whose last phase has a multiple of {q} trials")
 
 
 def _first_difference(a: Any, b: Any, path: str = "") -> str:

@@ -256,3 +256,22 @@ def test_a_scheduler_whose_workers_cannot_build_the_task_is_refused_before_anyth
             ex.close()
     finally:
         cluster.close()
+
+
+def test_extending_a_batched_run_equals_the_larger_budget_and_a_cut_batch_is_refused(tmp_path: Path) -> None:
+    from varisk_cli.errors import UserError
+
+    cfg = _batch_config(tmp_path)  # last phase rcb: 4 trials, batch 4
+    ext = execute(cfg, tmp_path / "ext").run_dir
+    bigger = load_config(write_config(tmp_path, name="b2", seed=7, algorithm={
+        **cfg.to_dict()["algorithm"], "phases": [*cfg.to_dict()["algorithm"]["phases"][:2],
+                                                 {**cfg.to_dict()["algorithm"]["phases"][2], "trials": 10}]},
+        output={"dir": str(tmp_path / "results")}), ["name=b"])
+    execute(bigger, ext, resume=True)
+    _same(_table(execute(bigger, tmp_path / "ref").run_dir), _table(ext))
+    even_bigger = load_config(write_config(tmp_path, name="b3", seed=7, algorithm={
+        **bigger.to_dict()["algorithm"], "phases": [*bigger.to_dict()["algorithm"]["phases"][:2],
+                                                    {**bigger.to_dict()["algorithm"]["phases"][2], "trials": 12}]},
+        output={"dir": str(tmp_path / "results")}), ["name=b"])
+    with pytest.raises(UserError, match="end inside a batch of algorithm.batch=4"):
+        execute(even_bigger, ext, resume=True)  # 10 trials ended on a cut batch of 2
