@@ -273,5 +273,5 @@ def test_extending_a_batched_run_equals_the_larger_budget_and_a_cut_batch_is_ref
         **bigger.to_dict()["algorithm"], "phases": [*bigger.to_dict()["algorithm"]["phases"][:2],
                                                     {**bigger.to_dict()["algorithm"]["phases"][2], "trials": 12}]},
         output={"dir": str(tmp_path / "results")}), ["name=b"])
-    with pytest.raises(UserError, match="end inside a batch of algorithm.batch=4"):
+    with pytest.raises(UserError, match=r"end inside a batch of algorithm\.batch=4"):
         execute(even_bigger, ext, resume=True)  # 10 trials ended on a cut batch of 2
