@@ -275,3 +275,50 @@ def test_extending_a_batched_run_equals_the_larger_budget_and_a_cut_batch_is_ref
         output={"dir": str(tmp_path / "results")}), ["name=b"])
     with pytest.raises(UserError, match=r"end inside a batch of algorithm\.batch=4"):
         execute(even_bigger, ext, resume=True)  # 10 trials ended on a cut batch of 2
+
+
+@pytest.mark.slow
+def test_sigkill_inside_a_batch_then_resume_gives_the_uninterrupted_table(tmp_path: Path) -> None:
+    """A real `varisk run` killed once the store holds part of a batch (shards of 2, batches of 4)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from helpers import TESTS
+
+    def config(folder: Path) -> Path:
+        return write_config(folder, name="kb", seed=5,
+                            task={"name": "python", "params": {"function": "userfuncs:quadratic",
+                                                               "terms": ["cost", "energy"], "kwargs": {"sleep": 0.2}}},
+                            algorithm={"name": "vbo", "model": {"kind": "gp", "restarts": 2}, "starts": 6, "batch": 4,
+                                       "phases": [{"criterion": "random", "trials": 4},
+                                                  {"criterion": "ei", "trials": 8, "epsilon": 0.0}]},
+                            output={"dir": str(folder / "results"), "shard_size": 2})
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
+
+    def varisk(*args: str) -> subprocess.Popen[bytes]:
+        return subprocess.Popen([sys.executable, "-m", "varisk_cli", *args], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+    (tmp_path / "ref").mkdir()
+    assert varisk("run", str(config(tmp_path / "ref")), "-q").wait(timeout=300) == 0
+    reference = _table(tmp_path / "ref" / "results" / "kb")
+    (tmp_path / "kill").mkdir()
+    cfg = config(tmp_path / "kill")
+    run = tmp_path / "kill" / "results" / "kb"
+    proc = varisk("run", str(cfg), "-q")
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:  # shards 0-1: random phase; 2: first half of a batch
+        if len(list((run / "shards").glob("shard_*.h5"))) >= 3:
+            break
+        time.sleep(0.002)
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL, "the run finished before it could be killed"
+    recovered, _ = RunStore.open(run).rebuild_index()
+    print(f"killed with {recovered} trials stored (a batch of 4 starts at 4 and at 8)")
+    assert 4 < recovered < 12  # inside the ei phase; 6 when the kill lands in the first batch (0.4 s a shard)
+    assert varisk("run", str(cfg), "-q", "--resume").wait(timeout=300) == 0
+    _same(reference, _table(run))
