@@ -13,8 +13,8 @@ constraints with multi-start SLSQP:
 * ``random``: N0 uniform initial trials.
 
 ε-random sampling (4.3.4.2): with probability ``epsilon`` an ``ei``/``eri`` trial is drawn
-uniformly instead (recorded with ``info.epsilon_random``). So is a model-based trial while fewer
-than `MIN_DATA` trials have a finite cost (``info.too_few_data``).
+uniformly instead (recorded as criterion ``random`` with ``info.epsilon_random``). So is a
+model-based trial while fewer than `MIN_DATA` trials have a finite cost (``info.too_few_data``).
 
 Batches (``batch: q > 1``, issue 15): each decision of a model-based phase proposes q trials,
 which the runner evaluates together; members after the first optimise the criterion on the fit
