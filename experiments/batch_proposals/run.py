@@ -139,6 +139,7 @@ def tables(runs: list[dict[str, Any]], ubot: list[dict[str, Any]]) -> str:
     """Markdown: regret (mean over the problem's κ per run; median [IQR] over seeds) vs trials and
     vs decisions, the per-κ regret at N = 32, and the uBot wall times."""
     lines = []
+    last = TRIAL_POINTS[-1]
     for problem, spec in PROBLEMS.items():
         ks = [f"{k:g}" for k in spec["kappas"]]
         rs = [r for r in runs if r["problem"] == problem]
@@ -147,8 +148,10 @@ def tables(runs: list[dict[str, Any]], ubot: list[dict[str, Any]]) -> str:
         n_seeds = len({r["seed"] for r in rs})
         lines += [f"**{problem}** — true CB(κ) regret averaged over κ ∈ {{{', '.join(ks)}}}, median [25 %, 75 %] "
                   f"over {n_seeds} seeds", "",
-                  "| q | N = 16 | N = 24 | N = 32 | after 1 EI decision | 2 | 3 | decisions to N = 32 | run s (median) |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  "| q | " + " | ".join(f"N = {n}" for n in TRIAL_POINTS) + " | after "
+                  + " | ".join(f"{d} EI decision{'s' if d > 1 else ''}" for d in DECISION_POINTS)
+                  + f" | decisions to N = {last} | run s (median) |",
+                  "|---|" + "---|" * (len(TRIAL_POINTS) + len(DECISION_POINTS) + 2)]
         for q in QS:
             rq = [r for r in rs if r["q"] == q]
             if not rq:
@@ -161,12 +164,12 @@ def tables(runs: list[dict[str, Any]], ubot: list[dict[str, Any]]) -> str:
             by_d = [_stats([avg(r, N0 + q * d) for r in rq]) for d in DECISION_POINTS]
             lines.append(f"| {q} | " + " | ".join(by_n + by_d) + f" | {rq[0]['decisions']} | "
                          f"{np.median([r['run_s'] for r in rq]):.1f} |")
-        lines += ["", "per κ at N = 32 (median [25 %, 75 %]):", "",
+        lines += ["", f"per κ at N = {last} (median [25 %, 75 %]):", "",
                   "| q | " + " | ".join(f"κ = {k}" for k in ks) + " |", "|---|" + "---|" * len(ks)]
         for q in QS:
             rq = [r for r in rs if r["q"] == q]
             if rq:
-                lines.append(f"| {q} | " + " | ".join(_stats([r["points"]["32"]["regret"][k] for r in rq]) for k in ks) + " |")
+                lines.append(f"| {q} | " + " | ".join(_stats([r["points"][str(last)]["regret"][k] for r in rq]) for k in ks) + " |")
         lines.append("")
     if ubot:
         lines += ["**ubot_variable_risk** (24 trials: 8 random + 8 EI + 8 randomised CB, seed 0)", "",
