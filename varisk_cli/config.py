@@ -541,9 +541,12 @@ def resolve(cfg: ExperimentConfig) -> ExperimentConfig:
         problems.append(_unknown("algorithm.name", "algorithm", cfg.algorithm.name, algorithm_names()))
     else:
         alg_cls = get_algorithm_class(cfg.algorithm.name)
-        extra = {k: v for k, v in data["algorithm"].items() if k not in ("name", "phases")}
+        extra = {k: v for k, v in data["algorithm"].items() if k not in ("name", "phases", "start")}
         settings, probs = _check_settings("algorithm", extra, alg_cls.settings_doc)
         problems += probs
+        start = data["algorithm"].get("start")
+        if start is not None:  # a policy of another run's selection (references.resolve_start)
+            start = _start(start, cfg, data, alg_cls, settings, problems)
         phases = []
         for i, ph in enumerate(cfg.algorithm.phases):
             pdata = ph.model_dump()
@@ -557,7 +560,8 @@ def resolve(cfg: ExperimentConfig) -> ExperimentConfig:
             psettings, probs = _check_settings(f"algorithm.phases.{i}", pdata, alg_cls.phase_doc[crit])
             problems += probs
             phases.append({"criterion": crit, "trials": trials, **psettings})
-        data["algorithm"] = {"name": cfg.algorithm.name, **settings, "phases": phases}
+        data["algorithm"] = {"name": cfg.algorithm.name, **settings, **({"start": start} if start else {}),
+                             "phases": phases}
 
     if cfg.evaluation.kappas:
         from varisk_cli.criteria import CRITERIA
@@ -572,6 +576,27 @@ def resolve(cfg: ExperimentConfig) -> ExperimentConfig:
         raise ConfigError(_problems_from(err)) from None
     _construct(resolved)
     return resolved
+
+
+def _start(value: Any, cfg: ExperimentConfig, data: dict[str, Any], alg_cls: Any, settings: dict[str, Any],
+           problems: list[UserError]) -> dict[str, Any] | None:
+    """Resolve ``algorithm.start`` into the algorithm's ``theta0`` (UserErrors go to ``problems``)."""
+    from varisk_cli.references import resolve_start
+
+    if "theta0" not in alg_cls.settings_doc:
+        problems.append(UserError("algorithm.start", f"algorithm {cfg.algorithm.name!r} takes no initial policy",
+                                  "start from a stored selection with rssgd or cmaes"))
+        return None
+    if not data["policy"].get("bounds"):
+        return None  # the policy section is wrong; that problem is reported already
+    try:
+        out = resolve_start(value, task=cfg.task.name, policy=data["policy"], theta0=settings.get("theta0"),
+                            dim=len(data["policy"]["bounds"]))
+    except UserError as err:
+        problems.append(err)
+        return None
+    settings["theta0"] = list(out["theta"])
+    return out
 
 
 def _construct(cfg: ExperimentConfig) -> None:

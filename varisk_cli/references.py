@@ -198,3 +198,37 @@ def check_compatible(stored: StoredPolicy, *, policy: Mapping[str, Any], field: 
         k = diff[0]
         raise UserError(f"{field}.run", f"bounds of {k!r} differ: referenced {theirs[k]}, this run {mine[k]}",
                         "use the same policy bounds as the referenced run", stored.run)
+
+
+def resolve_start(value: Any, *, task: str, policy: Mapping[str, Any], theta0: Any, dim: int,
+                  field: str = "algorithm.start") -> dict[str, Any]:
+    """``algorithm.start`` resolved: the referenced policy, checked against this run's task and
+    policy, as `StoredPolicy.as_config` (θ included). An already resolved mapping (one holding
+    ``theta``, as a stored run's resolved config does) is kept without reading the other run again,
+    so a run stays resumable after the run it started from has moved. ``theta0`` (the algorithm's
+    own start) must be empty or equal to the referenced θ."""
+    if isinstance(value, Mapping) and "theta" in value:
+        theta = value.get("theta")
+        if (not isinstance(theta, list) or len(theta) != dim
+                or not all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in theta)):
+            raise UserError(f"{field}.theta", f"a resolved start needs {dim} finite numbers",
+                            "drop theta to resolve the reference again", theta)
+        out = {k: value.get(k) for k in ("run", "selection", "row", "kappa")} | {"theta": [float(x) for x in theta]}
+    else:
+        stored = resolve(value, field)
+        check_compatible(stored, policy=policy, field=field, task=task)
+        out = stored.as_config()
+    given = list(theta0 or [])
+    if given and not np.allclose(np.asarray(given, dtype=float), np.asarray(out["theta"], dtype=float), rtol=0, atol=1e-12):
+        raise UserError(f"{field}", "both algorithm.start and algorithm.theta0 give the initial policy",
+                        "drop theta0 (the start's θ becomes it)", given)
+    return out
+
+
+def start_provenance(start: Mapping[str, Any] | None) -> dict[str, str]:
+    """Provenance entries ``start.run``, ``start.selection``, ``start.row``, ``start.kappa``,
+    ``start.theta`` of a resolved ``algorithm.start`` (none without one)."""
+    if not start:
+        return {}
+    return {f"start.{k}": (repr(start.get(k)) if k in ("kappa", "theta") else str(start.get(k)))
+            for k in ("run", "selection", "row", "kappa", "theta")}

@@ -32,6 +32,7 @@ from varisk_cli.config import ExperimentConfig, parse
 from varisk_cli.errors import RunInterrupted, UserError
 from varisk_cli.executors import Executor, make_executor
 from varisk_cli.factory import build_task, make_algorithm, make_policy, phase_specs, task_spec
+from varisk_cli.references import start_provenance
 from varisk_cli.seeding import proposal_rng, rollout_seed
 from varisk_cli.store.lock import RunLock
 from varisk_cli.store.provenance import provenance
@@ -312,7 +313,8 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
                 store = RunStore.create(
                     run_dir, name=cfg.name, config_yaml=cfg.to_yaml(), config_hash=cfg.digest(), seed=cfg.seed,
                     task=cfg.task.name, algorithm=cfg.algorithm.name, theta_names=list(policy.names),
-                    term_names=term_names, weights=weights, provenance=provenance(task.provenance() | invocation),
+                    term_names=term_names, weights=weights, provenance=provenance(task.provenance() | invocation
+                                                      | start_provenance(cfg.to_dict()["algorithm"].get("start"))),
                 )
                 resumed_from = 0
         except UserError:

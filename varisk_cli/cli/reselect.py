@@ -78,7 +78,7 @@ def command(
     spread: Annotated[str | None, typer.Option("--spread", help="What cb/var/cvar price: total (thesis, default) or noise (outcomes only, not the model's uncertainty).")] = None,
     weight: Annotated[list[str] | None, typer.Option("--weight", help="Reweight a cost term, term=w (repeatable); refits the model.")] = None,
     local: Annotated[bool, typer.Option("--local", help="Optimise locally around --center (Alg. 4).")] = False,
-    center: Annotated[str, typer.Option("--center", help="`best` (lowest-cost trial) or θ as comma-separated values.")] = "best",
+    center: Annotated[str, typer.Option("--center", help="`best` (lowest-cost trial), `final` (RSSGD's learned policy) or θ as comma-separated values.")] = "best",
     radius: Annotated[float | None, typer.Option("--radius", help="Neighbourhood radius ε in unit-scaled parameter space.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the selection as JSON.")] = False,
 ) -> None:
@@ -108,7 +108,13 @@ def command(
     weights = parse_weights(weight or [])
     c = None
     if local:
-        if center == "best":
+        if center == "final":  # the algorithm's learned policy (RSSGD's last update), thesis 5.3.2
+            from varisk_cli.offline import final_rssgd_policy
+
+            c = final_rssgd_policy(store)
+            if c is None:
+                raise UserError("--center", "the run has no final RSSGD policy", "give --center best or θ values", center)
+        elif center == "best":
             # "best" under the costs this selection uses: --weight'ed ones when given
             from varisk_cli.offline import check_weights
 

@@ -28,6 +28,7 @@ def command(
     out: Annotated[Path | None, typer.Option("--out", help="Run folder (default: output.dir/name); with -m, the sweep folder.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
     wait: Annotated[float, typer.Option("--wait", min=0, help="Seconds to wait for another writer of the run to finish.")] = 0.0,
+    from_: Annotated[str | None, typer.Option("--from", help="Start from a policy another run selected: RUN:SELECTION[:ROW] (sets algorithm.start; rssgd, cmaes).")] = None,
 ) -> None:
     """Run the experiment of CONFIG; every rollout is stored in the run folder's HDF5 files."""
     from varisk_cli.errors import UserError
@@ -47,14 +48,16 @@ def command(
     resume_cmd = shlex.join(["varisk", "run", str(config), *given, *_options(workers, executor, address, seed, out),
                              *(["-m"] if multirun else []), *(["--name-template", name_template] if name_template else []),
                              *(["--sweep-name", sweep_name] if sweep_name else []),
-                             *(["--wait", f"{wait:g}"] if wait else []), "--resume"])
+                             *(["--wait", f"{wait:g}"] if wait else []), *(["--from", from_] if from_ else []), "--resume"])
     if not multirun and (name_template or sweep_name):
         raise UserError("--name-template/--sweep-name", "these options name the members of a sweep", "add -m, or drop them")
+    if multirun and from_:
+        raise UserError("--from", "a sweep cannot start from a stored selection", "set algorithm.start in the config instead")
     try:
         if multirun:
             _sweep(config, extra, name_template, sweep_name, resume, force, out, quiet, wait)
         else:
-            _single(config, extra, resume, force, out, quiet, wait)
+            _single(config, extra, resume, force, out, quiet, wait, from_)
     except KeyboardInterrupt:
         err_console().print(f"interrupted: finished trials are stored; continue with: {resume_cmd}", markup=False)
         raise typer.Exit(EXIT_INTERRUPTED) from None
@@ -82,11 +85,18 @@ def _invocation(config: Path, overrides: list[str]) -> dict[str, str]:
             "overrides": json.dumps(overrides)}
 
 
-def _single(config: Path, extra: list[str], resume: bool, force: bool, out: Path | None, quiet: bool, wait: float) -> None:
-    from varisk_cli.config import load_config
+def _single(config: Path, extra: list[str], resume: bool, force: bool, out: Path | None, quiet: bool, wait: float,
+            from_: str | None = None) -> None:
+    from varisk_cli.config import load_config, parse, resolve
     from varisk_cli.runner import execute, run_dir_for
 
     cfg = load_config(config, extra)
+    if from_ is not None:  # --from replaces the config's own start (algorithm.start / theta0)
+        data = cfg.to_dict()
+        data["algorithm"] = {**data["algorithm"], "start": from_}
+        if "theta0" in data["algorithm"]:
+            data["algorithm"]["theta0"] = []
+        cfg = resolve(parse(data))
     run_dir = run_dir_for(cfg, out)
     with progress_reporter(cfg.name, quiet) as progress:
         result = execute(cfg, run_dir, resume=resume, force=force, progress=progress, invocation=_invocation(config, extra),
