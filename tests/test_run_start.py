@@ -107,3 +107,20 @@ def test_a_weight_for_a_term_the_run_lacks_exits_2(source: tuple[Path, int]) -> 
     run_dir, _ = source
     code, out = _cli("reselect", str(run_dir), "--kappa", "0", "--weight", "energy=10")
     assert code == 2 and "--weight" in out and "cost" in out
+
+
+def test_reselect_centres_on_rssgd_s_final_policy(source: tuple[Path, int], tmp_path: Path) -> None:
+    run_dir, _ = source
+    path = write_config(tmp_path, name="fin", algorithm={**RSSGD, "phases": [{"criterion": "rssgd", "trials": 6}]})
+    code, out = _cli("run", str(path), "-q")
+    assert code == 0, out
+    fin = tmp_path / "results" / "fin"
+    code, out = _cli("reselect", str(fin), "--local", "--center", "final", "--radius", "2", "--kappa", "0", "--json")
+    assert code == 0, out
+    from varisk_cli.offline import final_rssgd_policy
+
+    store = RunStore.open(fin)
+    sel = store.selection(store.selection_ids()[-1])
+    np.testing.assert_allclose(sel["center"], final_rssgd_policy(store))
+    code, out = _cli("reselect", str(run_dir), "--local", "--center", "final", "--radius", "2", "--kappa", "0")
+    assert code == 2 and "--center" in out and "RSSGD" in out

@@ -109,3 +109,35 @@ def test_tiny_cli_run(tmp_path: Path) -> None:
     rows = json.loads(show.output)
     assert len(rows) == 3 and all(np.isfinite(r["cost"]) for r in rows)
     assert {"term_power", "term_height_error", "term_pitch"} <= set(rows[0])
+
+
+def test_render_shows_the_lift_with_the_bottle(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    res = CliRunner().invoke(app, ["run", str(ROOT / "configs" / "ubot_lift.yaml"), "algorithm.phases.0.trials=1",
+                                   f"output.dir={tmp_path}", "-q"])
+    assert res.exit_code == 0, res.output
+    png = tmp_path / "lift.png"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("VARISK_TEST_GL", "egl")}
+    proc = subprocess.run([sys.executable, "-m", "varisk_cli", "render", str(tmp_path / "ubot-lift"), "--trial", "0",
+                           "--out", str(png), "--frames", "4", "--json"],
+                          capture_output=True, text=True, env=env, timeout=120, check=False)
+    if proc.returncode == 2 and "OpenGL" in proc.stderr:
+        pytest.skip("no offscreen OpenGL here: " + " ".join(proc.stderr.split())[:300])
+    assert proc.returncode == 0, proc.stderr
+    import json
+
+    out = json.loads(proc.stdout)
+    assert out["matches"] and out["mjcf_matches"] and out["reached"]
+    assert out["frame_times"][0] == 0.0 and out["frame_times"][-1] == pytest.approx(out["end_time"])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_render_model_shows_the_liquid_inside_a_translucent_bottle(task: UbotLift) -> None:
+    from varisk_cli.report.lift_film import render_model
+
+    m = render_model(task)
+    assert m.geom_rgba[m.geom("bottle").id][3] < 0.5  # translucent shell
+    assert m.geom_rgba[m.geom("slosh").id][3] > 0.5 and m.geom_rgba[m.geom("liquid").id][3] > 0.5

@@ -247,6 +247,22 @@ def render_trial(run_dir: str | Path, trial: int, *, out: Path | None = None, fr
     store = RunStore.open(run_dir)
     cfg = stored_config(store)
     task = build_task(task_spec(cfg))
+    from varisk_cli.tasks.ubot_lift import UbotLift
+
+    if isinstance(task, UbotLift):  # the heavy lift (Fig. 5.3): its own replay and camera
+        from varisk_cli.report.lift_film import render_lift_trial
+
+        rows = store.trials()
+        if not 0 <= trial < store.n_trials:
+            raise UserError("--trial", f"the run has trials 0..{store.n_trials - 1}", "pick one of those", trial)
+        theta = np.asarray(rows["theta"][trial], dtype=float)
+        target = out or store.dir / "render" / f"trial_{trial:06d}.png"
+        res = render_lift_trial(task, theta, int(rows["seed"][trial]), float(rows["cost"][trial]), store.weights,
+                                Path(target), frames=frames, gif=gif,
+                                title=f"{cfg.name} trial {trial}: θ = [{', '.join(f'{v:.3g}' for v in theta)}]")
+        res.update(trial=trial, theta=theta.tolist(),
+                   mjcf_matches=store.provenance().get("mjcf_sha256") == task.provenance()["mjcf_sha256"])
+        return res
     if not isinstance(task, UbotTask):
         raise UserError("RUN", f"task {cfg.task.name!r} is not a MuJoCo task, so there is nothing to render",
                         "render runs of ubot_impact or ubot_variable_risk")

@@ -184,6 +184,8 @@ class LiftResult:
         reached: (B,) the goal was reached; end_time: (B,) time of the last sample (s).
         failed: (B,) fell (latched); fail_time: (B,) NaN if not. diverged: (B,); warning: B strings.
         sway_phase: (B,) phase of the sway bias (rad).
+        states: with ``keep_states``, list of (n_i, nstate) FULLPHYSICS states at the samples (for
+            rendering); else empty.
     """
 
     t: Array
@@ -206,12 +208,13 @@ class LiftResult:
     diverged: Array
     warning: list[str]
     sway_phase: Array
+    states: list[Array] = dataclasses.field(default_factory=list)
 
 
 def simulate_lift(params: UbotParams, bottle: BottleParams, controller: ArmController,
                   rngs: Sequence[np.random.Generator], horizon: float, *, goal_height: float,
                   goal_tolerance: float = 0.02, goal_speed: float = 0.05, record_hz: float = 100.0,
-                  settle: float = 3.0) -> LiftResult:
+                  settle: float = 3.0, keep_states: bool = False) -> LiftResult:
     """Run B = len(rngs) lifting episodes together (module docstring).
 
     Args:
@@ -221,6 +224,7 @@ def simulate_lift(params: UbotParams, bottle: BottleParams, controller: ArmContr
         goal_height, goal_tolerance, goal_speed: the goal test (m, m, m/s).
         record_hz: sample rate of the series and of the end tests (must divide the control rate).
         settle: noise-free settling before t = 0 (s).
+        keep_states: also return the full state at every sample (`LiftResult.states`).
     """
     if controller.mode != "pd" or not hasattr(controller, "take"):
         raise ValueError("simulate_lift: the lifting arm controller must be a 'pd' controller with take(idx)")
@@ -247,7 +251,8 @@ def simulate_lift(params: UbotParams, bottle: BottleParams, controller: ArmContr
 
     rec: dict[str, Array] = {name: np.full((b, n_rec, *shape), np.nan) for name, shape in (
         ("pitch", ()), ("pitch_rate", ()), ("wheel_x", ()), ("wheel_v", ()), ("bottle", (3,)),
-        ("bottle_speed", ()), ("slosh", (2,)), ("grasp", ()), ("arm_q", (8,)), ("frc", (len(ix.frc_sensor),)))}
+        ("bottle_speed", ()), ("slosh", (2,)), ("grasp", ()), ("arm_q", (8,)), ("frc", (len(ix.frc_sensor),)),
+        *((("state", (ix.nstate,)),) if keep_states else ()))}
     n = np.zeros(b, dtype=int)
     active = np.ones(b, dtype=bool)
     reached = np.zeros(b, dtype=bool)
@@ -286,6 +291,8 @@ def simulate_lift(params: UbotParams, bottle: BottleParams, controller: ArmContr
                     "slosh": st[:, lx.slosh_q], "grasp": st[:, lx.grasp_q], "arm_q": st[:, ix.arm_q],
                     "frc": se[:, ix.frc_sensor],
                 }
+                if keep_states:
+                    vals["state"] = st
                 for name, v in vals.items():
                     rec[name][idx, j] = v
                 n[idx] = j + 1
@@ -347,7 +354,7 @@ def simulate_lift(params: UbotParams, bottle: BottleParams, controller: ArmContr
                       bottle_speed=cut(rec["bottle_speed"]), slosh=cut(rec["slosh"]), grasp=cut(rec["grasp"]),
                       arm_q=cut(rec["arm_q"]), current=cut(current), power=cut(power), reached=reached,
                       end_time=end_time, failed=failed, fail_time=fail_time, diverged=diverged, warning=warning,
-                      sway_phase=sway_phase)
+                      sway_phase=sway_phase, states=cut(rec["state"]) if keep_states else [])
 
 
 __all__ = ["ARM_JOINTS", "LiftResult", "LiftStart", "lift_model", "lift_xml", "pose_bottle_height",

@@ -145,15 +145,17 @@ class UbotLift(Task):
         assert isinstance(self.policy, LiftSpline)
         return LiftArms(thetas, self.sim_params, self.policy)
 
-    def simulate(self, thetas: Array, rngs: Sequence[np.random.Generator]) -> LiftResult:
-        """Check every θ, then run the batch together (`varisk_cli.sim.lift.simulate_lift`)."""
+    def simulate(self, thetas: Array, rngs: Sequence[np.random.Generator], *, keep_states: bool = False) -> LiftResult:
+        """Check every θ, then run the batch together (`varisk_cli.sim.lift.simulate_lift`;
+        ``keep_states``: also the full state at every sample, for rendering)."""
         thetas = np.asarray(thetas, dtype=float).reshape(len(rngs), self.policy.dim)
         for th in thetas:
             self.policy.check(th)
         p = self.params
         return simulate_lift(self.sim_params, self.bottle, self.controller(thetas), rngs, p.horizon,
                              goal_height=self.goal_height, goal_tolerance=p.goal_tolerance,
-                             goal_speed=p.goal_speed, record_hz=p.record_hz, settle=p.settle)
+                             goal_speed=p.goal_speed, record_hz=p.record_hz, settle=p.settle,
+                             keep_states=keep_states)
 
     def rollout(self, theta: Array, rng: np.random.Generator) -> Rollout:
         return self.rollout_batch(np.asarray(theta, dtype=float)[None, :], [rng])[0]

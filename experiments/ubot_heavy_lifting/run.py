@@ -1,0 +1,222 @@
+"""Thesis 5.3 in simulation: RSSGD learns to lift the sloshing bottle, then variable-risk control.
+
+Per seed:
+
+1. **Risk-neutral learning (5.3.1)**: `configs/ubot_lift.yaml` (RSSGD, κ = 0, η = 0.5, σ = 0.075,
+   ε = 3.5σ, η/r̃ ∈ [0.01, 0.5], local VHGP critic, 30 trials). Fig. 5.2 counterpart: ``--fig52``
+   new rollouts each of the initial policy, the policy after 15 trials and after 30 (stored as an
+   evaluation of the learning run, so `varisk report` draws it).
+2. **Variable-risk control (5.3.2)**, for the translation- and energy-averse contexts (eq. 5.17):
+   offline local selection around the learned policy at κ = 0 and κ = 2 under the transformed
+   cost (`reselect_run`, i.e. ``varisk reselect RUN --local --center final --radius R --kappa 0,2
+   --weight ...``); then 5 episodes of κ = 2 RSSGD under the transformed cost starting from the
+   offline κ = 2 selection (`configs/ubot_lift_<context>.yaml` with ``--from RUN:SEL:1``); the four
+   policies (prior learned, offline κ = 0, offline κ = 2, after the 5 episodes) evaluated ``--repeats``
+   times each under the transformed cost, stored as an evaluation of the continuation run (its
+   `varisk report` is the Fig. 5.4 counterpart: ★ / ▲ mark a significantly lower mean / variance
+   than the column before, Welch / F-test p < 0.05).
+
+Prints, and with ``--readme`` writes into README.md between the ``<!-- table -->`` markers, the
+per-seed tables and the summary.
+
+    python experiments/ubot_heavy_lifting/run.py --seeds 0,1,2 --readme
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from varisk_cli.config import load_config, parse, resolve
+from varisk_cli.evaluation import f_test, welch_test
+from varisk_cli.executors import SerialExecutor
+from varisk_cli.offline import evaluate_thetas, final_rssgd_policy, reselect_run
+from varisk_cli.runner import execute
+from varisk_cli.store.lock import RunLock
+from varisk_cli.store.run import RunStore, is_run
+from varisk_cli.store.schema import LOCK
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+CONFIG = REPO / "configs" / "ubot_lift.yaml"
+CONTEXTS = ("translation", "energy")
+LABELS = ("prior learned", "offline κ=0", "offline κ=2", "after 5 κ=2 episodes")
+#: neighbourhood of the offline selection (unit-scaled): see the README for why not ε = 3.5σ
+RADIUS = 1.0
+
+
+def context_weights(ctx: str) -> dict[str, float]:
+    cfg = load_config(REPO / "configs" / f"ubot_lift_{ctx}.yaml")
+    return dict(cfg.cost.weights or {})
+
+
+def learn(seed: int, out: Path, trials: int | None = None) -> Path:
+    """The learning run of one seed (reused when it is already complete)."""
+    over = [f"seed={seed}", f"name=ubot-lift-seed{seed}", f"output.dir={out}"]
+    if trials is not None:
+        over.append(f"algorithm.phases.0.trials={trials}")
+    cfg = load_config(CONFIG, over)
+    run_dir = out / cfg.name
+    if not (is_run(run_dir) and RunStore.open(run_dir).attrs.get("status") == "complete"):
+        execute(cfg, run_dir, force=is_run(run_dir))
+    return run_dir
+
+
+def _evaluate(store: RunStore, thetas: np.ndarray, labels: list[str], repeats: int) -> dict[str, Any]:
+    with RunLock(store.dir / LOCK, command="experiments/ubot_heavy_lifting"):
+        eid = evaluate_thetas(store, thetas, labels, repeats=repeats, executor=SerialExecutor())
+    return store.evaluation(eid)
+
+
+def fig52(run_dir: Path, repeats: int) -> dict[str, Any]:
+    """Initial policy, policy after half the trials, learned policy: ``repeats`` rollouts each."""
+    store = RunStore.open(run_dir)
+    for eid in store.evaluation_ids():
+        ev = store.evaluation(eid)
+        if json.loads(ev["labels"])[0] == "initial" and int(ev["repeats"]) == repeats:
+            return _summary(ev)
+    h = store.history()
+    half = len(h.info) // 2
+    final = final_rssgd_policy(store)
+    assert final is not None
+    thetas = np.array([h.info[0]["center"], h.info[half]["center"], final], dtype=float)
+    return _summary(_evaluate(store, thetas, ["initial", f"after {half}", f"after {len(h.info)}"], repeats))
+
+
+def _summary(ev: dict[str, Any]) -> dict[str, Any]:
+    costs = np.atleast_2d(np.asarray(ev["costs"], dtype=float))
+    failed = np.atleast_2d(np.asarray(ev["failed"], dtype=bool))
+    return {"labels": json.loads(ev["labels"]), "costs": costs.tolist(), "mean": costs.mean(axis=1).tolist(),
+            "sd": costs.std(axis=1, ddof=1).tolist(), "failed": failed.sum(axis=1).tolist(),
+            "theta": np.asarray(ev["theta"], dtype=float).tolist()}
+
+
+def variable_risk(run_dir: Path, seed: int, ctx: str, out: Path, repeats: int, trials: int = 5) -> dict[str, Any]:
+    """Offline κ = 0 / 2 selections, the κ = 2 continuation and the four-policy evaluation of one context."""
+    store = RunStore.open(run_dir)
+    weights = context_weights(ctx)
+    label = f"{ctx}-averse"
+    sid = next((s for s in store.selection_ids() if str(store.selection(s).get("label", "")) == label), None)
+    final = final_rssgd_policy(store)
+    assert final is not None
+    if sid is None:
+        sid = reselect_run(store, kappas=[0.0, 2.0], weights=weights, local=True, center=final, radius=RADIUS,
+                           label=label)
+    sel = store.selection(sid)
+    cfg = load_config(REPO / "configs" / f"ubot_lift_{ctx}.yaml",
+                      [f"seed={seed}", f"name=ubot-lift-{ctx}-seed{seed}", f"output.dir={out}",
+                       f"algorithm.phases.0.trials={trials}"])
+    data = cfg.to_dict()
+    data["algorithm"] = {**data["algorithm"], "start": f"{run_dir}:{sid}:1", "theta0": []}
+    cont_cfg = resolve(parse(data))
+    cont_dir = out / cont_cfg.name
+    if not (is_run(cont_dir) and RunStore.open(cont_dir).attrs.get("status") == "complete"):
+        execute(cont_cfg, cont_dir, force=is_run(cont_dir))
+    cont = RunStore.open(cont_dir)
+    after = final_rssgd_policy(cont)
+    assert after is not None
+    evs = [cont.evaluation(e) for e in cont.evaluation_ids()]
+    ev = next((e for e in evs if json.loads(e["labels"]) == list(LABELS) and int(e["repeats"]) == repeats), None)
+    if ev is None:
+        thetas = np.array([final, *np.atleast_2d(sel["theta"]), after], dtype=float)
+        ev = _evaluate(cont, thetas, list(LABELS), repeats)
+    s = _summary(ev)
+    costs = np.asarray(s["costs"])
+    s["welch_p"] = [math.nan] + [welch_test(costs[i - 1], costs[i]).p_value for i in range(1, 4)]
+    s["f_p"] = [math.nan] + [f_test(costs[i - 1], costs[i]).p_value for i in range(1, 4)]
+    s["marks"] = [""] + [("★" if s["welch_p"][i] < 0.05 and s["mean"][i] < s["mean"][i - 1] else "")
+                         + ("▲" if s["f_p"][i] < 0.05 and s["sd"][i] < s["sd"][i - 1] else "") for i in range(1, 4)]
+    s.update(selection=sid, n_data=int(sel.get("n_data", 0)), pred_mean=np.asarray(sel["pred_mean"]).tolist(),
+             pred_sd=np.asarray(sel["pred_sd"]).tolist(), continuation=str(cont_dir))
+    return s
+
+
+def learning_summary(run_dir: Path) -> dict[str, Any]:
+    h = RunStore.open(run_dir).history()
+    return {"falls": int(np.sum(h.failed)), "trials": len(h.cost), "median_cost": float(np.median(h.cost)),
+            "last10_median": float(np.median(h.cost[-10:])), "first10_median": float(np.median(h.cost[:10]))}
+
+
+def fmt(x: float) -> str:
+    return "—" if not math.isfinite(x) else f"{x:.3g}"
+
+
+def tables(results: dict[int, dict[str, Any]]) -> str:
+    lines = ["Learning (5.3.1) and Fig. 5.2 counterpart (costs under eq. 5.16, mean ± sd over the evaluation "
+             "rollouts, falls in brackets):", "",
+             "| seed | falls in learning | initial | after 15 | after 30 |", "|---|---|---|---|---|"]
+    for seed, r in results.items():
+        f = r["fig52"]
+        cells = [f"{m:.3g} ± {s:.2g} ({n}/{len(c)})" for m, s, n, c in zip(f["mean"], f["sd"], f["failed"], f["costs"], strict=True)]
+        lines.append(f"| {seed} | {r['learning']['falls']}/{r['learning']['trials']} | " + " | ".join(cells) + " |")
+    for ctx in CONTEXTS:
+        lines += ["", f"{ctx.capitalize()}-averse context (transformed cost, eq. 5.17; ★/▲: significantly lower "
+                  "mean/variance than the column before, Welch/F p < 0.05; p-values against the column before):", "",
+                  "| seed | " + " | ".join(LABELS) + " |", "|---|---|---|---|---|"]
+        for seed, r in results.items():
+            s = r[ctx]
+            cells = []
+            for i in range(4):
+                c = f"{s['mean'][i]:.3g} ± {s['sd'][i]:.2g} ({s['failed'][i]}/{len(s['costs'][i])})"
+                if i:
+                    c += f" {s['marks'][i]} p={fmt(s['welch_p'][i])}/{fmt(s['f_p'][i])}"
+                cells.append(c)
+            lines.append(f"| {seed} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def claims(results: dict[int, dict[str, Any]]) -> dict[str, Any]:
+    """Per thesis claim, in how many seeds it held."""
+    out: dict[str, Any] = {"seeds": len(results)}
+    out["reliable_after_30"] = sum(r["fig52"]["failed"][-1] == 0 for r in results.values())
+    out["learning_lowered_cost"] = sum(r["fig52"]["mean"][-1] < r["fig52"]["mean"][0] for r in results.values())
+    for ctx in CONTEXTS:
+        rows = [r[ctx] for r in results.values()]
+        out[ctx] = {
+            "offline_k0_lower_mean": sum(s["mean"][1] < s["mean"][0] for s in rows),
+            "offline_k0_lower_mean_significant": sum("★" in s["marks"][1] for s in rows),
+            "k2_lower_variance_than_k0_significant": sum("▲" in s["marks"][2] for s in rows),
+            "continuation_lower_mean": sum(s["mean"][3] < s["mean"][2] for s in rows),
+            "continuation_lower_mean_significant": sum("★" in s["marks"][3] for s in rows),
+        }
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--out", type=Path, default=REPO / "results" / "ubot-heavy-lifting")
+    ap.add_argument("--repeats", type=int, default=5, help="evaluation rollouts per policy (thesis: 5)")
+    ap.add_argument("--fig52", type=int, default=10, help="rollouts per policy of the Fig. 5.2 counterpart (thesis: 10)")
+    ap.add_argument("--readme", action="store_true", help="write the tables into README.md")
+    args = ap.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    started = time.time()
+    results: dict[int, dict[str, Any]] = {}
+    for seed in seeds:
+        run_dir = learn(seed, args.out)
+        results[seed] = {"learning": learning_summary(run_dir), "fig52": fig52(run_dir, args.fig52)}
+        for ctx in CONTEXTS:
+            results[seed][ctx] = variable_risk(run_dir, seed, ctx, args.out, args.repeats)
+        print(f"seed {seed} done ({time.time() - started:.0f} s)", flush=True)
+    text = tables(results)
+    summary = claims(results)
+    print(text)
+    print(json.dumps(summary, indent=1))
+    (args.out / "results.json").write_text(json.dumps({"results": results, "claims": summary}, indent=1, default=float))
+    if args.readme:
+        readme = HERE / "README.md"
+        body = readme.read_text()
+        block = f"<!-- table -->\n{text}\n\nClaims held in (of {len(seeds)} seeds): `{json.dumps(summary)}`\n<!-- /table -->"
+        readme.write_text(re.sub(r"<!-- table -->.*<!-- /table -->", lambda _: block, body, flags=re.S))
+
+
+if __name__ == "__main__":
+    main()
