@@ -151,11 +151,15 @@ def fmt(x: float) -> str:
 def tables(results: dict[int, dict[str, Any]]) -> str:
     lines = ["Learning (5.3.1) and Fig. 5.2 counterpart (costs under eq. 5.16, mean ± sd over the evaluation "
              "rollouts, falls in brackets):", "",
-             "| seed | falls in learning | initial | after 15 | after 30 |", "|---|---|---|---|---|"]
+             "| seed | falls in learning | largest policy move (unit box; after trial, its cost) | initial | after 15 "
+             "| after 30 |", "|---|---|---|---|---|---|"]
     for seed, r in results.items():
         f = r["fig52"]
         cells = [f"{m:.3g} ± {s:.2g} ({n}/{len(c)})" for m, s, n, c in zip(f["mean"], f["sd"], f["failed"], f["costs"], strict=True)]
-        lines.append(f"| {seed} | {r['learning']['falls']}/{r['learning']['trials']} | " + " | ".join(cells) + " |")
+        st = r["learning"]["largest_step"]
+        move = (f"{st['move']:.2f} (median {st['median_move']:.2f}) after trial {st['after_trial']}, "
+                f"{'a fall, ' if st['fell'] else ''}Ĵ = {st['cost']:.3g} vs J̃ = {st['j_tilde']:.3g}, η/r̃ = {st['step']:.2g}")
+        lines.append(f"| {seed} | {r['learning']['falls']}/{r['learning']['trials']} | {move} | " + " | ".join(cells) + " |")
     for ctx in CONTEXTS:
         lines += ["", f"{ctx.capitalize()}-averse context (transformed cost, eq. 5.17; ★/▲: significantly lower "
                   "mean/variance than the column before, Welch/F p < 0.05; p-values against the column before):", "",
@@ -189,6 +193,74 @@ def claims(results: dict[int, dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def diagnose(seeds: int = 4) -> dict[str, Any]:
+    """What the simulated robot can lift, measured on the task as configured (README, "why")."""
+    import dataclasses
+
+    from varisk_cli.factory import build_task, task_spec
+    from varisk_cli.policies.lift_spline import LiftSpline
+    from varisk_cli.sim.lift import simulate_lift
+    from varisk_cli.sim.lift_arms import LiftArms
+    from varisk_cli.sim.lqr import design_lqr
+
+    task = build_task(task_spec(load_config(CONFIG)))
+    pol = task.policy
+    assert isinstance(pol, LiftSpline)
+    p = task.sim_params
+    out: dict[str, Any] = {"goal_height": task.goal_height, "shoulder_height": None, "lqr_gain": design_lqr(p).K.tolist()}
+    import mujoco
+
+    from varisk_cli.sim.lift import hanging_qpos, lift_model
+
+    m = lift_model(p, task.bottle)
+    d = mujoco.MjData(m)
+    d.qpos[:] = hanging_qpos(m, p)
+    mujoco.mj_forward(m, d)
+    out["shoulder_height"] = float(d.body("r_upper_arm").xpos[2])
+    out["arm_length"] = p.upper_arm_length + p.forearm_length
+    rngs = [np.random.default_rng(i) for i in range(seeds)]
+    line = []
+    for seg in (0.15, 0.25, 0.4, 0.7):
+        w1, w2 = pol.start + (pol.end - pol.start) / 3, pol.start + 2 * (pol.end - pol.start) / 3
+        th = np.tile([*w1, *w2, seg, seg, seg], (seeds, 1))
+        res = task.simulate(th, rngs)
+        line.append({"total_s": 3 * seg, "reached": int(res.reached.sum()), "fell": int(res.failed.sum()), "n": seeds})
+    out["straight_line"] = line
+    th0 = np.asarray(load_config(CONFIG).to_dict()["algorithm"]["theta0"], dtype=float)
+    res = task.simulate(np.tile(th0, (20, 1)), [np.random.default_rng(100 + i) for i in range(20)])
+    out["initial_policy"] = {"reached": int(res.reached.sum()), "fell": int(res.failed.sum()), "n": 20}
+    sample = pol.sample(np.random.default_rng(1), 200)
+    res = task.simulate(sample, [np.random.default_rng(200 + i) for i in range(200)])
+    out["uniform_200"] = {"reached": int(res.reached.sum()), "fell": int(res.failed.sum())}
+    # hold the bottle just lifted (shoulder +0.3 rad) for 30 s without noise: the balance point it needs
+    quiet = dataclasses.replace(p, sway_amplitude=0.0, pitch_noise=0.0, gyro_noise=0.0, accel_noise=0.0)
+    hold = LiftSpline(dict(LiftSpline.default_bounds), start_shoulder=float(pol.start[0]), start_elbow=float(pol.start[1]),
+                      end_shoulder=float(pol.start[0]) + 0.3, end_elbow=float(pol.start[1]))
+    s, e = hold.start, hold.end
+    th = np.array([[*(s + (e - s) / 3), *(s + 2 * (e - s) / 3), 0.5, 0.5, 0.5]])
+    r = simulate_lift(quiet, task.bottle, LiftArms(th, quiet, hold), [np.random.default_rng(0)], 30.0, goal_height=9.0)
+    out["held_lift"] = {"pitch_last5s": float(np.mean(r.pitch[0][-500:])), "wheel_x_last5s": float(np.mean(r.wheel_x[0][-500:])),
+                        "bottle_height": float(np.mean(r.bottle[0][-500:, 2]))}
+    return out
+
+
+def largest_step(run_dir: Path) -> dict[str, Any]:
+    """The largest move of RSSGD's policy between two trials (unit-scaled) and the trial before it."""
+    from varisk_cli.factory import make_policy
+    from varisk_cli.modelling import unit_box
+    from varisk_cli.offline import stored_config
+
+    store = RunStore.open(run_dir)
+    box = unit_box(make_policy(stored_config(store).to_dict()["policy"]))
+    h = store.history()
+    cent = box.to_unit(np.array([i["center"] for i in h.info], dtype=float))
+    moves = np.linalg.norm(np.diff(cent, axis=0), axis=1)
+    k = int(np.argmax(moves))
+    return {"move": float(moves[k]), "after_trial": k, "cost": float(h.cost[k]), "fell": bool(h.failed[k]),
+            "step": float(h.info[k + 1]["step"]), "j_tilde": float(h.info[k + 1]["j_tilde"]),
+            "median_move": float(np.median(moves))}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", default="0,1,2")
@@ -196,13 +268,18 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5, help="evaluation rollouts per policy (thesis: 5)")
     ap.add_argument("--fig52", type=int, default=10, help="rollouts per policy of the Fig. 5.2 counterpart (thesis: 10)")
     ap.add_argument("--readme", action="store_true", help="write the tables into README.md")
+    ap.add_argument("--diagnose", action="store_true", help="only measure what the simulated robot can lift")
     args = ap.parse_args()
+    if args.diagnose:
+        print(json.dumps(diagnose(), indent=1))
+        return
     seeds = [int(s) for s in args.seeds.split(",")]
     started = time.time()
     results: dict[int, dict[str, Any]] = {}
     for seed in seeds:
         run_dir = learn(seed, args.out)
-        results[seed] = {"learning": learning_summary(run_dir), "fig52": fig52(run_dir, args.fig52)}
+        results[seed] = {"learning": learning_summary(run_dir) | {"largest_step": largest_step(run_dir)},
+                         "fig52": fig52(run_dir, args.fig52)}
         for ctx in CONTEXTS:
             results[seed][ctx] = variable_risk(run_dir, seed, ctx, args.out, args.repeats)
         print(f"seed {seed} done ({time.time() - started:.0f} s)", flush=True)

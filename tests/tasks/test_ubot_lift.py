@@ -57,6 +57,9 @@ def test_a_fall_is_latched_and_costs_its_pose_until_T(task: UbotLift) -> None:
     assert held > 0
     assert r.terms["pitch"] == pytest.approx((np.sum(r.series["pitch"] ** 2) + held * r.series["pitch"][-1] ** 2) * dt)
     assert r.terms["power"] == pytest.approx((np.sum(r.series["power"]) + held * r.series["power"][-1]) * dt)
+    # the rig holds the fallen robot still: no rate cost after the stop
+    assert r.terms["pitch_rate"] == pytest.approx(np.sum(r.series["pitch_rate"] ** 2) * dt)
+    assert r.terms["wheel_v"] == pytest.approx(np.sum(r.series["wheel_v"] ** 2) * dt)
 
 
 def test_batch_equals_single_episodes(task: UbotLift) -> None:

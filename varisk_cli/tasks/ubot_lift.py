@@ -15,9 +15,10 @@ goal_tolerance`` high and moves at most ``goal_speed`` (5 cm/s, the thesis' "mai
 translational velocity"). T = 6 s, 100 Hz.
 
 **Fall.** |pitch| > `UbotParams.fail_pitch` latches a failure and ends the episode: the thesis'
-emergency stop (3 of its 30 learning trials). From the stop to T every integrand keeps the value it
-had at the stop (the rig holds the robot where it caught it, motors on), so a fall costs at least
-what standing still in the fall pose would, and never less for falling early.
+emergency stop (3 of its 30 learning trials). From the stop to T the robot is taken as held by the
+rig where it was caught, its motors still on: the pose terms (x_wheel, α_body, h_error) and the
+motor power keep their values at the stop, the rate terms (ẋ_wheel, α̇_body) are 0. So a fall costs
+at least what standing still in the fall pose would, and never less for falling early.
 
 **Cost (eq. 5.16)**, J = ∫₀^T xᵀQx + c·I·V dt with x = [x_wheel, ẋ_wheel, α_body, α̇_body, h_error],
 stored term by term (rectangle rule over the 100 Hz samples, SI units), so that eq. 5.17 (the
@@ -57,6 +58,8 @@ from varisk_cli.tasks.registry import register_task
 Array = np.ndarray
 _BOTTLE_FIELDS = {f.name for f in dataclasses.fields(BottleParams)}
 TERMS = ("wheel_x", "wheel_v", "pitch", "pitch_rate", "height_error", "power")
+#: Terms that are 0 while the rig holds a fallen robot (module docstring).
+_RATES = frozenset({"wheel_v", "pitch_rate"})
 
 
 def bottle_params(overrides: dict[str, Any]) -> BottleParams:
@@ -169,7 +172,7 @@ class UbotLift(Task):
         dt = 1.0 / self.params.record_hz
         n = int(res.n[i])
         stopped = bool(res.failed[i] or res.diverged[i])
-        # samples from the stop to T keep the last value (a fall or divergence: module docstring)
+        # from a fall (or a divergence) to T: pose and power held, rates 0 (module docstring)
         n_total = max(n, round(self.params.horizon * self.params.record_hz)) if stopped else n
         h = res.bottle[i][:, 2]
         integrands = {
@@ -179,7 +182,7 @@ class UbotLift(Task):
         terms = {}
         for name, f in integrands.items():
             f = np.nan_to_num(np.asarray(f, dtype=float))
-            held = float(f[-1]) * (n_total - n) if n else 0.0
+            held = float(f[-1]) * (n_total - n) if n and name not in _RATES else 0.0
             terms[name] = float(np.sum(f) + held) * dt
         failure = np.zeros(n, dtype=np.uint8)
         if res.failed[i] and n:
