@@ -90,3 +90,19 @@ def test_variable_risk_scans_fixed_arms_and_every_policy() -> None:
     rows = vr.scan_rollouts(9.9, 1, 0, sim={"arm_current_limit": 8.0})
     assert rows[0][0] == "fixed arms" and len(rows) == 1 + len(vr.SCAN)
     assert all(len(failed) == 1 and np.all(np.isfinite(c)) for _, failed, c in rows)
+
+
+def test_heavy_lifting_study_end_to_end_on_a_tiny_budget(tmp_path: Path) -> None:
+    hl = study("ubot_heavy_lifting")
+    run_dir = hl.learn(0, tmp_path, trials=8)
+    f = hl.fig52(run_dir, 2)
+    assert f["labels"] == ["initial", "after 4", "after 8"] and len(f["costs"][0]) == 2
+    s = hl.variable_risk(run_dir, 0, "translation", tmp_path, repeats=2, trials=2)
+    assert len(s["mean"]) == 4 and len(s["marks"]) == 4 and s["n_data"] >= 5
+    from varisk_cli.store.run import RunStore
+
+    cont = RunStore.open(s["continuation"])
+    assert cont.provenance()["start.selection"] == str(s["selection"]) and cont.provenance()["start.row"] == "1"
+    assert cont.weights["power"] == 0.001 and cont.weights["wheel_x"] == 0.002  # Q_tr, c_tr
+    assert "after 5 κ=2 episodes" in hl.tables({0: {"learning": hl.learning_summary(run_dir) | {"largest_step": hl.largest_step(run_dir)},
+                                                    "fig52": f, "translation": s, "energy": s}})

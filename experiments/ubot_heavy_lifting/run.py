@@ -48,8 +48,22 @@ REPO = HERE.parents[1]
 CONFIG = REPO / "configs" / "ubot_lift.yaml"
 CONTEXTS = ("translation", "energy")
 LABELS = ("prior learned", "offline κ=0", "offline κ=2", "after 5 κ=2 episodes")
-#: neighbourhood of the offline selection (unit-scaled): see the README for why not ε = 3.5σ
-RADIUS = 1.0
+#: neighbourhood of the offline selection (unit-scaled): the RSSGD critic's ε = 3.5σ, widened to
+#: the 5th-nearest trial when fewer than the 5 trials Alg. 4 needs lie inside it
+RADIUS = 3.5 * 0.075
+MIN_NEAR = 5
+
+
+def offline_radius(store: RunStore, center: np.ndarray) -> float:
+    """`RADIUS`, or the distance to the `MIN_NEAR`-th nearest trial if that is larger."""
+    from varisk_cli.factory import make_policy
+    from varisk_cli.modelling import unit_box
+    from varisk_cli.offline import stored_config
+
+    box = unit_box(make_policy(stored_config(store).to_dict()["policy"]))
+    h = store.history()
+    d = np.sort(np.linalg.norm(box.to_unit(h.theta) - box.to_unit(center), axis=1))
+    return float(max(RADIUS, d[min(MIN_NEAR, d.size) - 1] * (1 + 1e-9)))
 
 
 def context_weights(ctx: str) -> dict[str, float]:
@@ -106,8 +120,9 @@ def variable_risk(run_dir: Path, seed: int, ctx: str, out: Path, repeats: int, t
     sid = next((s for s in store.selection_ids() if str(store.selection(s).get("label", "")) == label), None)
     final = final_rssgd_policy(store)
     assert final is not None
+    radius = offline_radius(store, final)
     if sid is None:
-        sid = reselect_run(store, kappas=[0.0, 2.0], weights=weights, local=True, center=final, radius=RADIUS,
+        sid = reselect_run(store, kappas=[0.0, 2.0], weights=weights, local=True, center=final, radius=radius,
                            label=label)
     sel = store.selection(sid)
     cfg = load_config(REPO / "configs" / f"ubot_lift_{ctx}.yaml",
@@ -133,7 +148,7 @@ def variable_risk(run_dir: Path, seed: int, ctx: str, out: Path, repeats: int, t
     s["f_p"] = [math.nan] + [f_test(costs[i - 1], costs[i]).p_value for i in range(1, 4)]
     s["marks"] = [""] + [("★" if s["welch_p"][i] < 0.05 and s["mean"][i] < s["mean"][i - 1] else "")
                          + ("▲" if s["f_p"][i] < 0.05 and s["sd"][i] < s["sd"][i - 1] else "") for i in range(1, 4)]
-    s.update(selection=sid, n_data=int(sel.get("n_data", 0)), pred_mean=np.asarray(sel["pred_mean"]).tolist(),
+    s.update(selection=sid, n_data=int(sel.get("n_data", 0)), radius=radius, pred_mean=np.asarray(sel["pred_mean"]).tolist(),
              pred_sd=np.asarray(sel["pred_sd"]).tolist(), continuation=str(cont_dir))
     return s
 
@@ -161,6 +176,8 @@ def tables(results: dict[int, dict[str, Any]]) -> str:
                 f"{'a fall, ' if st['fell'] else ''}Ĵ = {st['cost']:.3g} vs J̃ = {st['j_tilde']:.3g}, η/r̃ = {st['step']:.2g}")
         lines.append(f"| {seed} | {r['learning']['falls']}/{r['learning']['trials']} | {move} | " + " | ".join(cells) + " |")
     for ctx in CONTEXTS:
+        lines += ["", f"{ctx.capitalize()}-averse context: offline selections within unit radius "
+                  + ", ".join(f"{r[ctx]['radius']:.3g} ({r[ctx]['n_data']} trials, seed {seed})" for seed, r in results.items())]
         lines += ["", f"{ctx.capitalize()}-averse context (transformed cost, eq. 5.17; ★/▲: significantly lower "
                   "mean/variance than the column before, Welch/F p < 0.05; p-values against the column before):", "",
                   "| seed | " + " | ".join(LABELS) + " |", "|---|---|---|---|---|"]
