@@ -256,6 +256,20 @@ def diagnose(seeds: int = 4) -> dict[str, Any]:
     s, e = hold.start, hold.end
     th = np.array([[*(s + (e - s) / 3), *(s + 2 * (e - s) / 3), 0.5, 0.5, 0.5]])
     r = simulate_lift(quiet, task.bottle, LiftArms(th, quiet, hold), [np.random.default_rng(0)], 30.0, goal_height=9.0)
+    # does the slosh matter? the initial policy with water, the detergent, and an overdamped liquid
+    from varisk_cli.tasks.base import total_cost
+
+    weights = dict(load_config(CONFIG).cost.weights or {})
+    slosh = []
+    for nu in (1.0e-6, task.bottle.kinematic_viscosity, 1.0):
+        b = dataclasses.replace(task.bottle, kinematic_viscosity=nu)
+        rr = simulate_lift(p, b, LiftArms(np.tile(th0, (20, 1)), p, pol), [np.random.default_rng(100 + i) for i in range(20)],
+                           task.params.horizon, goal_height=task.goal_height)
+        costs = [total_cost(task.episode(rr, i).terms, weights) for i in range(20)]  # terms need only the goal
+        slosh.append({"viscosity": nu, "damping_ratio": b.damping_ratio, "reached": int(rr.reached.sum()),
+                      "fell": int(rr.failed.sum()), "mean_cost": float(np.mean(costs)), "sd_cost": float(np.std(costs, ddof=1)),
+                      "mean_end_time": float(np.mean(rr.end_time))})
+    out["slosh"] = slosh
     out["held_lift"] = {"pitch_last5s": float(np.mean(r.pitch[0][-500:])), "wheel_x_last5s": float(np.mean(r.wheel_x[0][-500:])),
                         "bottle_height": float(np.mean(r.bottle[0][-500:, 2]))}
     return out
