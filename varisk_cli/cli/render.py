@@ -40,8 +40,13 @@ def command(
         return
     c = console()
     state = "diverged" if result["diverged"] else "failed" if result["failed"] else "recovered"
-    c.print(f"trial {trial}: {state}, momentum {result['momentum']:.2f} Ns, replayed cost "
-            f"{result['replayed_cost']:.6g} (stored {result['stored_cost']:.6g})")
+    if "reached" in result:  # a lift (ubot_lift) has no impact
+        state = "diverged" if result["diverged"] else "fell" if result["failed"] else (
+            f"goal at {result['end_time']:.2f} s" if result["reached"] else "no goal by T")
+        c.print(f"trial {trial}: {state}, replayed cost {result['replayed_cost']:.6g} (stored {result['stored_cost']:.6g})")
+    else:
+        c.print(f"trial {trial}: {state}, momentum {result['momentum']:.2f} Ns, replayed cost "
+                f"{result['replayed_cost']:.6g} (stored {result['stored_cost']:.6g})")
     if not result["matches"]:
         c.print("[bold yellow]warning:[/] the replay does not reproduce the stored cost: the simulator or its "
                 "parameters changed since the run" + ("" if result["mjcf_matches"] else " (the MJCF hash differs)"))
