@@ -1,4 +1,4 @@
-"""The fixed balance LQR (sec. 3.3.1): designed once by linearising the full MuJoCo model about upright.
+"""The fixed balance LQR (sec. 3.3.1): designed once by linearising the full MuJoCo model about its rest pose.
 
 The full model is linearised over one physics step with ``mujoco.mjd_transitionFD`` (tangent state
 [dq, dv], 2·nv) and reduced to the sagittal balancing state
@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 import scipy.linalg
 
-from varisk_cli.sim.model import build_model, model_index, upright_qpos
+from varisk_cli.sim.model import build_model, model_index, upright_qpos, upright_unpowered_qpos
 from varisk_cli.sim.params import UbotParams
 
 Array = np.ndarray
@@ -53,12 +53,13 @@ class BalanceLqr:
     dt: float
 
 
-def sagittal_linearisation(m: mujoco.MjModel, p: UbotParams) -> tuple[Array, Array]:
-    """Reduced one-physics-step linear model (A_s (4, 4), B_s (4, 1)) about upright at rest, with the
-    arms held at `UbotParams.arm_initial` (``m`` built with ``arm_mode="pd"``)."""
+def sagittal_linearisation(m: mujoco.MjModel, p: UbotParams, qpos: Array | None = None) -> tuple[Array, Array]:
+    """Reduced one-physics-step linear model (A_s (4, 4), B_s (4, 1)) about the rest pose
+    (`varisk_cli.sim.model.rest_pose`, or ``qpos``), with the arm drivers holding
+    `UbotParams.arm_initial` (``m`` built with ``arm_mode="pd"``)."""
     ix = model_index(m)
     d = mujoco.MjData(m)
-    d.qpos[:] = upright_qpos(m, p)
+    d.qpos[:] = upright_qpos(m, p) if qpos is None else qpos
     d.ctrl[ix.arm_ctrl[:, 0]] = np.asarray(p.arm_initial) * p.arm_gear
     mujoco.mj_forward(m, d)
     nv = m.nv
@@ -89,9 +90,22 @@ def discrete_lqr(a: Array, b: Array, q: Array, r: Array) -> tuple[Array, Array]:
 
 @functools.lru_cache(maxsize=16)
 def design_lqr(p: UbotParams) -> BalanceLqr:
-    """The fixed balance LQR for these parameters (cached), designed with the arms held at rest and
-    used unchanged whatever the arms do (sec. 3.3.1: "it remains fixed in the experiments")."""
-    a_s, b_s = sagittal_linearisation(build_model(p, "pd"), p)
+    """The fixed balance LQR for these parameters (cached), designed at the rest pose with the arms
+    held and used unchanged whatever the arms do (sec. 3.3.1: "it remains fixed in the experiments")."""
+    return _design(p, sagittal_linearisation(build_model(p, "pd"), p))
+
+
+@functools.lru_cache(maxsize=16)
+def design_lqr_upright(p: UbotParams) -> BalanceLqr:
+    """The LQR designed about upright (pitch 0) with the arms at `UbotParams.arm_initial` and the
+    motors unpowered (`varisk_cli.sim.model.upright_unpowered_qpos`): the heavy lift's (its start
+    pose reaches down to the bottle, so upright is not an equilibrium; `varisk_cli.sim.lift`)."""
+    m = build_model(p, "pd")
+    return _design(p, sagittal_linearisation(m, p, upright_unpowered_qpos(m, p)))
+
+
+def _design(p: UbotParams, linear: tuple[Array, Array]) -> BalanceLqr:
+    a_s, b_s = linear
     k = p.control_substeps
     a_k = np.linalg.matrix_power(a_s, k)
     b_k = sum((np.linalg.matrix_power(a_s, j) @ b_s for j in range(k)), np.zeros_like(b_s))

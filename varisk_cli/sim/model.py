@@ -388,6 +388,26 @@ def upright_qpos(m: mujoco.MjModel, p: UbotParams) -> np.ndarray:
     return qpos
 
 
+def upright_unpowered_qpos(m: mujoco.MjModel, p: UbotParams) -> np.ndarray:
+    """qpos (nq,) with the base upright (pitch 0), the arms exactly at `UbotParams.arm_initial` and the
+    base at the height where the wheel contacts carry the weight with every motor unpowered. Unless
+    the arms hang this is not an equilibrium; the heavy lift (`varisk_cli.sim.lift`) settles from it
+    and designs its LQR about it. ``m`` may hold more joints than the robot's (e.g. a bottle)."""
+    d = mujoco.MjData(m)
+    qpos = m.qpos0.copy()
+    for name, angle in zip(ARM_JOINTS, p.arm_initial, strict=True):
+        qpos[m.joint(name).qposadr[0]] = angle
+    z_adr = int(m.joint("root").qposadr[0]) + 2
+    lo, hi = qpos[z_adr] - 0.01, qpos[z_adr]
+    for _ in range(50):
+        qpos[z_adr] = 0.5 * (lo + hi)
+        d.qpos[:] = qpos
+        mujoco.mj_forward(m, d)
+        lo, hi = (qpos[z_adr], hi) if d.qacc[2] > 0.0 else (lo, qpos[z_adr])
+    qpos[z_adr] = 0.5 * (lo + hi)
+    return qpos
+
+
 def initial_state(m: mujoco.MjModel, p: UbotParams, bob_angle: float | np.ndarray) -> np.ndarray:
     """FULLPHYSICS state at t = 0: `upright_qpos` at rest with the bob held at ``bob_angle`` (rad,
     positive behind the robot). A scalar angle gives shape (nstate,), an array (B,) gives (B, nstate)."""
