@@ -467,6 +467,13 @@ def _task_params(cfg: ExperimentConfig, task_cls: Any, problems: list[UserError]
             problems.append(UserError(f"task.params.{key}", "must be a finite number, not NaN or inf", "correct the value", value))
             continue
         params[key] = checked
+    hook = getattr(task_cls, "resolve_params", None)
+    if hook is not None:  # a task whose params may reference another stored run (varisk_cli.references)
+        try:
+            params = hook(params)
+        except UserError as err:
+            problems.append(err)
+            return params
     try:
         obj = task_cls.Params(**params)
     except (TypeError, ValueError) as err:

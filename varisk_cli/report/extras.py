@@ -164,13 +164,36 @@ def sweep_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, An
     html = ""
     for sw in sweeps:
         sid = sw["selection"]
+        extra = switch_brace_rate(store, sw["theta"][:, 0]) if len(store.theta_names) == 1 else None
         path = model_plots.kappa_sweep_figure(sw, [policy.label(n) for n in store.theta_names], policy.lower, policy.upper,
                                               out / f"{name}_kappa_sweep_{sid}.png",
-                                              f"{name}: selection {sid} ({sw['criterion']}) against κ")
+                                              f"{name}: selection {sid} ({sw['criterion']}) against κ", extra=extra)
         summary["figure_files"][f"kappa_sweep_{sid}"] = str(path)
+        note = (" The last panel is the brace rate at θ*: eq. 6.2's p(brace | I, θ*) averaged over the impact "
+                "magnitudes I the run's trials sensed (the impacts do not depend on θ)." if extra else "")
         html += figure(path, f"Selection {sid} ({sw['label']}, {len(sw['kappa'])} values of κ): θ* per parameter (axes span "
-                             "the policy bounds), then the model's predicted mean and sd at θ*, as stored with the selection.")
+                             "the policy bounds), then the model's predicted mean and sd at θ*, as stored with the selection."
+                       + note)
     return [(f"{name}: selected policy against κ", html)]
+
+
+def switch_brace_rate(store: RunStore, thresholds: Any) -> dict[str, Any] | None:
+    """For a `ubot_switch` run: the brace rate at each threshold, p(brace | I, θ) (eq. 6.2) averaged over
+    the impact magnitudes its trials sensed (none sensed: no brace); None for other tasks."""
+    from varisk_cli.offline import stored_config
+    from varisk_cli.sim.detector import brace_probability
+
+    cfg = stored_config(store).to_dict()
+    if cfg["task"]["name"] != "ubot_switch":
+        return None
+    infos = [json.loads(str(s) or "{}") for s in store.trials()["rollout_info"]]
+    mags = np.array([float(i.get("magnitude", float("nan"))) for i in infos])
+    if not mags.size:
+        return None
+    gain = float(cfg["task"]["params"].get("switch_gain", 50.0))
+    rate = [float(np.mean(np.where(np.isfinite(mags), brace_probability(np.nan_to_num(mags), t, gain), 0.0)))
+            for t in np.asarray(thresholds, dtype=float)]
+    return {"brace rate at θ*": np.array(rate)}
 
 
 def evaluation_sections(store: RunStore, out: Path, name: str, summary: dict[str, Any]) -> list[tuple[str, str]]:

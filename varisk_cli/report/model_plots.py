@@ -188,12 +188,15 @@ def criterion_figure(rm: RunModel, path: Path, title: str,
 
 
 def kappa_sweep_figure(sweep: dict[str, Any], names: list[str], lower: Array, upper: Array, path: Path,
-                       title: str) -> Path:
-    """θ* components, predicted mean and predicted sd of one selection against κ (as Fig. 6.7)."""
+                       title: str, extra: dict[str, Array] | None = None) -> Path:
+    """θ* components, predicted mean and predicted sd of one selection against κ (as Fig. 6.7);
+    ``extra``: further panels, ``label -> (K,)`` values per κ (e.g. the brace rate of a switch)."""
     plt = _plt()
     k = sweep["kappa"]
     d = len(names)
-    fig, axes = plt.subplots(d + 2, 1, figsize=(7, 1.6 * (d + 2) + 0.6), dpi=110, layout="constrained", sharex=True)
+    n_extra = len(extra or {})
+    fig, axes = plt.subplots(d + 2 + n_extra, 1, figsize=(7, 1.6 * (d + 2 + n_extra) + 0.6), dpi=110,
+                             layout="constrained", sharex=True)
     for n in range(d):
         ax = axes[n]
         ax.plot(k, sweep["theta"][:, n], "o-", color=BLUE, ms=4)
@@ -203,7 +206,11 @@ def kappa_sweep_figure(sweep: dict[str, Any], names: list[str], lower: Array, up
     axes[d].set_ylabel("predicted mean")
     axes[d + 1].plot(k, sweep["pred_sd"], "o-", color=RED, ms=4)
     axes[d + 1].set_ylabel("predicted sd")
-    axes[d + 1].set_xlabel("κ (risk-seeking < 0 < risk-averse)")
+    for j, (label, values) in enumerate((extra or {}).items()):
+        axes[d + 2 + j].plot(k, values, "o-", color=ORANGE, ms=4)
+        axes[d + 2 + j].set_ylabel(label)
+        axes[d + 2 + j].set_ylim(-0.03, 1.03)
+    axes[-1].set_xlabel("κ (risk-seeking < 0 < risk-averse)")
     for ax in axes:
         ax.axvline(0.0, color=GREY, lw=0.7, ls=":")
     fig.suptitle(title)

@@ -47,6 +47,16 @@ class ArmController(Protocol):
     A controller may also define ``take(idx) -> controller``: the same controller for the episodes
     ``idx`` (int array) alone, in that order. The engine then splits a batch into one group per
     thread (`varisk_cli.sim.engine.simulate_batch`); without it the batch runs as one group.
+
+    Optional, for controllers that change more than the arm commands (fall bracing and switching,
+    sec. 6.3-6.4, `varisk_cli.sim.brace`); a controller without them runs exactly as before:
+
+    * ``model_variants(m) -> list[MjModel]`` and an int array ``variant`` (B,), set by each call:
+      episode i's next control period is simulated with ``variants[variant[i]]`` (the same model
+      with other actuator gains, e.g. a stiffness policy's PD gains and PWM ceiling);
+    * ``wheel_gate`` (B,): multiplies the balance LQR's wheel torque command (0: LQR off);
+    * ``observe_steps(tick, states, sensors, ix)``: sees every physics step of each control period;
+    * ``extras() -> {name: (B, ...)}``: what it measured, returned in ``BatchResult.extras``.
     """
 
     mode: ArmMode

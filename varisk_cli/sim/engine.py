@@ -25,7 +25,7 @@ import math
 import os
 import threading
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import mujoco.rollout
@@ -70,6 +70,7 @@ class BatchResult:
         sway_phase: (B,) phase of the balancing sway at t = 0 (rad).
         diverged: (B,) the simulation became numerically unstable (flagged, not raised).
         warning: B strings, why an episode diverged ("" otherwise).
+        extras: ``name -> (B, ...)`` from a controller's optional ``extras()`` (see `_Loop`).
     """
 
     t: Array
@@ -93,6 +94,8 @@ class BatchResult:
     sway_phase: Array
     diverged: Array
     warning: list[str]
+    extras: dict[str, Array] = field(default_factory=dict)
+    """What a controller with ``extras()`` measured, ``name -> (B, ...)`` (empty otherwise)."""
 
 
 def _check_args(params: UbotParams, horizon: float, record_hz: float) -> tuple[int, int]:
@@ -190,6 +193,10 @@ class _Loop:
         self.t_batch.fill(t)
         t_resp = t - (self.detect_time + p.response_delay)
         cmd = np.asarray(self.controller(ArmObs(t=self.t_batch, t_response=t_resp, q=q, qd=qd)))
+        gate = getattr(self.controller, "wheel_gate", None)
+        if gate is not None:  # optional: a controller that switches the balance LQR off (bracing, sec. 6.2)
+            ctrl[:, ix.wheel_ctrl[0]] *= gate
+            ctrl[:, ix.wheel_ctrl[1]] *= gate
         if self.controller.mode == "pd":
             ctrl[:, self.arm_pd_ctrl] = (cmd * p.arm_gear).reshape(cmd.shape[0], -1)
         else:
@@ -259,6 +266,9 @@ class _Loop:
         if self.any_diverged:
             per_motor[self.diverged] = np.nan
         self.motor_energy += per_motor
+        observe = getattr(self.controller, "observe_steps", None)
+        if observe is not None:  # optional: a controller that measures every physics step (sim/brace.py)
+            observe(tick, states, sens, ix)
         if self.failed.any():
             self.motor_energy_after_failure += np.where(self.failed[:, None], per_motor, 0.0)
 
@@ -276,6 +286,7 @@ class _Loop:
             energy_after_failure=ordered_sum(self.motor_energy_after_failure, axis=1), failed=self.failed.copy(),
             fail_time=self.fail_time, impact_time=detect, momentum=self.momentum,
             sway_phase=self.sway_phase, diverged=self.diverged.copy(), warning=list(self.warning),
+            extras=dict(extras()) if (extras := getattr(self.controller, "extras", None)) is not None else {},
         )
 
 
@@ -373,6 +384,10 @@ class _Group:
         # of ~10 small chunks per thread spends a large share of each call on dispatch
         self.chunk = max(1, math.ceil(b / max(nthread, 1)))
         self.k, self.models = k, [m] * b
+        # optional: a controller that selects, per episode and control tick, one of its model variants
+        # (the same model with other actuator gains: `ArmController` in sim/arms.py)
+        variants = getattr(controller, "model_variants", None)
+        self.variants: list[mujoco.MjModel] | None = variants(m) if variants is not None else None
         self.datas = [mujoco.MjData(m) for _ in range(max(nthread, 1))]
         self.state, self.state0 = state, state.copy()
         self.sens = np.stack([_initial_sensors(m, s, self.datas[0]) for s in state]) if b else np.empty((0, m.nsensordata))
@@ -387,6 +402,8 @@ class _Group:
         loop, tick, states, sensors = self.loop, self.tick, self.states, self.sensors
         assert self.pool is not None
         self.control[:] = loop.controls(tick, self.state, self.sens)[:, None, :]
+        if self.variants is not None:
+            self.models = [self.variants[j] for j in loop.controller.variant]  # type: ignore[attr-defined]
         self.pool.rollout(self.models, self.datas, self.state, self.control, nstep=self.k, state=states,
                           sensordata=sensors, skip_checks=True, control_spec=mujoco.mjtState.mjSTATE_CTRL.value,
                           initial_warmstart=None, chunk_size=self.chunk)
@@ -488,14 +505,16 @@ def simulate_reference(params: UbotParams, controller: ArmController,
         mujoco.mj_setState(m, d, state[0], _FULL)
         sens = _initial_sensors(m, state[0])[None]
         state0 = state.copy()
+        variants = ctl.model_variants(m) if hasattr(ctl, "model_variants") else None
         states = np.empty((1, k, ix.nstate))
         sensors = np.empty((1, k, m.nsensordata))
         for tick in range(n_ticks):
             ctrl = loop.controls(tick, state, sens)
+            mv = m if variants is None else variants[int(ctl.variant[0])]  # type: ignore[union-attr]
             for j in range(k):
                 warned = sum(d.warning[w].number for w in range(n_warn))
                 d.ctrl[:] = ctrl[0]
-                mujoco.mj_step(m, d)
+                mujoco.mj_step(mv, d)
                 mujoco.mj_getState(m, d, states[0, j], _FULL)
                 sensors[0, j] = d.sensordata
                 if sum(d.warning[w].number for w in range(n_warn)) > warned:
@@ -522,6 +541,8 @@ def _concat(parts: list[BatchResult]) -> BatchResult:
             fields[name] = vals[0]
         elif name == "warning":
             fields[name] = [w for v in vals for w in v]
+        elif name == "extras":
+            fields[name] = {key: np.concatenate([v[key] for v in vals], axis=0) for key in vals[0]}
         else:
             fields[name] = np.concatenate(vals, axis=0)
     return BatchResult(**fields)

@@ -1,0 +1,28 @@
+# Brace-or-recover switching of the uBot-5 (thesis 6.4, eqs. 6.2-6.3, Fig. 6.7): impacts of
+# 11 ± 3 Ns, from arm-recoverable (≤ ~10 Ns here) to far beyond. The robot infers the impact's
+# magnitude I from its gyro (β = 0.3, threshold 1.0 rad/s) and braces with probability
+# 1/(1 + e^{-50(I - θ)}); otherwise it runs the arm recovery policy, and braces late if that fails.
+# θ = threshold ∈ [1, 2.5] rad/s (filtered first peaks here: ~1.0 rad/s at 8 Ns to ~2.0 at 14 Ns).
+# Cost 6.3: 10 if braced or fell + 0.005·∫α̈² + 5·∫Σ_arm |V||I|, T = 3.5 s. 50 random thresholds,
+# the VHGP fitted on all of them, then the κ sweep of Fig. 6.7:
+#   varisk run configs/ubot_switch.yaml
+#   varisk reselect results/ubot-switch --kappa -0.5:2:11
+# The branch policies here are explicit: λ = [2, 2, 15] (the calibration's best recovery policy) and
+# stiffness 0.5. To run the policies of stored runs instead (resolved at validation, kept in the
+# resolved config and the provenance):
+#   varisk run configs/ubot_switch.yaml \
+#     'task.params.recovery={run: results/ubot-variable-risk, selection: 0, kappa: 2}' \
+#     'task.params.brace={run: results/ubot-brace, selection: 0, kappa: 2}'
+# Measured in experiments/ubot_switching/README.md.
+name: ubot-switch
+seed: 0
+task:
+  name: ubot_switch
+  params: {momentum: 11.0, momentum_spread: 3.0, horizon: 3.5, recovery: [2.0, 2.0, 15.0], brace: 0.5}
+policy: {kind: scalar, bounds: {threshold: [1.0, 2.5]}}
+cost: {weights: {outcome: 10.0, accel: 0.005, energy: 5.0, diverged: 100.0}}
+algorithm:
+  name: random
+  phases:
+    - {criterion: random, trials: 50}
+evaluation: {kappas: [-0.5, 0.0, 2.0], repeats: 0}
