@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from varisk_cli.api import open_run
 from varisk_cli.config import load_config
 from varisk_cli.factory import build_task, task_spec
 from varisk_cli.runner import execute
@@ -69,9 +70,9 @@ def learn(seed: int, out: Path, overrides: tuple[str, ...] = ()) -> dict:
     """One seed of the config: the final RSSGD policy, the κ = 0 / 2 picks of the end-of-run VHGP."""
     cfg = load_config(CONFIG, [f"seed={seed}", f"name=ubot-brace-seed{seed}", f"output.dir={out}", *overrides])
     t0 = time.time()
-    res = execute(cfg, out / cfg.name)
+    res = execute(cfg, out / cfg.name, resume=(out / cfg.name).exists())
     store = RunStore.open(res.run_dir)
-    rows = store.trials()
+    rows = open_run(store.dir).trials()
     picks = {}
     for sid in store.selection_ids():
         sel = store.selection(sid)
@@ -81,7 +82,8 @@ def learn(seed: int, out: Path, overrides: tuple[str, ...] = ()) -> dict:
     phase = np.asarray(rows["phase"])
     return {"seed": seed, "seconds": time.time() - t0, "picks": picks,
             "learning_damage": int(np.sum(np.asarray(rows["term_damage"])[phase == 0])),
-            "learning_theta_last": float(np.asarray(rows["theta"])[phase == 0][-1, 0]),
+            "learning_theta_last": float(np.asarray(rows["theta_stiffness"])[phase == 0][-1]),
+            "learning_theta": [round(float(v), 3) for v in np.asarray(rows["theta_stiffness"])[phase == 0]],
             "random_damage": int(np.sum(np.asarray(rows["term_damage"])[phase == 1]))}
 
 
@@ -117,6 +119,7 @@ def main() -> None:
         averse = min(rows, key=lambda r: r["mean"] + 2 * r["sd"])
         print(f"lowest mean: θ = {best['stiffness']}; lowest mean + 2 sd: θ = {averse['stiffness']} "
               f"({result['truth_seconds']:.0f} s)")
+        (a.out / "truth.json").write_text(json.dumps(rows, indent=1))
     if not a.skip_learn:
         result["learn"] = [learn(int(s), a.out) for s in a.seeds.split(",")]
         for r in result["learn"]:

@@ -33,6 +33,8 @@ REPO = HERE.parents[1]
 CONFIG = REPO / "configs" / "ubot_switch.yaml"
 GRID = np.round(np.linspace(1.0, 2.5, 11), 3)
 KAPPAS = np.linspace(-0.5, 2.0, 11)
+#: Pooled over the ground truth's rollouts: cost, energy and ∫α̈² per outcome (filled by `ground_truth`).
+OUTCOMES: dict[str, dict] = {}
 
 
 def ground_truth(episodes: int, seed: int, grid: np.ndarray = GRID, overrides: tuple[str, ...] = ()) -> list[dict]:
@@ -43,6 +45,20 @@ def ground_truth(episodes: int, seed: int, grid: np.ndarray = GRID, overrides: t
     batch = np.repeat(grid, episodes)[:, None]
     rs = task.rollout_batch(batch, [rng_from_seed(seed * 1_000_003 + i) for i in range(len(batch))])
     rows = []
+    costs = np.array([total_cost(r.terms, weights) for r in rs])
+    kinds = {"braced": [r.info["braced"] == 1.0 for r in rs], "recovered": [r.info["recovered"] == 1.0 for r in rs],
+             "failed, late brace": [r.info["fell"] == 1.0 and r.info["braced"] == 0.0 for r in rs]}
+    outcome = {}
+    for name, mask in kinds.items():
+        m = np.asarray(mask)
+        energy = np.array([r.terms["energy"] for r in rs])[m]
+        accel = np.array([r.terms["accel"] for r in rs])[m]
+        outcome[name] = {"n": int(m.sum()), "cost": float(costs[m].mean()) if m.any() else float("nan"),
+                         "sd": float(costs[m].std()) if m.any() else float("nan"),
+                         "energy": float(energy.mean()) if m.any() else float("nan"),
+                         "accel": float(accel.mean()) if m.any() else float("nan")}
+    OUTCOMES.clear()
+    OUTCOMES.update(outcome)
     for k, th in enumerate(grid):
         part = rs[k * episodes:(k + 1) * episodes]
         c = np.array([total_cost(r.terms, weights) for r in part])
@@ -66,7 +82,7 @@ def learn(seed: int, out: Path, overrides: tuple[str, ...] = ()) -> dict:
     """One seed of the config, then the CB κ sweep on its stored VHGP."""
     cfg = load_config(CONFIG, [f"seed={seed}", f"name=ubot-switch-seed{seed}", f"output.dir={out}", *overrides])
     t0 = time.time()
-    res = execute(cfg, out / cfg.name)
+    res = execute(cfg, out / cfg.name, resume=(out / cfg.name).exists())
     store = RunStore.open(res.run_dir)
     sid = reselect_run(store, kappas=[float(k) for k in KAPPAS])
     sel = store.selection(sid)
@@ -112,22 +128,26 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=30)
     ap.add_argument("--out", type=Path, default=Path("/tmp/ubot-switching-study"))
     ap.add_argument("--figure", type=Path, default=HERE / "fig67.png")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override for every run, e.g. 'task.params.recovery={run: R, selection: 0, kappa: 2}'")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
-    rows = ground_truth(a.episodes, seed=7)
+    rows = ground_truth(a.episodes, seed=7, overrides=tuple(a.set))
     print(f"ground truth ({time.time() - t0:.0f} s)")
     print("| θ | mean J | sd J | brace rate | recovery attempts failed | late braces | no impact inferred |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['threshold']:.2f} | {r['mean']:.0f} | {r['sd']:.0f} | {r['brace_rate']:.2f} | "
               f"{r['recovery_failed']:.2f} | {r['late_brace']:.2f} | {r['undetected']:.2f} |")
+    for name, o in OUTCOMES.items():
+        print(f"{name}: n = {o['n']}, cost {o['cost']:.0f} ± {o['sd']:.0f}, ∫IV {o['energy']:.1f} J, ∫α̈² {o['accel']:.0f}")
     print("ground-truth θ*(κ):", dict(zip([round(k, 2) for k in KAPPAS], truth_picks(rows), strict=True)))
-    learned = [learn(int(s), a.out) for s in a.seeds.split(",")]
+    learned = [learn(int(s), a.out, tuple(a.set)) for s in a.seeds.split(",")]
     for r in learned:
         print(json.dumps({k: (np.round(v, 3).tolist() if isinstance(v, list) else v) for k, v in r.items()}))
     figure(a.figure, learned, rows)
-    (a.out / "results.json").write_text(json.dumps({"truth": rows, "learn": learned}, indent=1))
+    (a.out / "results.json").write_text(json.dumps({"truth": rows, "outcomes": OUTCOMES, "learn": learned}, indent=1))
 
 
 if __name__ == "__main__":
