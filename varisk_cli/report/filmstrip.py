@@ -264,6 +264,12 @@ def render_trial(run_dir: str | Path, trial: int, *, out: Path | None = None, fr
     target = out or store.dir / "render" / f"trial_{trial:06d}.png"
     r = rep.rollout
     outcome = (f"failed at {r.info['fail_time'] - r.info['window_start']:+.2f} s" if r.failed else "recovered")
+    if "damage_probability" in r.info:  # ubot_brace: the failure flag is the hardware damage
+        outcome = "braced, " + ("an elbow cable broke" if r.failed else "no damage")
+    elif r.info.get("braced") == 1.0:  # ubot_switch
+        outcome = "braced (the switch chose it)"
+    elif r.info.get("late_brace") == 1.0:
+        outcome += ", braced late"
     if r.diverged:
         outcome = "diverged"
     theta_txt = ", ".join(f"{v:.3g}" for v in theta)
