@@ -91,7 +91,7 @@ class BraceTaskParams(UbotTaskParams):
     sim: dict[str, Any] = field(default_factory=lambda: {"pendulum_length": 1.5}, metadata={
         "doc": "overrides of varisk_cli.sim.params.UbotParams; default a 1.5 m pendulum (its SOURCES range is "
                "1.0-2.0 m): at 1.2 m, 16 Ns would need a release beyond horizontal"})
-    brace: dict[str, Any] = field(default_factory=dict, metadata={
+    brace_params: dict[str, Any] = field(default_factory=dict, metadata={
         "doc": "overrides of varisk_cli.sim.brace.BraceParams (configuration, k_p and PWM ranges), e.g. {elbow: 0.5}"})
     damage: dict[str, Any] = field(default_factory=dict, metadata={
         "doc": "overrides of varisk_cli.sim.damage.DamageParams (cable strength, belt slip), e.g. {strength_cv: 0.1}"})
@@ -129,7 +129,7 @@ class UbotBrace(UbotTask):
         if params.fixed_arms:
             raise UserError("task.params.fixed_arms", "bracing always moves the arms", "remove fixed_arms")
         check_stiffness_bounds(policy)
-        self.brace = dataclass_overrides(BraceParams, params.brace, "task.params.brace")
+        self.brace = dataclass_overrides(BraceParams, params.brace_params, "task.params.brace_params")
         self.damage = dataclass_overrides(DamageParams, params.damage, "task.params.damage")
 
     def controller(self, thetas: Array) -> ArmController:

@@ -11,7 +11,10 @@ The two branches' policies come from stored runs by reference or as explicit θ 
 ``recovery`` and ``brace``): ``{run: results/ubot-variable-risk, selection: 0, kappa: 2}`` is read
 once, at validation (`varisk_cli.references`): the resolved config then holds the reference with
 the θ it resolved to, and the run's provenance records it (``recovery.run``, ``recovery.theta``, ...).
-The recovery run must be of task ``ubot_variable_risk``, the brace run of ``ubot_brace``.
+The recovery run must be of task ``ubot_variable_risk``, the brace run of ``ubot_brace``. A run's
+own stored config (reselect, report, render) holds the resolved θ and never reads the referenced
+run again; ``varisk run CFG --resume`` validates the config file again, so the referenced run must
+still be there.
 
 Cost (eq. 6.3) over T = 3.5 s after the detected impact, sampled at 100 Hz::
 
