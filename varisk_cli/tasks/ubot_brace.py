@@ -25,7 +25,9 @@ as named terms (J = Σ_k w_k·term_k with the default weights):
 ``info`` adds what decides the damage: ``peak_cable_l/r`` (N·m), the drawn ``strength_l/r``
 (N·m), ``damage_probability`` (p(damage | peak loads), `damage_probability`), ``slip_time`` (s
 the belt-driven joints spent at their slip torque) and ``hand_contact`` (s from the detected
-impact to the first hand-floor contact; NaN if none).
+impact to the first hand-floor contact; NaN if none) and ``fell`` (the pitch detector fired: every
+brace falls on purpose). ``Rollout.failed`` is the hardware damage, so `varisk ls` and the report
+count broken cables, the red points of Figs. 6.3-6.4.
 """
 
 from __future__ import annotations
