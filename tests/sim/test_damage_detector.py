@@ -126,3 +126,24 @@ def test_voltage_variant_reproduces_power_mode() -> None:
     b = simulate_batch(P, Through(), 9.9, [np.random.default_rng(3)], 1.2)
     np.testing.assert_allclose(b.pitch, a.pitch, atol=1e-6)
     np.testing.assert_allclose(b.arm_q, a.arm_q, atol=1e-5)
+
+
+def test_belt_joints_pass_at_most_their_slip_torque() -> None:
+    from varisk_cli.sim.model import ARM_JOINTS, build_model
+
+    m = build_model(P, "pd")
+    d = damage.DamageParams(belt_slip_torque=3.0)
+    capped = brace.belt_variant(m, P, d)
+    stiff = brace.stiff_variant(capped, P, 150.0, 0.31)
+    for j, name in enumerate(ARM_JOINTS):
+        i = m.actuator(name).id
+        limit = capped.actuator_forcerange[i][1] * P.arm_gear
+        if j in d.belt_joints:
+            assert limit == pytest.approx(3.0) and stiff.actuator_forcerange[i][1] * P.arm_gear == pytest.approx(3.0)
+        else:
+            assert limit == pytest.approx(P.arm_current_limit * P.arm_motorconst * P.arm_gear)
+    # the PWM ceiling's current limit: 0.06 · 13.1 V / R at θ = 0
+    soft = brace.stiff_variant(capped, P, 20.0, 0.06)
+    elbow = m.actuator("l_elbow").id
+    assert soft.actuator_forcerange[elbow][1] == pytest.approx(0.06 * P.supply_voltage / P.arm_motor_resistance * P.arm_motorconst)
+    assert m.actuator_forcerange[elbow][1] == pytest.approx(P.arm_current_limit * P.arm_motorconst)  # the base is untouched
