@@ -106,3 +106,23 @@ class CommitCrasher:
             if self.count == k:
                 raise Crash
         return crashing
+
+
+def trials_table(run: Path) -> dict[str, Any]:
+    """A run's trials columns without the ones that differ between identical runs (time, shard)."""
+    from varisk_cli.store.run import RunStore
+
+    t = RunStore.open(run).trials()
+    return {k: v for k, v in t.items() if k not in ("wall_time", "shard")}
+
+
+def assert_same_table(a: dict[str, Any], b: dict[str, Any]) -> None:
+    """Two `trials_table`s equal column by column, bit for bit."""
+    import numpy as np
+
+    assert a.keys() == b.keys()
+    for k in a:
+        if a[k].dtype == object:
+            assert list(a[k]) == list(b[k]), k
+        else:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)

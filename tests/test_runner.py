@@ -16,21 +16,7 @@ from varisk_cli.runner import execute, run_dir_for
 from varisk_cli.seeding import rng_from_seed
 from varisk_cli.store.run import RunStore
 
-from helpers import write_config
-
-
-def _table(run: Path) -> dict[str, np.ndarray]:
-    t = RunStore.open(run).trials()
-    return {k: v for k, v in t.items() if k not in ("wall_time", "shard")}
-
-
-def _same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
-    assert a.keys() == b.keys()
-    for k in a:
-        if a[k].dtype == object:
-            assert list(a[k]) == list(b[k]), k
-        else:
-            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+from helpers import assert_same_table, trials_table, write_config
 
 
 def test_run_stores_every_rollout_readable_with_plain_h5py(tmp_path: Path) -> None:
@@ -58,8 +44,8 @@ def test_same_seed_same_table_and_different_seed_differs(tmp_path: Path) -> None
     b = load_config(write_config(tmp_path, name="b"))
     c = load_config(write_config(tmp_path, name="c", seed=2))
     ra, rb, rc = (execute(x, run_dir_for(x)).run_dir for x in (a, b, c))
-    _same(_table(ra), _table(rb))
-    assert not np.array_equal(_table(ra)["theta"], _table(rc)["theta"])
+    assert_same_table(trials_table(ra), trials_table(rb))
+    assert not np.array_equal(trials_table(ra)["theta"], trials_table(rc)["theta"])
 
 
 def test_existing_run_is_never_overwritten_without_force(tmp_path: Path) -> None:
@@ -94,9 +80,9 @@ def test_resume_with_a_different_config_is_refused(tmp_path: Path) -> None:
 def test_resume_of_a_complete_run_changes_nothing(tmp_path: Path) -> None:
     cfg = load_config(write_config(tmp_path))
     run = execute(cfg, run_dir_for(cfg)).run_dir
-    before = _table(run)
+    before = trials_table(run)
     execute(cfg, run, resume=True)
-    _same(before, _table(run))
+    assert_same_table(before, trials_table(run))
 
 
 def test_resume_after_losing_the_last_shards_gives_the_same_table(tmp_path: Path) -> None:
@@ -104,14 +90,14 @@ def test_resume_after_losing_the_last_shards_gives_the_same_table(tmp_path: Path
     cfg = load_config(write_config(tmp_path, algorithm={"name": "random", "phases": phases},
                                    output={"dir": str(tmp_path / "results"), "shard_size": 2}))
     run = execute(cfg, run_dir_for(cfg)).run_dir
-    full = _table(run)
+    full = trials_table(run)
     shards = sorted((run / "shards").glob("shard_*.h5"))
     for p in shards[3:]:  # a crash in the middle of the first phase's batch
         p.unlink()
     (run / "shards" / "shard_000009.h5.tmp").write_bytes(b"half-written")
     assert RunStore.open(run).rebuild_index() == (6, [])
     execute(cfg, run, resume=True)
-    _same(full, _table(run))
+    assert_same_table(full, trials_table(run))
     assert not list((run / "shards").glob("*.tmp"))
 
 
@@ -169,5 +155,5 @@ def test_serial_process_and_dask_give_identical_tables(tmp_path: Path) -> None:
         r_dask = execute(base, tmp_path / "dask", executor=dask).run_dir
     finally:
         dask.close()
-    _same(_table(r_serial), _table(r_pool))
-    _same(_table(r_serial), _table(r_dask))
+    assert_same_table(trials_table(r_serial), trials_table(r_pool))
+    assert_same_table(trials_table(r_serial), trials_table(r_dask))

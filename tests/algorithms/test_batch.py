@@ -24,7 +24,7 @@ from varisk_cli.policies.scalar import Scalar
 from varisk_cli.runner import execute
 from varisk_cli.store.run import RunStore
 
-from helpers import write_config
+from helpers import assert_same_table, trials_table, write_config
 
 HERE = Path(__file__).parent
 
@@ -188,24 +188,12 @@ def _batch_config(tmp: Path, name: str = "b", **output: Any) -> Any:
         output={"dir": str(tmp / "results"), **output}))
 
 
-def _table(run: Path) -> dict[str, np.ndarray]:
-    t = RunStore.open(run).trials()
-    return {k: v for k, v in t.items() if k not in ("wall_time", "shard")}
-
-
-def _same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
-    assert a.keys() == b.keys()
-    for k in a:
-        if a[k].dtype == object:
-            assert list(a[k]) == list(b[k]), k
-        else:
-            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
 def test_a_run_cut_inside_a_batch_resumes_to_the_uninterrupted_table(tmp_path: Path) -> None:
     cfg = _batch_config(tmp_path, shard_size=2)  # a batch of 4 fills two shards
     run = execute(cfg, tmp_path / "full").run_dir
-    full = _table(run)
+    full = trials_table(run)
     assert list(full["batch_size"]) == [4] * 16 and list(full["decision"][4:8]) == [4] * 4
     shards = sorted((run / "shards").glob("shard_*.h5"))
     for p in shards[3:]:  # as a kill after the first half of the ei phase's first batch leaves it
@@ -213,7 +201,7 @@ def test_a_run_cut_inside_a_batch_resumes_to_the_uninterrupted_table(tmp_path: P
     (run / "shards" / "shard_000003.h5.tmp").write_bytes(b"half-written")
     assert RunStore.open(run).rebuild_index() == (6, [])
     execute(cfg, run, resume=True)
-    _same(full, _table(run))
+    assert_same_table(full, trials_table(run))
 
 
 @pytest.mark.slow
@@ -221,16 +209,16 @@ def test_serial_process_and_dask_give_identical_tables_for_q4(tmp_path: Path) ->
     from varisk_cli.executors import DaskExecutor, ProcessExecutor, SerialExecutor
 
     cfg = _batch_config(tmp_path)
-    tables = {"serial": _table(execute(cfg, tmp_path / "serial", executor=SerialExecutor()).run_dir)}
+    tables = {"serial": trials_table(execute(cfg, tmp_path / "serial", executor=SerialExecutor()).run_dir)}
     for name, make in (("process", lambda: ProcessExecutor(2)), ("dask", lambda: DaskExecutor(2))):
         ex = make()
         try:
-            tables[name] = _table(execute(cfg, tmp_path / name, executor=ex).run_dir)
+            tables[name] = trials_table(execute(cfg, tmp_path / name, executor=ex).run_dir)
         finally:
             ex.close()
     assert list(tables["serial"]["batch_size"][4:]) == [4] * 12
-    _same(tables["serial"], tables["process"])
-    _same(tables["serial"], tables["dask"])
+    assert_same_table(tables["serial"], tables["process"])
+    assert_same_table(tables["serial"], tables["dask"])
 
 
 @pytest.mark.slow
@@ -268,7 +256,7 @@ def test_extending_a_batched_run_equals_the_larger_budget_and_a_cut_batch_is_ref
                                                  {**cfg.to_dict()["algorithm"]["phases"][2], "trials": 10}]},
         output={"dir": str(tmp_path / "results")}), ["name=b"])
     execute(bigger, ext, resume=True)
-    _same(_table(execute(bigger, tmp_path / "ref").run_dir), _table(ext))
+    assert_same_table(trials_table(execute(bigger, tmp_path / "ref").run_dir), trials_table(ext))
     even_bigger = load_config(write_config(tmp_path, name="b3", seed=7, algorithm={
         **bigger.to_dict()["algorithm"], "phases": [*bigger.to_dict()["algorithm"]["phases"][:2],
                                                     {**bigger.to_dict()["algorithm"]["phases"][2], "trials": 12}]},
@@ -305,7 +293,7 @@ def test_sigkill_inside_a_batch_then_resume_gives_the_uninterrupted_table(tmp_pa
 
     (tmp_path / "ref").mkdir()
     assert varisk("run", str(config(tmp_path / "ref")), "-q").wait(timeout=300) == 0
-    reference = _table(tmp_path / "ref" / "results" / "kb")
+    reference = trials_table(tmp_path / "ref" / "results" / "kb")
     (tmp_path / "kill").mkdir()
     cfg = config(tmp_path / "kill")
     run = tmp_path / "kill" / "results" / "kb"
@@ -321,4 +309,4 @@ def test_sigkill_inside_a_batch_then_resume_gives_the_uninterrupted_table(tmp_pa
     print(f"killed with {recovered} trials stored (a batch of 4 starts at 4 and at 8)")
     assert 4 < recovered < 12  # inside the ei phase; 6 when the kill lands in the first batch (0.4 s a shard)
     assert varisk("run", str(cfg), "-q", "--resume").wait(timeout=300) == 0
-    _same(reference, _table(run))
+    assert_same_table(reference, trials_table(run))

@@ -167,6 +167,12 @@ def _standing_qpos(m: mujoco.MjModel, p: UbotParams, arm_q: np.ndarray, pitch: f
     if pitch != 0.0:
         qpos[root + 3:root + 7] = _pitch_quat(pitch)
     z_adr = root + 2
+    return _seat_on_wheels(m, d, qpos, z_adr)
+
+
+def _seat_on_wheels(m: mujoco.MjModel, d: mujoco.MjData, qpos: np.ndarray, z_adr: int) -> np.ndarray:
+    """``qpos`` with the base lowered (up to 1 cm) to where the soft wheel contacts carry the weight:
+    bisection on the vertical acceleration, with whatever controls ``d`` holds."""
     lo, hi = qpos[z_adr] - 0.01, qpos[z_adr]
     for _ in range(50):
         qpos[z_adr] = 0.5 * (lo + hi)
@@ -398,14 +404,7 @@ def upright_unpowered_qpos(m: mujoco.MjModel, p: UbotParams) -> np.ndarray:
     for name, angle in zip(ARM_JOINTS, p.arm_initial, strict=True):
         qpos[m.joint(name).qposadr[0]] = angle
     z_adr = int(m.joint("root").qposadr[0]) + 2
-    lo, hi = qpos[z_adr] - 0.01, qpos[z_adr]
-    for _ in range(50):
-        qpos[z_adr] = 0.5 * (lo + hi)
-        d.qpos[:] = qpos
-        mujoco.mj_forward(m, d)
-        lo, hi = (qpos[z_adr], hi) if d.qacc[2] > 0.0 else (lo, qpos[z_adr])
-    qpos[z_adr] = 0.5 * (lo + hi)
-    return qpos
+    return _seat_on_wheels(m, d, qpos, z_adr)
 
 
 def initial_state(m: mujoco.MjModel, p: UbotParams, bob_angle: float | np.ndarray) -> np.ndarray:
