@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from varisk_cli.report import aggregate
+from varisk_cli.report.files import save_figure
 from varisk_cli.report.html import figure, table
 from varisk_cli.report.plots import _plt
 from varisk_cli.store.run import RunStore
@@ -40,7 +41,7 @@ def curves_figure(groups: list[dict[str, Any]], path: Path, title: str) -> Path:
     ax.set_title(title)
     ax.legend(fontsize=8, loc="upper right", title="median, band: quartiles", title_fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -67,7 +68,7 @@ def picks_figure(groups: list[dict[str, Any]], tables: list[list[dict[str, Any]]
     ax.set_title(title)
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 

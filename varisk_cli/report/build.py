@@ -9,6 +9,7 @@ import numpy as np
 
 from varisk_cli.report import plots
 from varisk_cli.report.data import grid_statistics, trial_summary
+from varisk_cli.report.files import write_text
 from varisk_cli.report.html import figure, page, table
 from varisk_cli.store.run import RunStore
 
@@ -94,5 +95,5 @@ def build_report(stores: list[RunStore], out: Path) -> dict[str, Any]:
     title = "varisk report: " + (", ".join(named) if len(named) <= 4 else f"{len(named)} runs ({named[0]} … {named[-1]})")
     meta = " | ".join(f"{s['name']}: {s['run']}" for s in summaries if "run" in s)
     html_path = out / "index.html"
-    html_path.write_text(page(title, sections, meta))
+    write_text(html_path, page(title, sections, meta))
     return {"html": str(html_path), "runs": summaries}

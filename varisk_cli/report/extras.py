@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from varisk_cli.report import model_check, model_data, model_plots, plots
+from varisk_cli.report.files import save_figure
 from varisk_cli.report.html import figure, table
 from varisk_cli.store.run import RunStore
 
@@ -252,7 +253,7 @@ def comparison(stores: list[RunStore], out: Path) -> tuple[list[tuple[str, str]]
     ax.legend(fontsize=7)
     fig.tight_layout()
     path = out / "comparison_learning.png"
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
     html = table(["run", "task", "algorithm", "trials", "failed", "best cost"], rows, left=3) + _joint_table(stores) + figure(path, "All runs: solid, the model's predicted mean cost at its incumbent after each trial; dotted, "
                                                                                    "for runs without model snapshots, the running median of the trial costs.")

@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from varisk_cli.errors import UserError
+from varisk_cli.report.files import replacing, save_figure
 from varisk_cli.seeding import rng_from_seed
 from varisk_cli.sim.engine import simulate_reference
 from varisk_cli.sim.lqr import design_lqr
@@ -217,7 +218,7 @@ def write_strip(path: Path, images: Sequence[Array], times: Array | Sequence[flo
     fig.suptitle("\n".join(lines), fontsize=9)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.05 * len(lines)))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -228,7 +229,9 @@ def write_gif(path: Path, images: Sequence[Array], fps: float = 25.0) -> Path:
 
     frames = [Image.fromarray(img) for img in images]
     path.parent.mkdir(parents=True, exist_ok=True)
-    frames[0].save(path, save_all=True, append_images=frames[1:], duration=round(1000.0 / fps), loop=0)
+    with replacing(path) as tmp:
+        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:], duration=round(1000.0 / fps),
+                       loop=0)
     return path
 
 

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from varisk_cli.report import model_data
+from varisk_cli.report.files import save_figure
 from varisk_cli.report.model_data import RunModel
 from varisk_cli.report.plots import _plt
 
@@ -20,7 +21,7 @@ Array = np.ndarray
 
 
 def _save(fig: Any, path: Path) -> Path:
-    fig.savefig(path)
+    save_figure(fig, path)
     _plt().close(fig)
     return path
 

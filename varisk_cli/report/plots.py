@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from varisk_cli.report.data import running_median
+from varisk_cli.report.files import save_figure
 
 
 def _plt() -> Any:
@@ -57,7 +58,7 @@ def learning_curve(cost: np.ndarray, failed: np.ndarray, phase: np.ndarray, path
     ax.set_title(title)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -97,6 +98,6 @@ def grid_figure(stats: dict[str, Any], path: Path, title: str) -> Path:
             fig.colorbar(im, ax=ax)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
     return path
