@@ -94,6 +94,12 @@ class CommitCrasher:
     def __init__(self, real_commit: Any) -> None:
         self.real_commit = real_commit
         self.count = 0
+        self.calls: list[Path] = []
+
+    def counting(self, tmp: Path, final: Path) -> None:
+        """A pass-through commit that records each commit's target in ``calls``."""
+        self.calls.append(final)
+        self.real_commit(tmp, final)
 
     def at(self, k: int, when: str) -> Any:
         self.count = 0

@@ -47,13 +47,9 @@ def test_an_extension_redoes_the_end_steps_once_and_a_crash_in_it_is_resumed(tmp
     shutil.copytree(base, ref)
     run = ref / "results" / "ext"
     real_commit = hdf5._commit
-    calls: list[Path] = []
-
-    def counting(tmp: Path, final: Path) -> None:
-        calls.append(final)
-        real_commit(tmp, final)
-
-    monkeypatch.setattr(hdf5, "_commit", counting)
+    crasher = CommitCrasher(real_commit)
+    calls = crasher.calls
+    monkeypatch.setattr(hdf5, "_commit", crasher.counting)
     result = execute(big, run, resume=True)
     monkeypatch.setattr(hdf5, "_commit", real_commit)
     assert result.extended_from == 6 and result.n_trials == 8
@@ -73,7 +69,6 @@ def test_an_extension_redoes_the_end_steps_once_and_a_crash_in_it_is_resumed(tmp
     again = execute(big, run, resume=True)
     assert again.selections == [] and again.extended_from is None and store_snapshot(run) == reference
 
-    crasher = CommitCrasher(real_commit)
 
     # commit 1 is the resume's index rebuild, 2 the extension record, then trials and end steps
     for k, when in [*((k, "before") for k in range(1, len(calls) + 1)), (len(calls), "after")]:

@@ -42,13 +42,9 @@ def test_a_crash_at_every_end_of_run_write_is_finished_by_resume(tmp_path: Path,
     ref.mkdir()
     cfg = load_config(_config(ref))
     real_commit = hdf5._commit
-    calls: list[Path] = []
-
-    def counting(tmp: Path, final: Path) -> None:
-        calls.append(final)
-        real_commit(tmp, final)
-
-    monkeypatch.setattr(hdf5, "_commit", counting)
+    crasher = CommitCrasher(real_commit)
+    calls = crasher.calls
+    monkeypatch.setattr(hdf5, "_commit", crasher.counting)
     execute(cfg, ref / "results" / "end")
     reference = store_snapshot(ref / "results" / "end")
     assert reference["status"] == "complete" and len(reference["evaluations"]) == 1
@@ -61,7 +57,6 @@ def test_a_crash_at_every_end_of_run_write_is_finished_by_resume(tmp_path: Path,
     template = tmp_path / "template"
     template.mkdir()
     tcfg = load_config(_config(template))
-    crasher = CommitCrasher(real_commit)
 
     monkeypatch.setattr(hdf5, "_commit", crasher.at(n_loop + 1, "before"))
     with pytest.raises(Crash):
