@@ -52,6 +52,11 @@ CRITERIA_UNDER_TEST = {
     "var_noise": lambda m: C.value_at_risk(m, 0.9, spread="noise"),
     "cvar": lambda m: C.conditional_value_at_risk(m, 0.9),
     "cvar_noise": lambda m: C.conditional_value_at_risk(m, 0.75, spread="noise"),
+    "cb_supported_seeking": lambda m: C.confidence_bound(m, -1.5, spread="supported"),
+    "cb_supported_averse": lambda m: C.confidence_bound(m, 2.0, spread="supported"),
+    "var_supported_seeking": lambda m: C.value_at_risk(m, 0.2, spread="supported"),
+    "var_supported_averse": lambda m: C.value_at_risk(m, 0.9, spread="supported"),
+    "cvar_supported": lambda m: C.conditional_value_at_risk(m, 0.75, spread="supported"),
     "gamma_approx": lambda m: C.exponential_utility_approx(m, -1.5),
     "sharpe": C.sharpe_ratio,
     "mean": C.mean,
@@ -217,6 +222,35 @@ def test_noise_spread_ignores_the_latent_variance():
               lambda m: C.conditional_value_at_risk(m, 0.9, spread="noise")):
         assert f(m1)[0][0] == f(m2)[0][0]
     assert C.confidence_bound(m2, -2.0)[0][0] < C.confidence_bound(m1, -2.0)[0][0]
+
+
+def test_supported_spread_is_the_closed_form_at_the_bound_of_g():
+    """spread="supported": Ĵ ~ N(a, exp(μ ± zσ)), + for risk-averse, − for risk-seeking criteria."""
+    a, c2, mu, s2 = 0.2, 0.3, -0.5, 0.8
+    m = Moments(np.array([a]), np.array([c2]), np.array([mu]), np.array([s2]))
+    z, sig = C.SUPPORT_Z, math.sqrt(s2)
+    hi, lo = math.exp(0.5 * (mu + z * sig)), math.exp(0.5 * (mu - z * sig))
+    assert C.confidence_bound(m, 2.0, spread="supported")[0][0] == pytest.approx(a + 2.0 * hi, rel=1e-13)
+    assert C.confidence_bound(m, -2.0, spread="supported")[0][0] == pytest.approx(a - 2.0 * lo, rel=1e-13)
+    for alpha, sd in ((0.9, hi), (0.2, lo)):
+        q = a + sd * float(norm.ppf(alpha))
+        assert C.value_at_risk(m, alpha, spread="supported")[0][0] == pytest.approx(q, rel=1e-10)
+    u = float(norm.ppf(0.9))
+    cvar = a + hi * math.exp(-0.5 * u * u) / math.sqrt(2 * math.pi) / 0.1
+    assert C.conditional_value_at_risk(m, 0.9, spread="supported")[0][0] == pytest.approx(cvar, rel=1e-9)
+
+
+def test_supported_spread_penalises_extrapolation_for_risk_seekers():
+    """Same mean and log-noise mean: where g* is uncertain (far from data) a risk-seeking pick
+    gains less under "supported" and more under "noise" / "total" — the latent c*² is ignored."""
+    near = Moments(np.array([0.0]), np.array([0.01]), np.array([-1.0]), np.array([0.05]))
+    far = Moments(np.array([0.0]), np.array([2.0]), np.array([-1.0]), np.array([2.0]))
+    cb = C.confidence_bound
+    assert cb(far, -2.0, spread="supported")[0][0] > cb(near, -2.0, spread="supported")[0][0]
+    assert cb(far, -2.0, spread="noise")[0][0] < cb(near, -2.0, spread="noise")[0][0]
+    assert cb(far, -2.0)[0][0] < cb(near, -2.0)[0][0]
+    # risk-averse: uncertain spread is guarded against under every rule
+    assert cb(far, 2.0, spread="supported")[0][0] > cb(near, 2.0, spread="supported")[0][0]
 
 
 def test_incumbent_and_registry():

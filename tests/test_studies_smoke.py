@@ -29,11 +29,12 @@ def study(folder: str) -> ModuleType:
 def test_fig43_pairs_bo_and_vbo_on_the_same_random_phase(tmp_path: Path) -> None:
     fig = study("fig43_two_minima")
     tiny = ("algorithm.phases.0.trials=5", "algorithm.phases.1.trials=1", "algorithm.model.restarts=1")
-    rows = fig.run_study(1, tmp_path, workers=1, overrides=tiny)
+    rows = fig.run_study(1, tmp_path, workers=1, overrides=tiny, spreads=("total", "supported"))
     assert fig.complete_seeds(rows) == [0]
     assert fig.same_initial_samples(rows) == {0: True}
-    summary = fig.summarize(fig.paired_rows(rows))
-    for alg in ("bo", "vbo"):
+    summary = fig.summarize(fig.by_spread(fig.paired_rows(rows)))
+    assert set(summary) == {"bo", "vbo", "bo/supported", "vbo/supported"}
+    for alg in summary:
         for counts in summary[alg]["kappa"].values():
             assert counts["low"] + counts["high"] == 1
         assert summary[alg]["true_sd_high"] > 10 * summary[alg]["true_sd_low"]
@@ -66,8 +67,9 @@ def test_comparison_rows_regret_and_mvbo_own_pick(tmp_path: Path) -> None:
     cmp = study("pendulum_comparison")
     tiny = ("algorithm.phases.0.trials=4", "algorithm.phases.1.trials=2", "algorithm.repeats=2",
             "algorithm.model.restarts=1", "task.params.truth_nodes=4")
-    rows = cmp.run_study(1, tmp_path, workers=1, algorithms=("mvbo",), overrides=tiny)
-    assert [r["algorithm"] for r in rows] == ["mvbo", "mvbo-own"]
+    rows = cmp.run_study(1, tmp_path, workers=1, algorithms=("mvbo",), overrides=tiny,
+                         spreads=("total", "supported"))
+    assert [r["algorithm"] for r in rows] == ["mvbo", "mvbo-own", "mvbo/supported"]
     assert rows[0]["model"] == "vhgp"
     ref = {"kappa": {f"{k:g}": {"cb": min(r["true_cb"][i] for r in rows)} for i, k in enumerate(cmp.KAPPAS)}}
     reg = cmp.regrets(rows, ref)

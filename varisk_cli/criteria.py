@@ -290,8 +290,17 @@ def expected_risk_improvement(m: Moments, kappa: float, mu_best: float, s_best: 
 #: What the spread of a risk criterion prices: "total" is the thesis' V_q = c*² + E[e^{g*}] (eq.
 #: 4.10), the latent-mean uncertainty included; "noise" is the spread of the cost's outcomes only,
 #: E[e^{g*}] (with g*'s uncertainty σ*² kept), so a risk-seeking κ < 0 prices gambles the data show,
-#: not the model's ignorance of the mean (c*² is largest far from the data, issue 13).
-SPREADS = ("total", "noise")
+#: not the model's ignorance of the mean (c*² is largest far from the data, issue 13); "supported"
+#: is the outcomes' spread with the log noise variance g* pinned at a one-sided bound against the
+#: criterion's side, exp(μ* ∓ z σ*) with z = `SUPPORT_Z`: a risk-seeker (κ < 0, α < ½) counts only
+#: the spread the data support — far from the data σ*² is large and the bound small, which is the
+#: extrapolation penalty — and a risk-averse criterion guards against the spread that may be there.
+SPREADS = ("total", "noise", "supported")
+
+#: One-sided bound of g* used by ``spread="supported"``: z = 1, the 84 % / 16 % quantile of g*.
+SUPPORT_Z = 1.0
+#: σ* below which the ``supported`` bound treats σ* as this constant (its σ*²-gradient is then 0).
+_SIGMA_FLOOR = 1e-5
 
 
 def _check_spread(spread: str) -> None:
@@ -299,16 +308,30 @@ def _check_spread(spread: str) -> None:
         raise ValueError(f"spread must be one of {SPREADS}, got {spread!r}")
 
 
-def _outcome_parts(p: _Parts, spread: str) -> _Parts:
-    """The moments whose mixture a quantile criterion uses: all of them ("total"), or with the
-    latent variance c*² set to 0 ("noise")."""
+def _outcome_parts(p: _Parts, spread: str, averse: bool = True) -> _Parts:
+    """The moments whose mixture a risk criterion uses: all of them ("total"), with the latent
+    variance c*² set to 0 ("noise"), or with c*² = 0 and g* fixed at μ* ± z σ* ("supported": + for
+    a risk-averse criterion, − for a risk-seeking one; σ*² = 0 then, see `SPREADS`)."""
     _check_spread(spread)
     if spread == "total":
         return p
+    zero_c2 = np.zeros_like(p.c2)
+    if spread == "noise":
+        grads = None
+        if p.grads is not None:
+            grads = (p.grads[0], np.zeros_like(p.grads[1]), p.grads[2], p.grads[3])
+        return _Parts(p.a, zero_c2, p.mu, p.s2, grads)
+    zs = SUPPORT_Z if averse else -SUPPORT_Z
+    sigma = np.sqrt(p.s2)
+    floored = sigma < _SIGMA_FLOOR
+    mu = p.mu + zs * np.where(floored, _SIGMA_FLOOR, sigma)
     grads = None
     if p.grads is not None:
-        grads = (p.grads[0], np.zeros_like(p.grads[1]), p.grads[2], p.grads[3])
-    return _Parts(p.a, np.zeros_like(p.c2), p.mu, p.s2, grads)
+        # d(zσ)/dσ*² = z/(2σ) where σ is not floored, 0 where it is.
+        coef = np.where(floored, 0.0, zs * 0.5 / np.where(floored, 1.0, sigma))
+        zeros = np.zeros_like(p.grads[1])
+        grads = (p.grads[0], zeros, p.grads[2] + coef[:, None] * p.grads[3], zeros)
+    return _Parts(p.a, zero_c2, mu, np.zeros_like(p.s2), grads)
 
 
 def confidence_bound(m: Moments, kappa: float, *, spread: str = "total") -> Result:
@@ -316,21 +339,23 @@ def confidence_bound(m: Moments, kappa: float, *, spread: str = "total") -> Resu
 
     κ > 0 is risk-averse (penalises spread), κ < 0 risk-seeking, κ = 0 the mean. ``spread``
     "total" (the thesis): s*² = V_q[Ĵ*] = c*² + exp(μ* + σ*²/2) (eq. 4.10); "noise": s*² =
-    exp(μ* + σ*²/2), the expected noise variance alone (see `SPREADS`).
+    exp(μ* + σ*²/2), the expected noise variance alone; "supported": s*² = exp(μ* + sgn(κ) z σ*)
+    (see `SPREADS`).
 
     Returns:
         values (M,), gradient (M, D) or None.
     """
     p = _parts(m)
     kappa = float(kappa)
-    s, ds = _spread(_outcome_parts(p, spread), True)
-    if spread == "noise":
+    q = _outcome_parts(p, spread, averse=kappa >= 0.0)
+    s, ds = _spread(q, True)
+    if spread != "total":
         ds = (np.zeros_like(ds[0]), ds[1], ds[2])
     values = p.a + kappa * s
-    if p.grads is None:
+    if q.grads is None:
         return values, None
     one = np.ones_like(p.a)
-    return values, _chain(p, one, kappa * ds[0], kappa * ds[1], kappa * ds[2])
+    return values, _chain(q, one, kappa * ds[0], kappa * ds[1], kappa * ds[2])
 
 
 def _mixture_quantile(a: Array, V: Array, w: Array, alpha: float) -> Array:
@@ -369,7 +394,8 @@ def value_at_risk(m: Moments, alpha: float = 0.9, *, spread: str = "total", n_no
     """Value at risk VaR_α: the α-quantile of the predictive cost distribution. Minimise.
 
     q solves P(Ĵ* ≤ q) = Σ_i p_i Φ((q − a*)/√v_i) = α, v_i = c*² + exp(μ* + √2 σ* ρ_i) (the
-    Gauss–Hermite mixture of eq. 4.8, 4.21; ``spread="noise"`` drops c*², see `SPREADS`).
+    Gauss–Hermite mixture of eq. 4.8, 4.21; ``spread="noise"`` drops c*²; ``"supported"`` also
+    pins g* at μ* + z σ* for α ≥ ½, μ* − z σ* below, see `SPREADS`).
     α > ½ prices the bad tail (risk-averse: α = 0.9 is the cost exceeded one time in ten), α < ½
     the good one (risk-seeking). Gradient by implicit differentiation of that equation:
     dq = da − (∂P/∂c*² dc*² + ∂P/∂μ* dμ* + ∂P/∂σ*² dσ*²)/q'(q), q' the mixture density.
@@ -378,7 +404,7 @@ def value_at_risk(m: Moments, alpha: float = 0.9, *, spread: str = "total", n_no
         values (M,), gradient (M, D) or None.
     """
     alpha = _check_alpha(alpha)
-    p = _outcome_parts(_parts(m), spread)
+    p = _outcome_parts(_parts(m), spread, averse=alpha >= 0.5)
     rho, w, sigma, ev = _noise_nodes(p, n_nodes)
     V = p.c2[:, None] + ev
     q = _mixture_quantile(p.a, V, w, alpha)
@@ -408,7 +434,7 @@ def conditional_value_at_risk(m: Moments, alpha: float = 0.9, *, spread: str = "
         values (M,), gradient (M, D) or None.
     """
     alpha = _check_alpha(alpha)
-    p = _outcome_parts(_parts(m), spread)
+    p = _outcome_parts(_parts(m), spread, averse=True)
     q, _ = value_at_risk(Moments(p.a, p.c2, p.mu, p.s2), alpha, n_nodes=n_nodes)
     dd = None
     if p.grads is not None:

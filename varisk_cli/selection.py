@@ -147,7 +147,7 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
             the lowest-cost trial) within unit-scaled ``radius`` (default 3.5·0.075).
         starts: optimiser starts per κ. rng: the only randomness (model restarts, starts).
         min_neighbors: fewest trials within the radius that Alg. 4 fits a model on.
-        alpha: VaR/CVaR level (criteria ``var``, ``cvar``); spread: ``total`` | ``noise``
+        alpha: VaR/CVaR level (criteria ``var``, ``cvar``); spread: ``total`` | ``noise`` | ``supported``
             (`criteria.SPREADS`) for ``cb``, ``var``, ``cvar``; None keeps the criterion's default.
 
     Returns:

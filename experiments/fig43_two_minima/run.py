@@ -26,6 +26,7 @@ import varisk_cli  # noqa: F401  (first: single-threaded BLAS before numpy loads
 import numpy as np
 
 from varisk_cli.config import load_config
+from varisk_cli.criteria import SPREADS
 from varisk_cli.factory import build_task, make_policy, task_spec
 from varisk_cli.modelling import predictive, unit_box
 from varisk_cli.offline import model_settings, reselect_run
@@ -46,20 +47,22 @@ def config_path(algorithm: str) -> Path:
 
 
 def run_seed(algorithm: str, seed: int, out: Path, overrides: tuple[str, ...] = (),
-             spread: str | None = None) -> dict[str, Any]:
-    """One run of ``algorithm`` with root seed ``seed`` into out/algorithm/seed_k, then CB selections.
+             spreads: tuple[str, ...] = ("total",)) -> dict[str, Any]:
+    """One run of ``algorithm`` with root seed ``seed`` into out/algorithm/seed_k, then CB selections
+    under each spread rule of ``spreads`` (`varisk_cli.criteria.SPREADS`) on the same data.
 
-    Returns a JSON-able dict: the random-phase θ (N0,), θ*(κ) and its nearest minimum per κ, the
-    model's predictive mean and sd at both minima, the true sd there, and the wall time (s).
+    Returns a JSON-able dict: the random-phase θ (N0,), θ*(κ) and its nearest minimum per κ and
+    spread, the model's predictive mean and sd at both minima, the true sd there, and the wall time (s).
     """
     cfg = load_config(config_path(algorithm), [f"seed={seed}", "evaluation.kappas=[]", *overrides])
     run_dir = out / algorithm / f"seed_{seed}"
     t0 = time.time()
     execute(cfg, run_dir, force=run_dir.exists())
     store = RunStore.open(run_dir)
-    sid = reselect_run(store, kappas=list(KAPPAS), label="fig43", seed=seed, spread=spread)
-    sel = store.selection(sid)
-    picks = np.asarray(sel["theta"], dtype=float)[:, 0]
+    picks = {}
+    for sp in spreads:
+        sid = reselect_run(store, kappas=list(KAPPAS), label=f"fig43 {sp}", seed=seed, spread=sp)
+        picks[sp] = np.asarray(store.selection(sid)["theta"], dtype=float)[:, 0]
     history = store.history()
     policy = make_policy(cfg.to_dict()["policy"])
     snap = store.latest_snapshot()
@@ -71,8 +74,8 @@ def run_seed(algorithm: str, seed: int, out: Path, overrides: tuple[str, ...] = 
     return {
         "algorithm": algorithm, "seed": seed, "seconds": time.time() - t0,
         "random_phase": history.theta[history.phase == 0, 0].tolist(),
-        "kappa": list(KAPPAS), "theta": picks.tolist(),
-        "nearest": [nearest_minimum(x) for x in picks],
+        "kappa": list(KAPPAS), "theta": {sp: x.tolist() for sp, x in picks.items()},
+        "nearest": {sp: [nearest_minimum(v) for v in x] for sp, x in picks.items()},
         "pred_mean": {"low": float(mean[0]), "high": float(mean[1])},
         "pred_sd": {"low": float(sd[0]), "high": float(sd[1])},
         "true_sd": {"low": float(true_sd[0]), "high": float(true_sd[1])},
@@ -84,11 +87,11 @@ def nearest_minimum(x: float) -> str:
     return min(MINIMA, key=lambda k: abs(MINIMA[k] - x))
 
 
-def _job(args: tuple[str, int, str, tuple[str, ...], str | None]) -> dict[str, Any]:
+def _job(args: tuple[str, int, str, tuple[str, ...], tuple[str, ...]]) -> dict[str, Any]:
     """`run_seed`, with a run that raises recorded as ``{"error": ...}`` (library failures are data here)."""
-    algorithm, seed, out, overrides, spread = args
+    algorithm, seed, out, overrides, spreads = args
     try:
-        return run_seed(algorithm, seed, Path(out), overrides, spread)
+        return run_seed(algorithm, seed, Path(out), overrides, spreads)
     except Exception as err:  # a library failure must not end the study; it is reported
         return {"algorithm": algorithm, "seed": seed, "error": f"{type(err).__name__}: {err}"}
 
@@ -101,7 +104,7 @@ def _map(jobs: list[Any], workers: int) -> list[dict[str, Any]]:
 
 
 def run_study(seeds: int, out: Path, *, workers: int = 2, overrides: tuple[str, ...] = (),
-              spread: str | None = None) -> list[dict[str, Any]]:
+              spreads: tuple[str, ...] = ("total",)) -> list[dict[str, Any]]:
     """Both algorithms on seeds 0, 1, ... until ``seeds`` seeds completed for both (at most 2·seeds tried).
 
     A seed where either run raised is kept in the rows with its ``error`` and replaced by the next
@@ -112,7 +115,7 @@ def run_study(seeds: int, out: Path, *, workers: int = 2, overrides: tuple[str, 
     next_seed = 0
     while len(complete_seeds(rows)) < seeds and next_seed < 2 * seeds:
         batch = range(next_seed, min(2 * seeds, next_seed + seeds - len(complete_seeds(rows))))
-        rows += _map([(a, s, str(out), overrides, spread) for a in ALGORITHMS for s in batch], workers)
+        rows += _map([(a, s, str(out), overrides, spreads) for a in ALGORITHMS for s in batch], workers)
         next_seed = batch.stop
     return sorted(rows, key=lambda r: (r["algorithm"], r["seed"]))
 
@@ -136,8 +139,20 @@ def same_initial_samples(rows: list[dict[str, Any]]) -> dict[int, bool]:
     return {s: bool(np.array_equal(by[("bo", s)], by[("vbo", s)])) for s in seeds if ("bo", s) in by and ("vbo", s) in by}
 
 
+def by_spread(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per (run, spread rule): ``algorithm`` becomes "vbo", "vbo/noise", ... and ``theta``
+    / ``nearest`` that rule's picks (the thesis' ``total`` keeps the bare algorithm name)."""
+    out = []
+    for r in rows:
+        for sp, near in r["nearest"].items():
+            out.append({**r, "algorithm": r["algorithm"] if sp == "total" else f"{r['algorithm']}/{sp}",
+                        "theta": r["theta"][sp], "nearest": near})
+    return out
+
+
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Counts of low/high picks per algorithm × κ and median predicted sd at both minima."""
+    """Counts of low/high picks per algorithm × κ and median predicted sd at both minima
+    (rows as `by_spread` gives them)."""
     out: dict[str, Any] = {}
     for alg in sorted({r["algorithm"] for r in rows}):
         rs = [r for r in rows if r["algorithm"] == alg]
@@ -180,13 +195,13 @@ def format_table(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main(seeds: int, out: Path, workers: int, spread: str | None = None) -> None:
+def main(seeds: int, out: Path, workers: int, spreads: tuple[str, ...] = ("total",)) -> None:
     t0 = time.time()
-    rows = run_study(seeds, out, workers=workers, spread=spread)
+    rows = run_study(seeds, out, workers=workers, spreads=spreads)
     used = paired_rows(rows)
     failed = [r for r in rows if "error" in r]
     same = same_initial_samples(used)
-    summary = summarize(used)
+    summary = summarize(by_spread(used))
     wall = time.time() - t0
     print(format_table(summary))
     print(f"\nseeds used: {complete_seeds(rows)}")
@@ -194,8 +209,8 @@ def main(seeds: int, out: Path, workers: int, spread: str | None = None) -> None
         print(f"failed run, seed replaced: {r['algorithm']} seed {r['seed']}: {r['error']}")
     print(f"same random phase for BO and VBO: {sum(same.values())}/{len(same)} seeds")
     print(f"{len(rows)} runs, {len(complete_seeds(rows))} paired seeds, {workers} workers: {wall:.0f} s wall")
-    print(f"CB spread: {spread or 'total (thesis, eq. 4.10)'}")
-    result = {"seeds": seeds, "workers": workers, "spread": spread or "total", "wall_s": wall, "seeds_used": complete_seeds(rows),
+    print(f"CB spread rules: {', '.join(spreads)} (total = the thesis, eq. 4.10)")
+    result = {"seeds": seeds, "workers": workers, "spreads": list(spreads), "wall_s": wall, "seeds_used": complete_seeds(rows),
               "failed_runs": failed, "same_initial_samples": same, "summary": summary, "runs": rows}
     (out / "results.json").write_text(json.dumps(result, indent=1))
     print(f"raw numbers: {out / 'results.json'}")
@@ -206,8 +221,13 @@ if __name__ == "__main__":
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--out", type=Path, default=Path("results/fig43_two_minima"))
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--spread", choices=("total", "noise"), default=None,
-                    help="what CB's s prices: total (thesis V_q, default) or noise (outcomes only)")
+    ap.add_argument("--spreads", default="total,noise,supported",
+                    help="comma-separated spread rules CB's s prices, each selected on the same runs: total "
+                         "(thesis V_q), noise (outcomes only), supported (outcomes, g* at its one-sided bound)")
     a = ap.parse_args()
+    spreads = tuple(x.strip() for x in a.spreads.split(",") if x.strip())
+    unknown = [x for x in spreads if x not in SPREADS]
+    if unknown or not spreads:
+        ap.error(f"--spreads: unknown rule(s) {unknown}; choose from {', '.join(SPREADS)}")
     a.out.mkdir(parents=True, exist_ok=True)
-    main(a.seeds, a.out, a.workers, a.spread)
+    main(a.seeds, a.out, a.workers, spreads)

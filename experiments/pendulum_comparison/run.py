@@ -36,6 +36,7 @@ import varisk_cli  # noqa: F401  (first: single-threaded BLAS before numpy loads
 import numpy as np
 
 from varisk_cli.config import load_config
+from varisk_cli.criteria import SPREADS
 from varisk_cli.factory import build_task, make_algorithm, make_policy, task_spec
 from varisk_cli.offline import DEFAULT_MODEL, model_settings
 from varisk_cli.runner import execute
@@ -64,7 +65,8 @@ def selection_model(algorithm: str, cfg: Any) -> dict[str, Any]:
     return dict(DEFAULT_MODEL) if algorithm in VHGP_SELECTED else model_settings(cfg)
 
 
-def select_cb(store: RunStore, cfg: Any, model: dict[str, Any], kappas: tuple[float, ...], seed: int) -> np.ndarray:
+def select_cb(store: RunStore, cfg: Any, model: dict[str, Any], kappas: tuple[float, ...], seed: int,
+              spread: str = "total") -> np.ndarray:
     """θ*(κ) by CB on ``model`` fitted to all trials, shape (len(kappas), D).
 
     The stored end-of-run snapshot is reused only when it is of the same kind: `reselect` rebuilds
@@ -74,7 +76,7 @@ def select_cb(store: RunStore, cfg: Any, model: dict[str, Any], kappas: tuple[fl
     snapshot = snap[1] if snap is not None and str(snap[1].get("kind", "")) == model["kind"] else None
     policy = make_policy(cfg.to_dict()["policy"])
     sels = reselect(store.history(), policy, model_settings=model, snapshot=snapshot, kappas=list(kappas),
-                    rng=selection_rng(seed, 0), starts=25)
+                    rng=selection_rng(seed, 0), starts=25, spread=spread)
     return np.array([s.theta for s in sels])
 
 
@@ -88,7 +90,13 @@ def select_mvbo_own(store: RunStore, cfg: Any, kappas: tuple[float, ...], seed: 
     return np.array([alg.box.from_unit(X[int(np.argmin(mean + k * sd))]) for k in kappas])
 
 
-def run_seed(algorithm: str, seed: int, out: Path, overrides: tuple[str, ...] = ()) -> list[dict[str, Any]]:
+def row_name(algorithm: str, spread: str) -> str:
+    """Table row of an algorithm's CB picks under a spread rule ("vbo", "vbo/noise", ...)."""
+    return algorithm if spread == "total" else f"{algorithm}/{spread}"
+
+
+def run_seed(algorithm: str, seed: int, out: Path, overrides: tuple[str, ...] = (),
+             spreads: tuple[str, ...] = ("total",)) -> list[dict[str, Any]]:
     """One run into out/algorithm/seed_k; rows (one per selection rule) with θ*, true mean/sd/CB per κ."""
     cfg = load_config(ROOT / "configs" / f"pendulum_{algorithm}.yaml",
                       [f"seed={seed}", "evaluation.kappas=[]", "evaluation.repeats=0", *overrides])
@@ -99,7 +107,8 @@ def run_seed(algorithm: str, seed: int, out: Path, overrides: tuple[str, ...] = 
         run_s = time.time() - t0
         store = RunStore.open(run_dir)
         model = selection_model(algorithm, cfg)
-        picks = {algorithm: (select_cb(store, cfg, model, KAPPAS, seed), model["kind"])}
+        picks = {row_name(algorithm, sp): (select_cb(store, cfg, model, KAPPAS, seed, sp), model["kind"])
+                 for sp in spreads}
         if algorithm == "mvbo":
             picks["mvbo-own"] = (select_mvbo_own(store, cfg, KAPPAS, seed), "mvbo GPs, evaluated θ")
     except Exception as err:  # a library failure must not end the study; it is reported
@@ -114,20 +123,20 @@ def run_seed(algorithm: str, seed: int, out: Path, overrides: tuple[str, ...] = 
     return rows
 
 
-def _job(args: tuple[str, int, str, tuple[str, ...]]) -> list[dict[str, Any]]:
-    algorithm, seed, out, overrides = args
-    return run_seed(algorithm, seed, Path(out), overrides)
+def _job(args: tuple[str, int, str, tuple[str, ...], tuple[str, ...]]) -> list[dict[str, Any]]:
+    algorithm, seed, out, overrides, spreads = args
+    return run_seed(algorithm, seed, Path(out), overrides, spreads)
 
 
 def run_study(seeds: int, out: Path, *, workers: int = 2, algorithms: tuple[str, ...] = ALGORITHMS,
-              overrides: tuple[str, ...] = ()) -> list[dict[str, Any]]:
+              overrides: tuple[str, ...] = (), spreads: tuple[str, ...] = ("total",)) -> list[dict[str, Any]]:
     """Every algorithm on seeds 0..seeds-1; a seed whose run raised is reported and replaced by the
     next unused seed of that algorithm (at most 2·seeds tried per algorithm)."""
     rows: list[dict[str, Any]] = []
     tried = dict.fromkeys(algorithms, 0)
     todo = [(a, s) for a in algorithms for s in range(seeds)]
     while todo:
-        jobs = [(a, s, str(out), overrides) for a, s in todo]
+        jobs = [(a, s, str(out), overrides, spreads) for a, s in todo]
         for a, s in todo:
             tried[a] = max(tried[a], s + 1)
         if workers <= 1:
@@ -169,14 +178,22 @@ def format_table(summary: dict[str, dict[str, dict[str, float]]], reference: dic
     lines = [f"Regret of the true CB(κ) at θ*(κ), median [25 %, 75 %] (truth optimum CB {ref})", "",
              "| algorithm | runs | " + " | ".join(f"κ = {k}" for k in ks) + " |",
              "|---|---|" + "---|" * len(ks)]
-    order = [a for a in (*ALGORITHMS[:5], "mvbo-own", *ALGORITHMS[5:]) if a in summary]
+    names = [n for a in ALGORITHMS for n in (*(row_name(a, sp) for sp in SPREADS), *(("mvbo-own",) if a == "mvbo" else ()))]
+    order = [a for a in names if a in summary]
     for a in order:
         cells = [f"{summary[a][k]['median']:.4f} [{summary[a][k]['q25']:.4f}, {summary[a][k]['q75']:.4f}]" for k in ks]
         lines.append(f"| {a} | {summary[a][ks[0]]['n']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def main(seeds: int, out: Path, workers: int, reference_json: Path | None) -> None:
+def near_optimal(reg: dict[str, dict[str, list[float]]], kappa: str = "-2", tol: float = 0.005) -> dict[str, int]:
+    """Per row: how many runs' θ*(κ) have a true CB(κ) regret ≤ ``tol`` (for κ = −2 that is the
+    two-swing region around θ ≈ [0, 1]: every other policy is ≥ 0.009 above the optimum)."""
+    return {a: sum(v <= tol for v in d[kappa]) for a, d in reg.items()}
+
+
+def main(seeds: int, out: Path, workers: int, reference_json: Path | None,
+         spreads: tuple[str, ...] = SPREADS) -> None:
     t0 = time.time()
     if reference_json is not None:
         reference = json.loads(reference_json.read_text())["truth"]
@@ -186,10 +203,14 @@ def main(seeds: int, out: Path, workers: int, reference_json: Path | None) -> No
         reference = study.truth_reference(task_spec(load_config(ROOT / "configs" / "pendulum_vbo.yaml")))
         print(f"truth reference computed: {time.time() - t0:.0f} s")
     t1 = time.time()
-    rows = run_study(seeds, out, workers=workers)
+    rows = run_study(seeds, out, workers=workers, spreads=spreads)
     wall = time.time() - t1
-    summary = summarize(regrets(rows, reference))
+    reg = regrets(rows, reference)
+    summary = summarize(reg)
     print(format_table(summary, reference))
+    near = near_optimal(reg)
+    print("\nruns whose κ = -2 pick is within 0.005 of the truth optimum of CB(-2): "
+          + ", ".join(f"{a} {near[a]}/{summary[a]['-2']['n']}" for a in summary))
     for r in rows:
         if "error" in r:
             print(f"failed run, seed replaced: {r['algorithm']} seed {r['seed']}: {r['error']}")
@@ -197,7 +218,8 @@ def main(seeds: int, out: Path, workers: int, reference_json: Path | None) -> No
                for a in ALGORITHMS}
     print("median run time per algorithm (s): " + ", ".join(f"{a} {v:.1f}" for a, v in per_alg.items()))
     print(f"{len(rows)} rows, {seeds} seeds, {workers} workers: {wall:.0f} s wall")
-    result = {"seeds": seeds, "workers": workers, "wall_s": wall, "reference": reference, "summary": summary,
+    result = {"seeds": seeds, "workers": workers, "spreads": list(spreads), "wall_s": wall, "reference": reference,
+              "summary": summary, "near_optimal_kappa_-2": near,
               "median_run_s": per_alg, "runs": rows}
     (out / "results.json").write_text(json.dumps(result, indent=1))
     print(f"raw numbers: {out / 'results.json'}")
@@ -209,6 +231,12 @@ if __name__ == "__main__":
     ap.add_argument("--out", type=Path, default=Path("results/pendulum_comparison"))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--reference", type=Path, default=None, help="reference.json of experiments/pendulum/run.py")
+    ap.add_argument("--spreads", default=",".join(SPREADS),
+                    help="comma-separated spread rules CB's s prices, each selected on the same runs "
+                         "(varisk_cli.criteria.SPREADS; total is the thesis' V_q)")
     a = ap.parse_args()
+    spreads = tuple(x.strip() for x in a.spreads.split(",") if x.strip())
+    if not spreads or any(x not in SPREADS for x in spreads):
+        ap.error(f"--spreads: choose from {', '.join(SPREADS)}")
     a.out.mkdir(parents=True, exist_ok=True)
-    main(a.seeds, a.out, a.workers, a.reference)
+    main(a.seeds, a.out, a.workers, a.reference, spreads)

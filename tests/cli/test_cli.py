@@ -152,3 +152,7 @@ def test_reselect_by_cvar_and_var_without_kappa(run_dir: Path) -> None:
     assert len(sel["rows"]) == 1
     code, out = _run("reselect", str(run_dir), "--criterion", "var", "--alpha", "0.2", "--spread", "noise", "--json")
     assert code == 0, out
+    code, out = _run("reselect", str(run_dir), "--kappa", "-2", "--spread", "supported", "--json")
+    assert code == 0, out
+    sel = json.loads(out)
+    assert sel["criterion"] == "cb" and sel["rows"][0]["kappa"] == -2.0

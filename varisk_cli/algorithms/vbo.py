@@ -177,8 +177,9 @@ class ModelBased(Algorithm):
         return Proposal(theta=theta, criterion=phase.criterion, kappa=kappa, info=info)
 
 
-_SPREAD_DOC = ("what the spread prices: total (thesis, V_q = c*² + E e^g) or noise (the outcomes' "
-               "spread E e^g only, not the model's uncertainty about the mean)")
+_SPREAD_DOC = ("what the spread prices: total (thesis, V_q = c*² + E e^g), noise (the outcomes' "
+               "spread E e^g only, not the model's uncertainty about the mean) or supported (the outcomes' "
+               "spread with g at its one-sided bound μ ± σ against the criterion's side)")
 _MODEL_DOC = "cost model: kind (vhgp | gp), restarts, log_ls_prior [mean, sd] of log length-scales"
 BATCH_DOC = ("q: proposals per decision of a model-based phase, dispatched together (kriging believer / "
              "constant liar, algorithms/fantasies.py); 1: one at a time (Alg. 1/2)")

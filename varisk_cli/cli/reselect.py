@@ -75,7 +75,7 @@ def command(
     kappa: Annotated[list[str] | None, typer.Option("--kappa", help="Risk factor(s): 2 | -2,0,2 | -2:2:9 (start:stop:count); cb and gamma_approx need it.")] = None,
     criterion: Annotated[str, typer.Option("--criterion", help="cb | cvar | var | gamma_approx | pi | sharpe | mean.")] = "cb",
     alpha: Annotated[float | None, typer.Option("--alpha", help="VaR/CVaR level α in (0, 1), default 0.9: cvar averages the worst 1 − α of outcomes.")] = None,
-    spread: Annotated[str | None, typer.Option("--spread", help="What cb/var/cvar price: total (thesis, default) or noise (outcomes only, not the model's uncertainty).")] = None,
+    spread: Annotated[str | None, typer.Option("--spread", help="What cb/var/cvar price: total (thesis, default), noise (outcomes only, not the model's uncertainty) or supported (outcomes, with the log noise at its one-sided bound: a risk-seeker counts only spread the data support).")] = None,
     weight: Annotated[list[str] | None, typer.Option("--weight", help="Reweight a cost term, term=w (repeatable); refits the model.")] = None,
     local: Annotated[bool, typer.Option("--local", help="Optimise locally around --center (Alg. 4).")] = False,
     center: Annotated[str, typer.Option("--center", help="`best` (lowest-cost trial), `final` (RSSGD's learned policy) or θ as comma-separated values.")] = "best",
