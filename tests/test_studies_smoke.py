@@ -104,5 +104,12 @@ def test_heavy_lifting_study_end_to_end_on_a_tiny_budget(tmp_path: Path) -> None
     cont = RunStore.open(s["continuation"])
     assert cont.provenance()["start.selection"] == str(s["selection"]) and cont.provenance()["start.row"] == "1"
     assert cont.weights["power"] == 0.001 and cont.weights["wheel_x"] == 0.002  # Q_tr, c_tr
-    assert "after 5 κ=2 episodes" in hl.tables({0: {"learning": hl.learning_summary(run_dir) | {"largest_step": hl.largest_step(run_dir)},
-                                                    "fig52": f, "translation": s, "energy": s}})
+    nb = hl.neighbourhood(run_dir, 3)
+    assert nb["n"] == 3 and nb["sigma"] == 0.075
+    for v in (nb["initial"], nb["learned"]):
+        assert 0.0 <= v["fell"] <= 1.0 and np.isfinite(v["mean"])
+    results = {0: {"learning": hl.learning_summary(run_dir) | {"largest_step": hl.largest_step(run_dir)},
+                   "fig52": f, "neighbourhood": nb, "translation": s, "energy": s}}
+    text = hl.tables(results)
+    assert "after 5 κ=2 episodes" in text and "| 0 | " in text.split("What RSSGD descends")[1]
+    assert hl.claims(results)["learning_lowered_perturbed_cost"] in (0, 1)

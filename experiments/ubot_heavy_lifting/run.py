@@ -153,9 +153,51 @@ def variable_risk(run_dir: Path, seed: int, ctx: str, out: Path, repeats: int, t
     return s
 
 
+def neighbourhood(run_dir: Path, n: int) -> dict[str, Any]:
+    """What RSSGD descends: the cost of θ + z, z ~ N(0, σ²I) in the unit box (σ the run's) (eq. 5.5: the update
+    follows ∇E[Ĵ] over its own perturbations), for the initial and the learned policy.
+
+    ``n`` perturbed rollouts each, the same draws of z and the same rollout seeds for both policies
+    (common random numbers); a perturbed θ is clipped to the box as RSSGD's proposals are (the
+    lifting spline has no other constraint). Returns per policy the fraction that fell and the
+    mean and median cost under the run's weights.
+    """
+    from varisk_cli.factory import build_task, task_spec
+    from varisk_cli.modelling import unit_box
+    from varisk_cli.offline import stored_config
+    from varisk_cli.tasks.base import total_cost
+
+    store = RunStore.open(run_dir)
+    cfg = stored_config(store)
+    task = build_task(task_spec(cfg))
+    box = unit_box(task.policy)
+    weights = dict(cfg.cost.weights or {})
+    sigma = float(cfg.to_dict()["algorithm"]["sigma"])
+    h = store.history()
+    final = final_rssgd_policy(store)
+    assert final is not None
+    z = np.random.default_rng([int(cfg.seed), 7]).standard_normal((n, task.policy.dim)) * sigma
+    out: dict[str, Any] = {"n": n, "sigma": sigma}
+    for label, center in (("initial", np.asarray(h.info[0]["center"], dtype=float)), ("learned", np.asarray(final))):
+        thetas = box.from_unit(np.clip(box.to_unit(center) + z, 0.0, 1.0))
+        rollouts = task.rollout_batch(thetas, [np.random.default_rng([int(cfg.seed), 8, i]) for i in range(n)])
+        costs = np.array([total_cost(r.terms, weights) for r in rollouts])
+        out[label] = {"fell": float(np.mean([r.failed for r in rollouts])), "mean": float(costs.mean()),
+                      "median": float(np.median(costs))}
+    return out
+
+
 def learning_summary(run_dir: Path) -> dict[str, Any]:
-    h = RunStore.open(run_dir).history()
+    from varisk_cli.offline import stored_config
+
+    store = RunStore.open(run_dir)
+    h = store.history()
+    hi = float(stored_config(store).to_dict()["algorithm"]["step_range"][1])
+    steps = [(i["critic"], float(i["step"])) for i in h.info[1:]]
+    local = [st for c, st in steps if c == "local"]
     return {"falls": int(np.sum(h.failed)), "trials": len(h.cost), "median_cost": float(np.median(h.cost)),
+            "local_updates": len(local), "local_at_upper_clamp": sum(st >= hi - 1e-12 for st in local),
+            "global_updates": sum(c == "global" for c, _ in steps),
             "last10_median": float(np.median(h.cost[-10:])), "first10_median": float(np.median(h.cost[:10]))}
 
 
@@ -166,15 +208,29 @@ def fmt(x: float) -> str:
 def tables(results: dict[int, dict[str, Any]]) -> str:
     lines = ["Learning (5.3.1) and Fig. 5.2 counterpart (costs under eq. 5.16, mean ± sd over the evaluation "
              "rollouts, falls in brackets):", "",
-             "| seed | falls in learning | largest policy move (unit box; after trial, its cost) | initial | after 15 "
-             "| after 30 |", "|---|---|---|---|---|---|"]
+             "| seed | falls in learning | updates: local critic (η/r̃ at its upper clamp) / global baseline "
+             "| largest policy move (unit box; after trial, its cost) | initial | after 15 | after 30 |",
+             "|---|---|---|---|---|---|---|"]
     for seed, r in results.items():
         f = r["fig52"]
         cells = [f"{m:.3g} ± {s:.2g} ({n}/{len(c)})" for m, s, n, c in zip(f["mean"], f["sd"], f["failed"], f["costs"], strict=True)]
         st = r["learning"]["largest_step"]
         move = (f"{st['move']:.2f} (median {st['median_move']:.2f}) after trial {st['after_trial']}, "
                 f"{'a fall, ' if st['fell'] else ''}Ĵ = {st['cost']:.3g} vs J̃ = {st['j_tilde']:.3g}, η/r̃ = {st['step']:.2g}")
-        lines.append(f"| {seed} | {r['learning']['falls']}/{r['learning']['trials']} | {move} | " + " | ".join(cells) + " |")
+        lr = r["learning"]
+        upd = f"{lr['local_updates']} ({lr['local_at_upper_clamp']}) / {lr['global_updates']}"
+        lines.append(f"| {seed} | {lr['falls']}/{lr['trials']} | {upd} | {move} | " + " | ".join(cells) + " |")
+    nb = {seed: r["neighbourhood"] for seed, r in results.items() if "neighbourhood" in r}
+    if nb:
+        n = next(iter(nb.values()))["n"]
+        lines += ["", f"What RSSGD descends (eq. 5.5): {n} rollouts each of θ + z, z ~ N(0, σ²I), σ = {next(iter(nb.values()))['sigma']:g} in the unit box, "
+                  "around the initial and the learned policy (the same z and seeds for both): fraction fallen, "
+                  "mean (median) cost under eq. 5.16:", "",
+                  "| seed | initial: fell | initial: cost | learned: fell | learned: cost |", "|---|---|---|---|---|"]
+        for seed, v in nb.items():
+            a, b = v["initial"], v["learned"]
+            lines.append(f"| {seed} | {a['fell']:.2f} | {a['mean']:.3g} ({a['median']:.3g}) | {b['fell']:.2f} | "
+                         f"{b['mean']:.3g} ({b['median']:.3g}) |")
     for ctx in CONTEXTS:
         lines += ["", f"{ctx.capitalize()}-averse context: offline selections within unit radius "
                   + ", ".join(f"{r[ctx]['radius']:.3g} ({r[ctx]['n_data']} trials, seed {seed})" for seed, r in results.items())]
@@ -198,6 +254,8 @@ def claims(results: dict[int, dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {"seeds": len(results)}
     out["reliable_after_30"] = sum(r["fig52"]["failed"][-1] == 0 for r in results.values())
     out["learning_lowered_cost"] = sum(r["fig52"]["mean"][-1] < r["fig52"]["mean"][0] for r in results.values())
+    out["learning_lowered_perturbed_cost"] = sum(r["neighbourhood"]["learned"]["mean"] < r["neighbourhood"]["initial"]["mean"]
+                                                 for r in results.values() if "neighbourhood" in r)
     for ctx in CONTEXTS:
         rows = [r[ctx] for r in results.values()]
         out[ctx] = {
@@ -270,9 +328,76 @@ def diagnose(seeds: int = 4) -> dict[str, Any]:
                       "fell": int(rr.failed.sum()), "mean_cost": float(np.mean(costs)), "sd_cost": float(np.std(costs, ddof=1)),
                       "mean_end_time": float(np.mean(rr.end_time))})
     out["slosh"] = slosh
+    out["initial_cost_terms"] = cost_shares(task, th0, weights, 20)
+    out["hold_poses"] = hold_poses(task)
+    out["straight_line_start"] = straight_line_start(seeds=(0, 1, 2))
     out["held_lift"] = {"pitch_last5s": float(np.mean(r.pitch[0][-500:])), "wheel_x_last5s": float(np.mean(r.wheel_x[0][-500:])),
                         "bottle_height": float(np.mean(r.bottle[0][-500:, 2]))}
     return out
+
+
+def cost_shares(task: Any, theta: np.ndarray, weights: dict[str, float], n: int) -> dict[str, float]:
+    """Mean weighted cost terms (w·term, eq. 5.16) of ``n`` rollouts of ``theta``, and the mean end time."""
+    res = task.simulate(np.tile(theta, (n, 1)), [np.random.default_rng(100 + i) for i in range(n)])
+    eps = [task.episode(res, i) for i in range(n)]
+    out = {k: float(np.mean([w * e.terms[k] for e in eps])) for k, w in weights.items()}
+    out["end_time"] = float(np.mean(res.end_time))
+    return out
+
+
+#: arm poses (shoulder, elbow; rad) held with the bottle: the straight line's, and folded ones
+HOLD_POSES = ((0.11, 1.78), (0.5, 1.78), (0.6, 2.2), (0.5, 1.3), (0.86, 1.3), (1.13, 1.1), (1.5, 0.8), (1.8, 1.6),
+              (1.9, 0.83), (2.4, 0.6), (2.95, 0.35))
+
+
+def hold_poses(task: Any, move: float = 3.0, hold: float = 17.0) -> list[dict[str, Any]]:
+    """Move the bottle slowly (``move`` s, three equal segments) from the start pose to each of
+    `HOLD_POSES` and hold it there, noise-free: does the fixed LQR keep the robot up, and where?"""
+    import dataclasses
+
+    from varisk_cli.policies.lift_spline import LiftSpline
+    from varisk_cli.sim.lift import simulate_lift
+    from varisk_cli.sim.lift_arms import LiftArms
+
+    p = task.sim_params
+    quiet = dataclasses.replace(p, sway_amplitude=0.0, pitch_noise=0.0, gyro_noise=0.0, accel_noise=0.0)
+    rows = []
+    for sh, el in HOLD_POSES:
+        pol = LiftSpline(dict(LiftSpline.default_bounds), start_shoulder=float(task.policy.start[0]),
+                         start_elbow=float(task.policy.start[1]), end_shoulder=sh, end_elbow=el)
+        s, e = pol.start, pol.end
+        seg = move / 3.0
+        th = np.array([[*(s + (e - s) / 3), *(s + 2 * (e - s) / 3), seg, seg, seg]])
+        r = simulate_lift(quiet, task.bottle, LiftArms(th, quiet, pol), [np.random.default_rng(0)], move + hold,
+                          goal_height=9.0, settle=task.params.settle)
+        rows.append({"pose": [sh, el], "fell": bool(r.failed[0]), "fail_time": float(r.fail_time[0]),
+                     "pitch_end": float(r.pitch[0][-1]), "wheel_x_end": float(r.wheel_x[0][-1]),
+                     "max_wheel_current": float(np.abs(r.current[0][:, :2]).max())})
+    return rows
+
+
+def straight_line_start(seeds: tuple[int, ...], trials: int = 30) -> list[dict[str, Any]]:
+    """RSSGD (configs/ubot_lift.yaml) from the straight joint-space line at 0.3 s per segment, the
+    shortest smooth motion to the goal pose one would write down without simulating: falls in
+    learning and in the last 10 trials."""
+    import tempfile
+
+    from varisk_cli.policies.lift_spline import LiftSpline
+
+    pol = LiftSpline(dict(LiftSpline.default_bounds))
+    s, e = pol.start, pol.end
+    th = [*(s + (e - s) / 3), *(s + 2 * (e - s) / 3), 0.3, 0.3, 0.3]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in seeds:
+            cfg = load_config(CONFIG, [f"seed={seed}", f"name=line{seed}", f"output.dir={tmp}",
+                                       f"algorithm.phases.0.trials={trials}",
+                                       "algorithm.theta0=[" + ",".join(f"{v:.6g}" for v in th) + "]"])
+            execute(cfg, Path(tmp) / cfg.name)
+            h = RunStore.open(Path(tmp) / cfg.name).history()
+            rows.append({"seed": seed, "theta0": [float(v) for v in th], "falls": int(h.failed.sum()),
+                         "falls_last10": int(h.failed[-10:].sum()), "trials": len(h.cost)})
+    return rows
 
 
 def largest_step(run_dir: Path) -> dict[str, Any]:
@@ -298,6 +423,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=REPO / "results" / "ubot-heavy-lifting")
     ap.add_argument("--repeats", type=int, default=5, help="evaluation rollouts per policy (thesis: 5)")
     ap.add_argument("--fig52", type=int, default=10, help="rollouts per policy of the Fig. 5.2 counterpart (thesis: 10)")
+    ap.add_argument("--perturbed", type=int, default=60,
+                    help="rollouts of θ + z around the initial and the learned policy (what RSSGD descends)")
     ap.add_argument("--readme", action="store_true", help="write the tables into README.md")
     ap.add_argument("--diagnose", action="store_true", help="only measure what the simulated robot can lift")
     args = ap.parse_args()
@@ -310,7 +437,7 @@ def main() -> None:
     for seed in seeds:
         run_dir = learn(seed, args.out)
         results[seed] = {"learning": learning_summary(run_dir) | {"largest_step": largest_step(run_dir)},
-                         "fig52": fig52(run_dir, args.fig52)}
+                         "fig52": fig52(run_dir, args.fig52), "neighbourhood": neighbourhood(run_dir, args.perturbed)}
         for ctx in CONTEXTS:
             results[seed][ctx] = variable_risk(run_dir, seed, ctx, args.out, args.repeats)
         print(f"seed {seed} done ({time.time() - started:.0f} s)", flush=True)
