@@ -3,7 +3,7 @@
 # the brace configuration (hands on the floor ~1/4 s after the impact) and comes to rest in the
 # 4-point posture. θ = stiffness ∈ [0, 1], linear in the arm PD gain (20-150 N·m/rad) and the
 # drivers' maximum PWM (0.06-0.31); each trial draws its elbow cables' strengths
-# (varisk_cli/sim/damage.py). Cost 6.1: 10 on damage + 0.1·∫α̈² + 5·∫Σ_arm |V||I|, T = 2 s.
+# (varisk_cli/sim/damage.py). Cost 6.1: 10 on damage + 0.1·∫α̈² + 5·∫Σ_arm max(V·I, 0) (the energy delivered to the arm motors), T = 2 s.
 # RSSGD (Alg. 3), κ = 2, η = 0.7, σ = 0.05, ε = 4σ, η/r̃ ∈ [0.01, 0.5], 45 episodes from a low
 # stiffness (θ0 = 0.1; the thesis does not give it), then 52 random policies; the end-of-run VHGP
 # is fitted on all 97 (Fig. 6.4).

@@ -3,7 +3,7 @@
 # magnitude I from its gyro (β = 0.3, threshold 1.0 rad/s) and braces with probability
 # 1/(1 + e^{-50(I - θ)}); otherwise it runs the arm recovery policy, and braces late if that fails.
 # θ = threshold ∈ [1, 2.5] rad/s (filtered first peaks here: ~1.0 rad/s at 8 Ns to ~2.0 at 14 Ns).
-# Cost 6.3: 10 if braced or fell + 0.005·∫α̈² + 5·∫Σ_arm |V||I|, T = 3.5 s. 50 random thresholds,
+# Cost 6.3: 10 if braced or fell + 0.005·∫α̈² + 5·∫Σ_arm max(V·I, 0) (the energy delivered to the arm motors), T = 3.5 s. 50 random thresholds,
 # the VHGP fitted on all of them, then the κ sweep of Fig. 6.7:
 #   varisk run configs/ubot_switch.yaml
 #   varisk reselect results/ubot-switch --kappa -0.5:2:11

@@ -18,8 +18,8 @@ as named terms (J = Σ_k w_k·term_k with the default weights):
     damage    1 if an elbow cable broke (peak cable load above the trial's strength)   weight 10
     accel     ∫ α̈² dt, α̈ the body pitch acceleration from the 100 Hz gyro samples,
               (α̇_k − α̇_{k−1})·100 (rad²/s³)                                           weight 0.1
-    energy    ∫ Σ_arm |V_j(t)|·|I_j(t)| dt over the 8 arm motors, each at its own terminal
-              voltage (J)                                                             weight 5
+    energy    ∫ Σ_arm max(V_j(t)·I_j(t), 0) dt over the 8 arm motors, each at its own terminal
+              voltage: the electrical energy the drivers deliver (`arm_power`) (J)     weight 5
     diverged  1 if the simulation diverged                                            weight 100
 
 ``info`` adds what decides the damage: ``peak_cable_l/r`` (N·m), the drawn ``strength_l/r``
@@ -75,8 +75,17 @@ def pitch_accel(res: BatchResult, record_hz: float) -> Array:
 
 
 def arm_power(res: BatchResult) -> Array:
-    """Σ over the 8 arm motors of |V_j|·|I_j| (B, R) (W), each at its own terminal voltage."""
-    return np.nan_to_num(np.sum(np.abs(res.voltage[:, :, 3:]) * np.abs(res.current[:, :, 3:]), axis=2))
+    """Electrical power the drivers deliver to the 8 arm motors, Σ_j max(V_j·I_j, 0) (B, R) (W), each
+    at its own terminal voltage V_j = I_j·R + K·ω_j.
+
+    Only power flowing into a motor is energy "used by the arms" (6.4): a motor back-driven by the
+    landing (V_j·I_j < 0) is a generator, turning the fall's kinetic energy into current; that power
+    is not drawn from the battery, so it is not counted (nor credited: a driver may dissipate it
+    rather than return it). |V_j|·|I_j| would count it as drawn: 7.7 of the 17.5 J of a θ = 0
+    brace (experiments/ubot_bracing/README.md).
+    """
+    vi = res.voltage[:, :, 3:] * res.current[:, :, 3:]
+    return np.nan_to_num(np.sum(np.maximum(vi, 0.0), axis=2))
 
 
 @dataclass(frozen=True)
@@ -116,7 +125,7 @@ class UbotBrace(UbotTask):
     cost_terms: ClassVar[dict[str, str]] = {
         "damage": "h: 1 if an elbow cable broke (peak cable load above the trial's drawn strength), else 0",
         "accel": "∫ α̈(t)² dt, the body pitch acceleration from the 100 Hz gyro samples, 2 s after the impact (rad²/s³)",
-        "energy": "∫ Σ_arm |V_j(t)|·|I_j(t)| dt over the 8 arm motors, 2 s after the impact (J)",
+        "energy": "∫ Σ_arm max(V_j(t)·I_j(t), 0) dt, the electrical energy delivered to the 8 arm motors, 2 s after the impact (J)",
         "diverged": "1 if the simulation diverged (numerically unstable), else 0",
     }
     #: eq. 6.1: h = 10 on damage, 0.1 on ∫α̈², 5 on ∫I·V over the arm joints; a diverged episode costs 100.

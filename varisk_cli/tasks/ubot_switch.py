@@ -24,7 +24,8 @@ as named terms:
 
     outcome   1 if the robot braced (by choice or late) or fell, else 0   weight 10
     accel     ∫ α̈² dt from the 100 Hz gyro samples (rad²/s³)            weight 0.005
-    energy    ∫ Σ_arm |V_j|·|I_j| dt over the 8 arm motors (J)           weight 5
+    energy    ∫ Σ_arm max(V_j·I_j, 0) dt over the 8 arm motors: the energy   weight 5
+              the drivers deliver (`varisk_cli.tasks.ubot_brace.arm_power`) (J)
     diverged  1 if the simulation diverged                               weight 100
 
 ``info``: ``magnitude`` I (rad/s, NaN if no impact was inferred), ``p_brace``, ``braced`` (the
@@ -142,7 +143,7 @@ class UbotSwitch(UbotTask):
     cost_terms: ClassVar[dict[str, str]] = {
         "outcome": "h: 1 if the robot braced (chosen or late) or fell, else 0",
         "accel": "∫ α̈(t)² dt from the 100 Hz gyro samples, 3.5 s after the impact (rad²/s³)",
-        "energy": "∫ Σ_arm |V_j(t)|·|I_j(t)| dt over the 8 arm motors, 3.5 s after the impact (J)",
+        "energy": "∫ Σ_arm max(V_j(t)·I_j(t), 0) dt, the electrical energy delivered to the 8 arm motors, 3.5 s after the impact (J)",
         "diverged": "1 if the simulation diverged (numerically unstable), else 0",
     }
     #: eq. 6.3: h = 10, 0.005 on ∫α̈², 5 on ∫I·V over the arm joints; a diverged episode costs 100.
