@@ -57,6 +57,7 @@ def ground_truth(episodes: int, seed: int, grid: np.ndarray = GRID, overrides: t
             "damage_rate": float(np.mean([r.terms["damage"] for r in part])),
             "damage_probability": float(np.mean([r.info["damage_probability"] for r in part])),
             "peak_cable": float(np.mean([max(r.info["peak_cable_l"], r.info["peak_cable_r"]) for r in part])),
+            "peak_cable_max": float(np.max([max(r.info["peak_cable_l"], r.info["peak_cable_r"]) for r in part])),
             "accel": float(np.mean([r.terms["accel"] for r in part])),
             "accel_sd": float(np.std([r.terms["accel"] for r in part], ddof=1)),
             "energy": float(np.mean([r.terms["energy"] for r in part])),
@@ -88,12 +89,12 @@ def learn(seed: int, out: Path, overrides: tuple[str, ...] = ()) -> dict:
 
 
 def table(rows: list[dict]) -> str:
-    head = ("| θ | mean J | sd J | mean + 2 sd | damage rate | p(damage) | peak cable (N·m) | ∫α̈² | ∫IV (J) | "
+    head = ("| θ | mean J | sd J | mean + 2 sd | damage rate | p(damage) | peak cable, mean / max (N·m) | ∫α̈² | ∫IV (J) | "
             "contact (s) | rest / floor / over |\n|---|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
         lines.append(f"| {r['stiffness']:.1f} | {r['mean']:.0f} | {r['sd']:.0f} | {r['mean'] + 2 * r['sd']:.0f} | "
-                     f"{r['damage_rate']:.2f} | {r['damage_probability']:.2f} | {r['peak_cable']:.1f} | "
+                     f"{r['damage_rate']:.2f} | {r['damage_probability']:.3f} | {r['peak_cable']:.1f} / {r['peak_cable_max']:.1f} | "
                      f"{r['accel']:.0f} ± {r['accel_sd']:.0f} | {r['energy']:.1f} | {r['contact']:.3f} | "
                      f"{r['rest']} / {r['floor']} / {r['over']} |")
     return "\n".join(lines)

@@ -17,7 +17,7 @@ P = UbotParams()
 def test_damage_probability_matches_its_formula_and_monte_carlo() -> None:
     d = damage.DamageParams()
     mu, sd = d.strength_mean, d.strength_sd
-    assert math.isclose(mu, 1200.0 * 0.8 * 0.012) and math.isclose(sd, 0.15 * mu)
+    assert math.isclose(mu, 4092.0 * 0.8 * 0.012) and math.isclose(sd, 0.15 * mu)
     loads = np.array([[mu - 2 * sd, mu - 2 * sd], [mu, mu - 10 * sd], [mu + sd, mu - sd], [0.0, 0.0]])
     phi = [0.5 * (1.0 + math.erf((x - mu) / (sd * math.sqrt(2.0)))) for x in loads.ravel()]
     by_hand = [1.0 - (1.0 - phi[2 * i]) * (1.0 - phi[2 * i + 1]) for i in range(len(loads))]

@@ -14,7 +14,10 @@ so a sudden back-drive on floor contact loads the cable beyond the motor's own t
 is τ_cable / r. Each trial's two cables have a strength S (as a joint torque, N·m) drawn
 independently from a normal distribution of mean μ_S = F_break · η · r and s.d. cv · μ_S (clipped
 at 0): F_break the catalog breaking force, η the termination efficiency and cv the trial-to-trial
-variation of a worn, crimp-terminated small cable. A cable breaks when the episode's peak
+variation of a worn, crimp-terminated small cable (`SOURCES` gives each value's origin; the cable
+size is the smallest catalog one the thesis' own damage-free full-power arm motions of 4.4.3 allow:
+its drive passes 26.7 N·m at the 8 A current limit, and a cable weaker than that breaks whenever the
+arm stalls). A cable breaks when the episode's peak
 |τ_cable| exceeds its strength, so with peak loads L_l, L_r
 
     p(damage | L) = 1 − Π_{j∈{l,r}} (1 − Φ((L_j − μ_S) / σ_S))          (`damage_probability`),
@@ -43,8 +46,10 @@ Array = np.ndarray
 class DamageParams:
     """Cable strength and belt slip of the arms (SI units). Frozen: change with ``dataclasses.replace``."""
 
-    cable_breaking_force: float = 1200.0
-    """Catalog minimum breaking force of the elbow cable (N): 3/64" 7x7 stainless aircraft cable, 270 lbf."""
+    cable_breaking_force: float = 4092.0
+    """Catalog minimum breaking force of the elbow cable (N): 3/32" 7x19 stainless aircraft cable, 920 lbf.
+    The smallest catalog size whose strength is consistent with the thesis' damage-free 4.4.3 trials
+    (see `SOURCES`; the first pass' 3/64" 7x7, 270 lbf, broke a cable in every simulated 4.4.3 trial)."""
     termination_efficiency: float = 0.8
     """Share of the breaking force a crimped/swaged termination keeps (assumed within 0.7-0.95)."""
     pulley_radius: float = 0.012
@@ -92,7 +97,13 @@ class Source:
 
 #: Every `DamageParams` field, its origin and the range its value must lie in (tests/sim/test_damage.py).
 SOURCES: dict[str, Source] = {
-    "cable_breaking_force": Source("class", "7x7 stainless cable, 1/32\"-1/16\": 110-480 lbf; 3/64\" is 270 lbf", (490.0, 2140.0)),
+    "cable_breaking_force": Source(
+        "class", "7x7/7x19 stainless aircraft cable, 1/32\"-3/32\": 110-920 lbf; 3/32\" 7x19 is 920 lbf. The "
+        "smallest size with which the 85 full-power trials of 4.4.3 (45 learning + 40 evaluation, every one "
+        "starting at τ_i = 1; no hardware failure reported) plausibly see no broken cable: P(0 of 85) = 0.44 "
+        "at 920 lbf, < 0.01 at 675 (5/64\") or 480 lbf (1/16\"), ~0 at the first pass' 270 lbf, whose "
+        "11.5 N·m is below the 16 N·m median peak elbow load of a 4.4.3 policy "
+        "(experiments/ubot_bracing/cable_loads.py)", (490.0, 4100.0)),
     "termination_efficiency": Source("assumed", "crimped sleeves and swaged fittings keep 70-95 % of the cable strength", (0.7, 0.95)),
     "pulley_radius": Source("assumed", "elbow pulley of a 25-30 mm drive inside a 0.21 m upper arm", (0.008, 0.02)),
     "strength_cv": Source("assumed", "wear and fraying of a small cable over a pulley, termination scatter", (0.05, 0.25)),
