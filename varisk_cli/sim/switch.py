@@ -1,7 +1,8 @@
 """Brace-or-recover switching of the uBot-5 (thesis 6.4): the controller that runs both branches.
 
-Before anything is decided the arms are held by the low-gain retraction controller of the
-variable-risk experiment (power mode, `varisk_cli.sim.arms.retraction_power`). Each control tick
+Before anything is decided the arms hold the rest pose as the recovery policy holds it before its
+response (`varisk_cli.sim.policy_controllers.ExponentialArms`: the drivers' PD law as terminal
+voltages, `varisk_cli.sim.arms.hold_power`), so the robot stands as in `ubot_variable_risk`. Each control tick
 the gyro's pitch rate (of the last physics step) updates the impact detector
 (`varisk_cli.sim.detector`); when it infers an impact of magnitude I the episode braces with
 probability p(brace | I, θ) (eq. 6.2), decided by the uniform draw it was given. The chosen branch
@@ -26,7 +27,7 @@ import math
 import mujoco
 import numpy as np
 
-from varisk_cli.sim.arms import ArmObs, retraction_power
+from varisk_cli.sim.arms import ArmObs
 from varisk_cli.sim.brace import (
     ELBOW,
     PITCH,
@@ -135,14 +136,12 @@ class SwitchArms:
             self.late |= fell
             self.brace_start[fell] = t[fell]
             self.brace_from[fell] = obs.q[fell]
-        # recovery (and the hold before anything is decided): the exponential policy in voltage
+        # recovery, and the hold before anything is decided or before the recovery starts: the
+        # exponential policy exactly as in `ubot_variable_risk`, with its response time at t_start
+        # (before it `ExponentialArms` holds the rest pose with the drivers' PD law, `hold_power`;
+        # after its powered phase it retracts with the low-gain controller)
         since = np.where(self.branch == RECOVER, t - self.t_start, -np.inf)
-        power = self.arms(ArmObs(t=t, t_response=since, q=obs.q, qd=obs.qd))
-        hold = retraction_power(obs.q, obs.qd, np.asarray(p.arm_initial, dtype=float), p)
-        # until its response starts an episode is held by the low-gain controller (this task's hold,
-        # as measured; `ExponentialArms` alone holds with the drivers' PD gains)
-        power = np.where(((self.branch == UNDECIDED) | (since < 0.0))[:, None], hold, power)
-        ref = voltage_reference(power, p)
+        ref = voltage_reference(self.arms(ArmObs(t=t, t_response=since, q=obs.q, qd=obs.qd)), p)
         # brace (chosen or late)
         bracing = t >= self.brace_start
         if bracing.any():
