@@ -147,3 +147,13 @@ def test_belt_joints_pass_at_most_their_slip_torque() -> None:
     elbow = m.actuator("l_elbow").id
     assert soft.actuator_forcerange[elbow][1] == pytest.approx(0.06 * P.supply_voltage / P.arm_motor_resistance * P.arm_motorconst)
     assert m.actuator_forcerange[elbow][1] == pytest.approx(P.arm_current_limit * P.arm_motorconst)  # the base is untouched
+
+
+def test_cable_outlasts_its_drive_at_stall() -> None:
+    """The elbow cable's mean strength exceeds the torque its own drive passes at the current limit
+    (26.7 N·m): a weaker cable would break whenever the arm stalls, e.g. in every full-power 4.4.3
+    trial (experiments/ubot_bracing/cable_loads.py), which the thesis ran without a failure."""
+    d = damage.DamageParams()
+    stall = P.arm_current_limit * P.arm_motorconst * P.arm_gear
+    assert stall == pytest.approx(26.7, abs=0.05)
+    assert d.strength_mean - d.strength_sd > stall
