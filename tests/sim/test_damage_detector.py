@@ -17,7 +17,7 @@ P = UbotParams()
 def test_damage_probability_matches_its_formula_and_monte_carlo() -> None:
     d = damage.DamageParams()
     mu, sd = d.strength_mean, d.strength_sd
-    assert math.isclose(mu, 1200.0 * 0.8 * 0.012) and math.isclose(sd, 0.15 * mu)
+    assert math.isclose(mu, 4092.0 * 0.8 * 0.012) and math.isclose(sd, 0.15 * mu)
     loads = np.array([[mu - 2 * sd, mu - 2 * sd], [mu, mu - 10 * sd], [mu + sd, mu - sd], [0.0, 0.0]])
     phi = [0.5 * (1.0 + math.erf((x - mu) / (sd * math.sqrt(2.0)))) for x in loads.ravel()]
     by_hand = [1.0 - (1.0 - phi[2 * i]) * (1.0 - phi[2 * i + 1]) for i in range(len(loads))]
@@ -147,3 +147,13 @@ def test_belt_joints_pass_at_most_their_slip_torque() -> None:
     elbow = m.actuator("l_elbow").id
     assert soft.actuator_forcerange[elbow][1] == pytest.approx(0.06 * P.supply_voltage / P.arm_motor_resistance * P.arm_motorconst)
     assert m.actuator_forcerange[elbow][1] == pytest.approx(P.arm_current_limit * P.arm_motorconst)  # the base is untouched
+
+
+def test_cable_outlasts_its_drive_at_stall() -> None:
+    """The elbow cable's mean strength exceeds the torque its own drive passes at the current limit
+    (26.7 N·m): a weaker cable would break whenever the arm stalls, e.g. in every full-power 4.4.3
+    trial (experiments/ubot_bracing/cable_loads.py), which the thesis ran without a failure."""
+    d = damage.DamageParams()
+    stall = P.arm_current_limit * P.arm_motorconst * P.arm_gear
+    assert stall == pytest.approx(26.7, abs=0.05)
+    assert d.strength_mean - d.strength_sd > stall
