@@ -50,6 +50,18 @@ def test_override_of_missing_key(cfg_path: Path, override: str, field: str) -> N
     assert field in _err(cfg_path, (override,))
 
 
+@pytest.mark.parametrize("config,hint", [("pendulum_cmaes.yaml", "popsize"), ("pendulum_mvbo.yaml", "repeats")])
+def test_batch_override_of_an_algorithm_without_one_names_its_own_setting(config: str, hint: str) -> None:
+    """`algorithm.batch=2` on the command line gets the same message as in the YAML."""
+    root = Path(__file__).resolve().parents[1] / "configs"
+    with pytest.raises(UserError) as err:
+        load_config(root / config, ["algorithm.batch=2"])
+    assert err.value.field == "algorithm.batch" and hint in err.value.fix + err.value.message
+    assert load_config(root / "pendulum_vbo.yaml", ["algorithm.batch=2"]).to_dict()["algorithm"]["batch"] == 2
+    with pytest.raises(UserError, match="unknown key"):
+        load_config(root / "pendulum_vbo.yaml", ["algorithm.nosuch=1"])
+
+
 def test_malformed_yaml(tmp_path: Path) -> None:
     p = tmp_path / "bad.yaml"
     p.write_text("name: x\ntask: {name: [unclosed\n")
