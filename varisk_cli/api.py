@@ -190,12 +190,15 @@ class Run:
 
     def evaluations(self) -> list[dict[str, Any]]:
         """Stored evaluations: ``labels``, ``theta`` (P, D), ``costs`` and ``failed`` (P, R),
-        ``mean``, ``sd``, ``n_failed`` (P,), ``tests`` (Welch and F per pair), ``selection``."""
+        ``mean``, ``sd``, ``n_failed`` (P,), ``tests`` (Welch and F per pair), ``selection``,
+        ``weights`` (the cost weights the costs are under; the run's for evaluations stored before
+        evaluations recorded them)."""
         out = []
         for eid in self.store.evaluation_ids():
             ev = self.store.evaluation(eid)
             rec = {"evaluation": eid, "selection": int(ev.get("selection", -1)), "labels": json.loads(ev["labels"]),
-                   "tests": json.loads(ev.get("tests", "[]") or "[]")}
+                   "tests": json.loads(ev.get("tests", "[]") or "[]"),
+                   "weights": json.loads(ev["weights"]) if "weights" in ev else self.store.weights}
             for key in ("theta", "costs", "failed", "mean", "sd", "n_failed", "seeds"):
                 if key in ev:
                     rec[key] = np.asarray(ev[key])

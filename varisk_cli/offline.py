@@ -121,8 +121,11 @@ EVAL_BATCH = 16
 def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, repeats: int, executor: Executor,
                     spec: TaskSpec | None = None, seed: int | None = None, selection: int | None = None,
                     step: str | None = None, progress: Callable[[int, int, str], None] | None = None,
-                    check: Callable[[], None] | None = None) -> int:
+                    check: Callable[[], None] | None = None, weights: Mapping[str, float] | None = None) -> int:
     """New rollouts of each θ (rows of ``thetas`` (P, D)), ``repeats`` each; stats + rollouts stored.
+
+    Costs, means, sds and tests are under ``weights`` (a full weight vector, see `check_weights`;
+    default the run's own), stored with the evaluation; the rollouts' terms are stored as they are.
 
     The caller holds the run lock (the evaluation id, from which the rollout seeds derive, must
     not change before it is stored). Rollouts run in batches of ``EVAL_BATCH`` (at least one per
@@ -149,7 +152,7 @@ def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, r
             progress(len(rollouts), len(seeds), f"evaluating {len(thetas)} policies")
         if check:
             check()
-    weights = store.weights
+    weights = dict(weights) if weights else store.weights
     costs = np.array([total_cost(r.terms, weights) for r in rollouts]).reshape(len(thetas), repeats)
     failed = np.array([r.failed for r in rollouts], dtype=bool).reshape(len(thetas), repeats)
     terms = np.array([[r.terms.get(t, math.nan) for t in store.term_names] for r in rollouts]).reshape(len(thetas), repeats, -1)
@@ -157,7 +160,7 @@ def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, r
     record: dict[str, Any] = {
         "labels": json.dumps(labels), "selection": -1 if selection is None else int(selection), "repeats": repeats,
         "theta": np.asarray(thetas, dtype=float), "costs": costs, "failed": failed.astype(np.uint8), "terms": terms,
-        "term_names": json.dumps(store.term_names), "seeds": np.array(seeds, dtype=np.uint64).reshape(len(thetas), repeats),
+        "term_names": json.dumps(store.term_names), "weights": json.dumps(weights), "seeds": np.array(seeds, dtype=np.uint64).reshape(len(thetas), repeats),
         "mean": np.array([s.mean for s in summaries]), "sd": np.array([s.sd for s in summaries]),
         "n_failed": np.array([s.n_failed for s in summaries]),
         "tests": json.dumps([{"a": c.a, "b": c.b, "welch_t": c.welch.statistic, "welch_df": c.welch.df,
@@ -171,12 +174,19 @@ def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, r
 def evaluate_selection(store: RunStore, sid: int, *, repeats: int, executor: Executor,
                        spec: TaskSpec | None = None, seed: int | None = None, step: str | None = None,
                        progress: Callable[[int, int, str], None] | None = None,
-                       check: Callable[[], None] | None = None) -> int:
+                       check: Callable[[], None] | None = None, weights: Mapping[str, float] | None = None) -> int:
+    """`evaluate_thetas` of a stored selection's policies, labelled by κ. The costs are those the
+    selection was made under (its stored weights: a ``reselect --weight`` pick is evaluated on the
+    reweighted cost it optimised) unless ``weights`` (a full weight vector) is given."""
     sel = store.selection(sid)
+    if weights is None:
+        stored = sel.get("weights")
+        if isinstance(stored, str) and stored:
+            weights = {str(k): float(v) for k, v in json.loads(stored).items()}
     thetas = np.atleast_2d(np.asarray(sel["theta"], dtype=float))
     kappas = np.atleast_1d(np.asarray(sel.get("kappa", np.full(len(thetas), np.nan)), dtype=float))
     labels = [f"κ={k:g}" if math.isfinite(k) else f"policy {i}" for i, k in enumerate(kappas)]
     if len(set(labels)) < len(labels):
         labels = [f"{lab} #{i}" for i, lab in enumerate(labels)]
     return evaluate_thetas(store, thetas, labels, repeats=repeats, executor=executor, spec=spec, seed=seed,
-                           selection=sid, step=step, progress=progress, check=check)
+                           selection=sid, step=step, progress=progress, check=check, weights=weights)

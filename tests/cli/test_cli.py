@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -113,6 +114,30 @@ def test_reselect_bad_input_changes_nothing(run_dir: Path, args: list[str], need
     before = (run_dir / "run.h5").read_bytes()
     code, out = _run("reselect", str(run_dir), *args)
     assert code == 2 and needle in out, out
+    assert (run_dir / "run.h5").read_bytes() == before
+
+
+def test_evaluate_scores_a_reweighted_selection_under_its_own_weights(run_dir: Path) -> None:
+    from varisk_cli.store.run import RunStore
+
+    code, out = _run("reselect", str(run_dir), "--kappa", "0", "--weight", "cost=2", "--json")
+    assert code == 0, out
+    sid = json.loads(out)["selection"]
+    code, out = _run("evaluate", str(run_dir), "--selection", str(sid), "--repeats", "3", "--json")
+    assert code == 0, out
+    ev = json.loads(out)
+    assert ev["weights"] == {"cost": 2.0}
+    stored = RunStore.open(run_dir).evaluation(ev["evaluation"])
+    np.testing.assert_allclose(stored["costs"], 2.0 * stored["terms"][..., 0], rtol=1e-12)
+    assert ev["policies"][0]["mean"] == pytest.approx(float(np.mean(stored["costs"][0])), rel=1e-12)
+    # --weight wins over the selection's; --theta defaults to the run's weights
+    code, out = _run("evaluate", str(run_dir), "--theta", "0.3", "--repeats", "2", "--weight", "cost=3", "--json")
+    assert code == 0 and json.loads(out)["weights"] == {"cost": 3.0}, out
+    code, out = _run("evaluate", str(run_dir), "--theta", "0.3", "--repeats", "2", "--json")
+    assert code == 0 and json.loads(out)["weights"] == {"cost": 1.0}, out
+    before = (run_dir / "run.h5").read_bytes()
+    code, out = _run("evaluate", str(run_dir), "--theta", "0.3", "--weight", "nosuch=1")
+    assert code == 2 and "no cost term 'nosuch'" in out, out
     assert (run_dir / "run.h5").read_bytes() == before
 
 

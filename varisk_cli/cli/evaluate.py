@@ -21,13 +21,16 @@ def command(
     workers: Annotated[int, typer.Option("--workers", min=1, max=256, help="Worker processes.")] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print the statistics as JSON.")] = False,
     wait: Annotated[float, typer.Option("--wait", min=0, help="Seconds to wait for another writer of the run to finish.")] = 0.0,
+    weight: Annotated[list[str] | None, typer.Option("--weight", help="Score under a reweighted cost term, term=w (repeatable; default: the selection's own weights, or the run's for --theta).")] = None,
 ) -> None:
-    """Roll out selected policies again; report mean, sd, failures, Welch and F tests; store all."""
+    """Roll out selected policies again; report mean, sd, failures, Welch and F tests; store all.
+
+    A selection made under reweighted costs (`reselect --weight`) is scored under those weights."""
     import numpy as np
 
-    from varisk_cli.cli.reselect import parse_theta
+    from varisk_cli.cli.reselect import parse_theta, parse_weights
     from varisk_cli.executors import make_executor
-    from varisk_cli.offline import evaluate_selection, evaluate_thetas
+    from varisk_cli.offline import check_weights, evaluate_selection, evaluate_thetas
     from varisk_cli.store.lock import RunLock
     from varisk_cli.store.run import RunStore
     from varisk_cli.store.schema import LOCK
@@ -35,21 +38,24 @@ def command(
     if (selection is None) == (not theta):
         raise UserError("--selection/--theta", "give either --selection ID or one or more --theta", "e.g. --selection 0 --repeats 10")
     store = RunStore.open(run)
+    weights = check_weights(store, parse_weights(weight or []) or None)
     ex = make_executor("process" if workers > 1 else "serial", workers)
     try:
         with RunLock(store.dir / LOCK, wait=wait, command="varisk evaluate", note=note):
             if selection is not None:
                 store.selection(selection)
-                eid = evaluate_selection(store, selection, repeats=repeats, executor=ex)
+                eid = evaluate_selection(store, selection, repeats=repeats, executor=ex, weights=weights)
             else:
                 thetas = np.array([parse_theta(t, store.theta_names) for t in theta or []])
-                eid = evaluate_thetas(store, thetas, [f"θ{i}" for i in range(len(thetas))], repeats=repeats, executor=ex)
+                eid = evaluate_thetas(store, thetas, [f"θ{i}" for i in range(len(thetas))], repeats=repeats, executor=ex,
+                                      weights=weights)
     finally:
         ex.close()
     ev = store.evaluation(eid)
     labels = json.loads(ev["labels"])
     tests = json.loads(ev["tests"])
-    result = {"evaluation": eid, "policies": [
+    used = json.loads(ev["weights"]) if "weights" in ev else store.weights
+    result = {"evaluation": eid, "weights": used, "policies": [
         {"label": lab, "theta": dict(zip(store.theta_names, map(float, ev["theta"][i]), strict=True)),
          "mean": float(ev["mean"][i]), "sd": float(ev["sd"][i]), "failed": int(ev["n_failed"][i]), "n": repeats}
         for i, lab in enumerate(labels)], "tests": tests}
@@ -58,7 +64,8 @@ def command(
         return
     from rich.table import Table
 
-    t = Table(title=f"evaluation {eid}: {repeats} new rollouts per policy")
+    reweighted = "" if used == store.weights else " (cost weights " + ", ".join(f"{k}={v:g}" for k, v in used.items()) + ")"
+    t = Table(title=f"evaluation {eid}: {repeats} new rollouts per policy{reweighted}")
     for col in ("policy", "θ", "mean", "sd", "failed"):
         t.add_column(col)
     for p in result["policies"]:
