@@ -48,6 +48,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from varisk_cli.sim.params import Source
+
 G = 9.81
 #: First zero of the derivative of the Bessel function J₁ (first antisymmetric slosh mode).
 XI_11 = 1.8412
@@ -153,16 +155,6 @@ class BottleParams:
     def centre_below_pivot(self) -> float:
         """Distance from the claw pivot down to the container's centre (m)."""
         return self.handle_offset + self.height / 2.0
-
-
-@dataclass(frozen=True)
-class Source:
-    """Where a `BottleParams` value comes from: "thesis", "class" (what products of that kind span),
-    "assumed"; and the range its value must lie in (tested)."""
-
-    origin: str
-    note: str
-    range: tuple[float, float]
 
 
 #: Every `BottleParams` field, its origin and range; ``tests/sim/test_bottle.py`` checks both.

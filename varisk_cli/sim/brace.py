@@ -38,7 +38,7 @@ import numpy as np
 from varisk_cli.sim.arms import ArmObs
 from varisk_cli.sim.damage import DamageParams, cable_load
 from varisk_cli.sim.model import ARM_JOINTS, ArmMode, UbotIndex
-from varisk_cli.sim.params import UbotParams
+from varisk_cli.sim.params import Source, UbotParams
 
 Array = np.ndarray
 #: Columns (in `ARM_JOINTS` order) of the shoulder pitch and elbow of the left and right arm.
@@ -84,15 +84,6 @@ class BraceParams:
             raise ValueError("BraceParams needs 0 < kp_low <= kp_high")
         if not 0 < self.pwm_low <= self.pwm_high <= 1.0:
             raise ValueError("BraceParams needs 0 < pwm_low <= pwm_high <= 1")
-
-
-@dataclass(frozen=True)
-class Source:
-    """Where a `BraceParams` value comes from: origin, note, physical range."""
-
-    origin: str
-    note: str
-    range: tuple[float, float] | None = None
 
 
 #: Every `BraceParams` field, its origin and range (tests/sim/test_brace.py checks the table).

@@ -39,6 +39,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy.stats import norm
 
+from varisk_cli.sim.params import Source
+
 Array = np.ndarray
 
 
@@ -84,15 +86,6 @@ class DamageParams:
     def strength_sd(self) -> float:
         """σ_S = cv · μ_S (N·m)."""
         return self.strength_cv * self.strength_mean
-
-
-@dataclass(frozen=True)
-class Source:
-    """Where a `DamageParams` value comes from: origin ("class", "assumed"), note, physical range."""
-
-    origin: str
-    note: str
-    range: tuple[float, float] | None = None
 
 
 #: Every `DamageParams` field, its origin and the range its value must lie in (tests/sim/test_damage.py).

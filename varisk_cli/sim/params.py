@@ -229,7 +229,8 @@ class UbotParams:
 
 @dataclass(frozen=True)
 class Source:
-    """Where a `UbotParams` value comes from.
+    """Where a physical value comes from (the `SOURCES` tables of `UbotParams`, and of `BottleParams`,
+    `BraceParams` and `DamageParams` in their modules).
 
     ``origin``: "thesis" (stated there), "class" (the datasheet class of the component, the range
     being what that class spans), "assumed" (a geometric or design choice the thesis does not give,
