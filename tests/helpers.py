@@ -2,13 +2,24 @@
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import yaml
 
 TESTS = Path(__file__).parent
 REPO = TESTS.parent
+
+
+def study(folder: str) -> ModuleType:
+    """experiments/<folder>/run.py imported as a module (the studies are scripts, not a package)."""
+    spec = importlib.util.spec_from_file_location(f"study_{folder}", REPO / "experiments" / folder / "run.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def write_config(folder: Path, **changes: Any) -> Path:

@@ -2,21 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 # isort: off
 import varisk_cli  # noqa: F401  (first: single-threaded BLAS before numpy loads)
 # isort: on
 
-ROOT = Path(__file__).resolve().parent.parent
+from helpers import study
 
 
 def test_batch_study_regret_points_and_tables(tmp_path: Path, monkeypatch) -> None:
-    spec = importlib.util.spec_from_file_location("batch_study", ROOT / "experiments" / "batch_proposals" / "run.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = study("batch_proposals")
     monkeypatch.setattr(mod, "N0", 4)
     monkeypatch.setattr(mod, "N_EI", 4)
     monkeypatch.setattr(mod, "QS", (1, 2))

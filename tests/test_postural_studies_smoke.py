@@ -2,24 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-from types import ModuleType
-
 # isort: off
 import varisk_cli  # noqa: F401  (first: single-threaded BLAS before numpy loads)
 # isort: on
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def study(folder: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(f"study_{folder}", ROOT / "experiments" / folder / "run.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from helpers import study
 
 
 def test_bracing_ground_truth_and_table() -> None:

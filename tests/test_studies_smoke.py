@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
-from types import ModuleType
 
 # isort: off
 import varisk_cli  # noqa: F401  (first: single-threaded BLAS before numpy loads)
@@ -15,15 +13,9 @@ import pytest
 from varisk_cli.config import load_config
 from varisk_cli.factory import task_spec
 
+from helpers import study
+
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def study(folder: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(f"study_{folder}", ROOT / "experiments" / folder / "run.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def test_fig43_pairs_bo_and_vbo_on_the_same_random_phase(tmp_path: Path) -> None:
