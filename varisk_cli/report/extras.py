@@ -213,7 +213,10 @@ def evaluation_sections(store: RunStore, out: Path, name: str, summary: dict[str
                              + (", orange: the selection's predicted mean ± 2 sd (√V_q)" if has_pred else "")
                              + "; the count of failed rollouts is written above each column, with ★ (▲) where the "
                              "mean (variance) is significantly lower than the column before's (Welch / F-test, p < 0.05; "
-                             "as Fig. 5.4).")
+                             "as Fig. 5.4)."
+                             + ("" if ev["weights"] == store.weights else " Costs under the reweighted cost "
+                                + ", ".join(f"{k}={v:g}" for k, v in ev["weights"].items())
+                                + " (the selection's, not the run's)."))
         html += table(["policy", "n", "mean", "sd", "failed", "predicted mean", "predicted sd"],
                       [(lab, ev["costs"].shape[1], ev["mean"][i], ev["sd"][i], int(ev["n_failed"][i]),
                         ev["pred_mean"][i] if has_pred else None, ev["pred_sd"][i] if has_pred else None)

@@ -345,7 +345,8 @@ def kappa_sweeps(rows: list[dict[str, Any]], names: list[str]) -> list[dict[str,
 def evaluation_data(store: RunStore, eid: int) -> dict[str, Any]:
     """One stored evaluation: labels (P,), costs and failed (P, R), sample mean/sd and failure
     counts (P,), the tests, and — when it evaluated a stored selection row for row — that
-    selection's predicted mean and sd (P,) (else None)."""
+    selection's predicted mean and sd (P,) (else None); ``weights``, the cost weights its costs
+    are under (the run's for evaluations stored before evaluations recorded them)."""
     ev = store.evaluation(eid)
     labels = list(json.loads(ev["labels"]))
     costs = np.atleast_2d(np.asarray(ev["costs"], dtype=float))
@@ -360,7 +361,8 @@ def evaluation_data(store: RunStore, eid: int) -> dict[str, Any]:
             "failed": np.atleast_2d(np.asarray(ev["failed"], dtype=bool)),
             "mean": np.atleast_1d(np.asarray(ev["mean"], dtype=float)), "sd": np.atleast_1d(np.asarray(ev["sd"], dtype=float)),
             "n_failed": np.atleast_1d(np.asarray(ev["n_failed"], dtype=int)),
-            "tests": list(json.loads(ev.get("tests", "[]") or "[]")), "pred_mean": pred_mean, "pred_sd": pred_sd}
+            "tests": list(json.loads(ev.get("tests", "[]") or "[]")), "pred_mean": pred_mean, "pred_sd": pred_sd,
+            "weights": json.loads(ev["weights"]) if "weights" in ev else store.weights}
 
 
 def significance_marks(ev: dict[str, Any], alpha: float = 0.05) -> list[str]:
