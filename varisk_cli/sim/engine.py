@@ -141,6 +141,7 @@ class _Loop:
         self.noise = np.ascontiguousarray(np.transpose(noise * scale, (1, 2, 0)))
         self.bob_angle = np.array([release_angle(p, mom) for mom in self.momentum])
         self.detect_time = np.full(b, np.inf)
+        self.first_detect = math.inf  # the earliest entry of detect_time
         self.failed = np.zeros(b, dtype=bool)
         self.fail_time = np.full(b, np.nan)
         self.diverged = np.zeros(b, dtype=bool)
@@ -156,6 +157,13 @@ class _Loop:
         self.wheel_q, self.wheel_v = _as_slice(ix.wheel_q), _as_slice(ix.wheel_v)
         self.ctrl = np.zeros((b, ix.nu))
         self.arm_pd_ctrl = ix.arm_ctrl.T.ravel()  # position refs of the 8 joints, then velocity refs
+        # the pd actuators as a (B, 8, 2) view of ctrl when they are one run ordered joint by joint
+        # (position, velocity): one write per tick instead of a gather-scatter
+        run = ix.arm_ctrl.ravel()
+        self.arm_pd_view: Array | None = None
+        if ix.arm_ctrl.shape == (8, 2) and np.array_equal(run, np.arange(run[0], run[0] + run.size)):
+            view = self.ctrl[:, int(run[0]):int(run[0]) + run.size].reshape(b, 8, 2)
+            self.arm_pd_view = view if np.shares_memory(view, self.ctrl) else None
         self.t_batch = np.empty(b)
         n_rec = (n_ticks - 1) // ticks_per_record + 1
         self.ticks_per_record = ticks_per_record
@@ -186,11 +194,13 @@ class _Loop:
         hit = np.isinf(self.detect_time) & (sens[:, ix.acc_sensor] - self.acc_rest + noise[2] > p.impact_accel_threshold)
         if hit.any():
             self.detect_time[hit] = t
+            self.first_detect = min(self.first_detect, t)
 
         sway = p.sway_amplitude * np.sin(2.0 * math.pi * p.sway_frequency * t + self.sway_phase)
         pitch_m = pitch + noise[0] + sway
         rate_m = rate + noise[1]
-        enc = np.round(state[:, self.wheel_q] / p.encoder_resolution) * p.encoder_resolution
+        enc = np.rint(state[:, self.wheel_q] / p.encoder_resolution)  # np.round(·) at 0 decimals, without its wrapper
+        enc *= p.encoder_resolution
         x_m = p.wheel_radius * (0.5 * (enc[:, 0] + enc[:, 1]) + pitch_m)
         v_m = (x_m - self.prev_x) / p.control_dt if tick > 0 else np.zeros_like(x_m)
         self.prev_x = x_m
@@ -211,11 +221,15 @@ class _Loop:
             ctrl[:, ix.wheel_ctrl[0]] *= gate
             ctrl[:, ix.wheel_ctrl[1]] *= gate
         if self.controller.mode == "pd":
-            ctrl[:, self.arm_pd_ctrl] = (cmd * p.arm_gear).reshape(cmd.shape[0], -1)
+            if self.arm_pd_view is not None:
+                np.multiply(np.swapaxes(cmd, 1, 2), p.arm_gear, out=self.arm_pd_view)
+            else:
+                ctrl[:, self.arm_pd_ctrl] = (cmd * p.arm_gear).reshape(cmd.shape[0], -1)
         else:
             ctrl[:, ix.arm_ctrl[:, 0]] = np.clip(cmd, -1.0, 1.0) * p.supply_voltage
-        caught = t >= self.detect_time + p.catch_delay
-        ctrl[:, ix.bob_ctrl] = np.where(caught, -p.catch_damping * state[:, ix.bob_v], 0.0)
+        if t >= self.first_detect + p.catch_delay:  # no bob is caught before the first detection's catch
+            caught = t >= self.detect_time + p.catch_delay
+            ctrl[:, ix.bob_ctrl] = np.where(caught, -p.catch_damping * state[:, ix.bob_v], 0.0)
 
         if not np.isfinite(ctrl).all():
             bad = ~np.isfinite(ctrl).all(axis=1) & ~self.diverged
@@ -257,17 +271,17 @@ class _Loop:
         p, ix = self.p, self.ix
         t_end = (tick + 1) * p.control_dt
         # V · Σ_steps |i| · dt per motor, the k steps summed in time order
-        frc = sens[:, :, self.frc]
-        total = np.abs(frc[:, 0])
-        for j in range(1, frc.shape[1]):
-            total += np.abs(frc[:, j])
+        # (axis 1 is not the innermost, so numpy adds its k entries one after another, in order)
+        total = np.abs(sens[:, :, self.frc]).sum(axis=1)
         per_motor = motor_current(total, ix.motorconst) * (p.supply_voltage * p.timestep)
         # A NaN/Inf inside the period persists to its last state (MuJoCo steps on from it) or, for the
         # sensors, into the integrated energy; MuJoCo's own instability reset rewinds time. Checking
         # those instead of every substep keeps this O(B) per tick.
         last = states[:, -1]
-        if not (np.isfinite(last).all() and np.isfinite(per_motor).all()
-                and (np.abs(last[:, 0] - t_end) <= 1e-6).all()):
+        # one sum carries any NaN/Inf (an overflow to Inf only sends a finite batch to the exact check)
+        t_last = last[:, 0]
+        if not (math.isfinite(float(last.sum()) + float(per_motor.sum()))
+                and t_last.max() - t_end <= 1e-6 and t_end - t_last.min() <= 1e-6):
             finite = np.isfinite(last).all(axis=1) & np.isfinite(per_motor).all(axis=1)
             bad = (~finite | ~(np.abs(last[:, 0] - t_end) <= 1e-6)) & ~self.diverged
             for i in np.flatnonzero(bad):
