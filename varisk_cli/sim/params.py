@@ -130,10 +130,13 @@ class UbotParams:
     """Passive viscous friction of every arm/trunk joint (N·m·s/rad); assumed."""
 
     # --- balance LQR on (pitch, pitch rate, wheel position, wheel velocity) ---
-    lqr_q: tuple[float, float, float, float] = (200.0, 5.0, 2.08, 1.04)
+    lqr_q: tuple[float, float, float, float] = (200.0, 5.0, 20.0, 10.0)
     """Diagonal LQR state weights for (pitch, pitch rate, wheel x, wheel ẋ): (200, 5, 20 s, 10 s) with the
-    wheel scale s = 0.104 identified within 0.05-1. A small s makes the fixed LQR hold its place
-    loosely, so it brakes gently after a large impact and its failures are forward falls (Fig. 3.4)."""
+    wheel scale s = 1.0 identified within 0.05-1. The impact facts hardly depend on s (fixed-arm falls
+    are forward falls at every s in the range); the heavy lift does: with a loose s the no-load LQR
+    drives the loaded robot towards a balance point metres away and tips it over on the way (s = 0.104,
+    the first calibration's value, stood in 3 of the lift's 11 slow-held poses; s = 1 in all 11).
+    `experiments/ubot_calibration/lqr_scale.py` measures both."""
     lqr_r: float = 40.0
     """LQR weight on the per-wheel motor torque (motor side, N·m); assumed."""
     yaw_damping: float = 0.002
@@ -283,7 +286,8 @@ SOURCES: dict[str, Source] = {
     "retract_kp": Source("assumed", "'low-gain' retraction controller (4.4.3)", (2.0, 20.0)),
     "retract_kd": Source("assumed", "'low-gain' retraction controller (4.4.3)", (0.2, 2.0)),
     "joint_damping": Source("assumed", "gear and bearing viscous losses", (0.0, 0.2)),
-    "lqr_q": Source("identified", "LQR state weights; the wheel x/ẋ weights scale by lqr_wheel_scale ∈ [0.05, 1]"),
+    "lqr_q": Source("identified", "LQR state weights; the wheel x/ẋ weights scale by lqr_wheel_scale ∈ [0.05, 1], "
+                    "identified by the impact facts together with the heavy lift's held poses (5.3)"),
     "lqr_r": Source("assumed", "LQR input weight (only Q/R matters)", (1.0, 100.0)),
     "yaw_damping": Source("assumed", "keeps the heading", (0.0, 0.01)),
     "pitch_noise": Source("class", "MEMS IMU attitude noise", (0.0, 0.005)),
