@@ -1,6 +1,7 @@
 # Dynamic heavy lifting with a sloshing bottle (thesis 5.3.1): RSSGD, κ = 0, η = 0.5, σ = 0.075,
-# ε = 3.5σ, η/r̃ ∈ [0.01, 0.5], local VHGP critic, 30 trials, from a hand-crafted short smooth
-# lift (the elbow kept folded so the load stays near the body, ~0.9 s to the goal pose). Cost eq.
+# ε = 3.5σ, η/r̃ ∈ [0.01, 0.5], local VHGP critic, 30 trials, from a short smooth lift written down
+# without simulating: the straight joint-space line to the goal pose, 0.3 s per segment (it reaches
+# the goal in ~1 of 10 episodes; the others fall, as the thesis' start mostly failed). Cost eq.
 # 5.16 term by term: Q = diag(0.001, 0.001, 0.5, 0.5, 0.05), c = 0.01. Then (5.3.2) the energy-
 # and translation-averse contexts are `varisk reselect --local --weight ...` (eq. 5.17): see
 # experiments/ubot_heavy_lifting/README.md.
@@ -19,7 +20,7 @@ algorithm:
   epsilon_factor: 3.5
   step_range: [0.01, 0.5]
   kappa: 0.0
-  theta0: [0.6, 2.2, 1.8, 1.6, 0.3, 0.3, 0.3]
+  theta0: [0.8567, 1.3033, 1.9033, 0.8267, 0.3, 0.3, 0.3]
   phases:
     - {criterion: rssgd, trials: 30}
 evaluation: {kappas: [], repeats: 0}

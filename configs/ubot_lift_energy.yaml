@@ -17,7 +17,7 @@ algorithm:
   epsilon_factor: 3.5
   step_range: [0.01, 0.5]
   kappa: 2.0
-  theta0: [0.6, 2.2, 1.8, 1.6, 0.3, 0.3, 0.3]
+  theta0: [0.8567, 1.3033, 1.9033, 0.8267, 0.3, 0.3, 0.3]
   phases:
     - {criterion: rssgd, trials: 5}
 evaluation: {kappas: [], repeats: 0}

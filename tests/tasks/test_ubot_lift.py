@@ -15,7 +15,7 @@ from varisk_cli.tasks.registry import get_task_class
 from varisk_cli.tasks.ubot_lift import LiftParams, UbotLift
 
 ROOT = Path(__file__).resolve().parents[2]
-#: the shipped initial policy (configs/ubot_lift.yaml): folded elbow, ~0.9 s
+#: a lift that reaches the goal: the elbow kept folded, ~0.9 s (the shipped start is the straight line)
 INITIAL = np.array([0.6, 2.2, 1.8, 1.6, 0.3, 0.3, 0.3])
 #: a straight line in joint space, 0.45 s: falls forward
 STRAIGHT = np.array([0.86, 1.30, 1.91, 0.83, 0.15, 0.15, 0.15])
@@ -119,8 +119,9 @@ def test_render_shows_the_lift_with_the_bottle(tmp_path: Path) -> None:
     import subprocess
     import sys
 
+    # from the folded lift (the shipped straight-line start falls most of the time)
     res = CliRunner().invoke(app, ["run", str(ROOT / "configs" / "ubot_lift.yaml"), "algorithm.phases.0.trials=1",
-                                   f"output.dir={tmp_path}", "-q"])
+                                   "algorithm.theta0=[0.6, 2.2, 1.8, 1.6, 0.3, 0.3, 0.3]", f"output.dir={tmp_path}", "-q"])
     assert res.exit_code == 0, res.output
     png = tmp_path / "lift.png"
     env = {**os.environ, "MUJOCO_GL": os.environ.get("VARISK_TEST_GL", "egl")}
