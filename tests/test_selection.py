@@ -78,6 +78,11 @@ def test_user_errors(two_terms):
     kw = {"model_settings": GP, "snapshot": None, "rng": rng, "starts": 2}
     with pytest.raises(UserError, match="radius"):
         reselect(hist, policy, kappas=[0.0], local=True, center=np.array([0.5]), radius=0.01, **kw)
+    # widened, the same request uses the 5th-nearest trial's distance
+    (s,) = reselect(hist, policy, kappas=[0.0], local=True, center=np.array([0.5]), radius=0.01, widen=True, **kw)
+    u = (hist.theta - policy.lower) / (policy.upper - policy.lower)
+    fifth = np.sort(np.linalg.norm(u - (0.5 - policy.lower) / (policy.upper - policy.lower), axis=1))[4]
+    assert s.radius == pytest.approx(fifth, rel=1e-6) and s.n_data >= 5
     with pytest.raises(UserError, match="unknown criterion"):
         reselect(hist, policy, kappas=[0.0], criterion="nope", **kw)
     with pytest.raises(UserError, match="needs a risk factor"):

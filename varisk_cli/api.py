@@ -19,6 +19,7 @@ The CLI's `varisk trials` and `varisk reselect --json` are built on `trials_colu
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -109,8 +110,12 @@ def reselect_record(store: RunStore, sid: int, *, criterion: str, local: bool,
     rows = [{"kappa": float(k), "theta": dict(zip(store.theta_names, map(float, theta[i]), strict=True)),
              "pred_mean": float(np.atleast_1d(sel["pred_mean"])[i]), "pred_sd": float(np.atleast_1d(sel["pred_sd"])[i])}
             for i, k in enumerate(np.atleast_1d(sel["kappa"]))]
-    return {"selection": sid, "run": str(store.dir), "criterion": criterion, "local": local,
-            "weights": store.weights | dict(weights or {}), "rows": rows}
+    out: dict[str, Any] = {"selection": sid, "run": str(store.dir), "criterion": criterion, "local": local,
+                           "weights": store.weights | dict(weights or {}), "rows": rows}
+    if local:  # the neighbourhood Alg. 4 used (``--widen`` may have enlarged it)
+        out["radius"] = float(sel.get("radius", math.nan))
+        out["n_data"] = int(sel.get("n_data", 0))
+    return out
 
 
 @dataclass

@@ -69,12 +69,15 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
                  weights: Mapping[str, float] | None = None, local: bool = False,
                  center: np.ndarray | None = None, radius: float | None = None, label: str = "reselect",
                  seed: int | None = None, starts: int = 25, model: Mapping[str, Any] | None = None,
-                 alpha: float | None = None, spread: str | None = None, step: str | None = None) -> int:
+                 alpha: float | None = None, spread: str | None = None, step: str | None = None,
+                 widen: bool = False) -> int:
     """Select θ* per κ from the stored data (Alg. 2 step b / Alg. 4), store it, return its id.
 
     No rollouts happen (and no run lock is needed: the selection gets its id and its link under
     the index lock, so it can be stored while a run appends trials). With ``weights``, each trial's cost is recomputed from its stored term
     integrals (eq. 5.17) and the model is refitted; otherwise the stored model snapshot is rebuilt.
+    ``widen``: a local selection with fewer than Alg. 4's trials within ``radius`` uses the distance of
+    the 5th-nearest trial instead; the stored ``radius`` is the one used.
     """
     from varisk_cli.selection import reselect
 
@@ -95,7 +98,7 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
     rng = selection_rng(cfg.seed if seed is None else seed, sid_next)
     selections = reselect(history, policy, model_settings=settings, snapshot=None if snap is None else snap[1],
                           criterion=criterion, kappas=list(kappas), weights=full_w, local=local, center=center,
-                          radius=radius, starts=starts, rng=rng, alpha=alpha, spread=spread)
+                          radius=radius, starts=starts, rng=rng, alpha=alpha, spread=spread, widen=widen)
     record = {
         "label": label,
         "criterion": json.dumps([s.criterion for s in selections]),
@@ -106,7 +109,7 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
         "weights": json.dumps(full_w or store.weights),
         "local": bool(local),
         "center": np.asarray(center if center is not None else [], dtype=float),
-        "radius": float(radius) if radius is not None else math.nan,
+        "radius": float(selections[0].radius) if selections and selections[0].radius is not None else math.nan,
         "n_data": int(selections[0].n_data) if selections else 0,
         "model": json.dumps(settings),
         "criterion_options": json.dumps({k: v for k, v in (("alpha", alpha), ("spread", spread)) if v is not None}),

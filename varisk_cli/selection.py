@@ -132,7 +132,8 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
              snapshot: Mapping[str, Any] | None, criterion: str = "cb", kappas: list[float],
              weights: Mapping[str, float] | None = None, local: bool = False, center: Array | None = None,
              radius: float | None = None, starts: int = 25, rng: np.random.Generator,
-             min_neighbors: int = 5, alpha: float | None = None, spread: str | None = None) -> list[Selection]:
+             min_neighbors: int = 5, alpha: float | None = None, spread: str | None = None,
+             widen: bool = False) -> list[Selection]:
     """Select θ* for every κ from the stored data (see the module docstring).
 
     Args:
@@ -147,6 +148,8 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
             the lowest-cost trial) within unit-scaled ``radius`` (default 3.5·0.075).
         starts: optimiser starts per κ. rng: the only randomness (model restarts, starts).
         min_neighbors: fewest trials within the radius that Alg. 4 fits a model on.
+        widen: where fewer than ``min_neighbors`` trials lie within ``radius``, use the distance of
+            the ``min_neighbors``-th nearest one instead (the `Selection` records the radius used).
         alpha: VaR/CVaR level (criteria ``var``, ``cvar``); spread: ``total`` | ``noise`` | ``supported``
             (`criteria.SPREADS`) for ``cb``, ``var``, ``cvar``; None keeps the criterion's default.
 
@@ -182,7 +185,12 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
             raise UserError("--radius", "must be positive (unit-scaled distance)", "e.g. --radius 0.25", rad)
         ctr_u = box.to_unit(ctr)
         theta, y, rows = usable_data(history, cost)
-        near = np.sort(np.asarray(cKDTree(box.to_unit(theta)).query_ball_point(ctr_u, r=rad), dtype=int))
+        tree = cKDTree(box.to_unit(theta))
+        near = np.sort(np.asarray(tree.query_ball_point(ctr_u, r=rad), dtype=int))
+        if near.size < min_neighbors and widen and len(theta) >= min_neighbors:
+            dist, _ = tree.query(ctr_u, k=min_neighbors)
+            rad = float(np.max(dist)) * (1.0 + 1e-9)  # the min_neighbors-th nearest trial, inside
+            near = np.sort(np.asarray(tree.query_ball_point(ctr_u, r=rad), dtype=int))
         if near.size < min_neighbors:
             raise UserError("--radius", f"only {near.size} trial(s) lie within unit distance {rad:g} of the "
                             f"centre; Alg. 4 needs at least {min_neighbors}",

@@ -105,6 +105,7 @@ def test_reselect_and_evaluate(run_dir: Path) -> None:
     (["--kappa", "1", "--weight", "cost"], "term=number"),
     (["--kappa", "1", "--local"], "positive neighbourhood radius"),
     (["--kappa", "1", "--radius", "0.1"], "only applies with --local"),
+    (["--kappa", "1", "--widen"], "--widen only applies with --local"),
     (["--kappa", "1", "--criterion", "gamma"], "not defined under the VHGP"),
     (["--criterion", "cvar", "--alpha", "1.5"], "strictly between 0 and 1"),
     (["--criterion", "cvar", "--spread", "latent"], "unknown spread"),
@@ -168,6 +169,31 @@ def test_reselect_local_with_no_data_near_the_centre(run_dir: Path) -> None:
     code, out = _run("reselect", str(run_dir), "--kappa", "1", "--local", "--center", "0.999", "--radius", "0.0001")
     assert code == 2 and "within unit distance" in out, out
     assert (run_dir / "run.h5").read_bytes() == before
+
+
+def test_reselect_widen_grows_the_neighbourhood_to_five_trials(run_dir: Path) -> None:
+    """``--widen``: the radius becomes the 5th-nearest trial's unit distance, stored and printed."""
+    import h5py
+
+    from varisk_cli.store.run import RunStore
+
+    store = RunStore.open(run_dir)
+    theta, names = store.trials()["theta"], store.theta_names
+    from varisk_cli.factory import make_policy
+    from varisk_cli.modelling import unit_box
+    from varisk_cli.offline import stored_config
+
+    box = unit_box(make_policy(stored_config(store).to_dict()["policy"]))
+    center = theta[0]
+    fifth = np.sort(np.linalg.norm(box.to_unit(theta) - box.to_unit(center), axis=1))[4]
+    code, out = _run("reselect", str(run_dir), "--kappa", "1", "--local", "--center", ",".join(map(str, center)),
+                     "--radius", "0.0001", "--widen", "--json")
+    assert code == 0, out
+    sel = json.loads(out)
+    assert sel["radius"] == pytest.approx(fifth, rel=1e-6) and sel["n_data"] == 5
+    with h5py.File(run_dir / "run.h5", "r") as f:
+        assert float(f[f"selections/{sel['selection']}"].attrs["radius"]) == pytest.approx(fifth, rel=1e-6)
+    assert len(names) == len(center)
 
 
 def test_reselect_by_cvar_and_var_without_kappa(run_dir: Path) -> None:

@@ -80,6 +80,7 @@ def command(
     local: Annotated[bool, typer.Option("--local", help="Optimise locally around --center (Alg. 4).")] = False,
     center: Annotated[str, typer.Option("--center", help="`best` (lowest-cost trial), `final` (RSSGD's learned policy) or θ as comma-separated values.")] = "best",
     radius: Annotated[float | None, typer.Option("--radius", help="Neighbourhood radius ε in unit-scaled parameter space.")] = None,
+    widen: Annotated[bool, typer.Option("--widen", help="With --local: if fewer than the 5 trials Alg. 4 needs lie within --radius, use the 5th-nearest trial's distance instead (stored and printed).")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the selection as JSON.")] = False,
 ) -> None:
     """Re-select θ* for each κ from RUN's stored data; the result is stored under selections/."""
@@ -137,8 +138,10 @@ def command(
         raise UserError("--center", "--center only applies with --local", "add --local or drop --center", center)
     elif radius is not None:
         raise UserError("--radius", "--radius only applies with --local", "add --local or drop --radius")
+    elif widen:
+        raise UserError("--widen", "--widen only applies with --local", "add --local or drop --widen")
     sid = reselect_run(store, kappas=kappas, criterion=criterion, weights=weights or None, local=local,
-                       center=c, radius=radius, alpha=alpha, spread=spread)
+                       center=c, radius=radius, alpha=alpha, spread=spread, widen=widen)
     record = reselect_record(store, sid, criterion=criterion, local=local, weights=weights)
     rows: list[dict[str, Any]] = record["rows"]
     if as_json:
@@ -146,7 +149,8 @@ def command(
         return
     from rich.table import Table
 
-    t = Table(title=f"selection {sid} of {store.dir} ({criterion}{', local' if local else ''})")
+    where = f", local: {record['n_data']} trials within unit radius {record['radius']:.4g}" if local else ""
+    t = Table(title=f"selection {sid} of {store.dir} ({criterion}{where})")
     t.add_column("κ")
     for n in store.theta_names:
         t.add_column(n)
