@@ -1,5 +1,5 @@
 # Dynamic heavy lifting with a sloshing bottle (thesis 5.3.1): RSSGD, κ = 0, η = 0.5, σ = 0.075,
-# ε = 3.5σ, η/r̃ ∈ [0.01, 0.5], local VHGP critic, 30 trials, from a short smooth lift written down
+# ε = 3.5σ, η/r̃ ∈ [0.01, 0.5], local VHGP critic fitted by nlopt's SLSQP (5.3.1), 30 trials, from a short smooth lift written down
 # without simulating: the straight joint-space line to the goal pose, 0.3 s per segment (it reaches
 # the goal in ~1 of 10 episodes; the others fall, as the thesis' start mostly failed). Cost eq.
 # 5.16 term by term: Q = diag(0.001, 0.001, 0.5, 0.5, 0.05), c = 0.01. Then (5.3.2) the energy-
@@ -14,7 +14,7 @@ cost:
   weights: {wheel_x: 0.001, wheel_v: 0.001, pitch: 0.5, pitch_rate: 0.5, height_error: 0.05, power: 0.01}
 algorithm:
   name: rssgd
-  model: {kind: vhgp, restarts: 10}
+  model: {kind: vhgp, restarts: 10, optimizer: slsqp}
   eta: 0.5
   sigma: 0.075
   epsilon_factor: 3.5

@@ -11,7 +11,7 @@ cost:
   weights: {wheel_x: 0.0005, wheel_v: 0.0005, pitch: 0.25, pitch_rate: 0.25, height_error: 0.05, power: 0.1}
 algorithm:
   name: rssgd
-  model: {kind: vhgp, restarts: 10}
+  model: {kind: vhgp, restarts: 10, optimizer: slsqp}
   eta: 0.5
   sigma: 0.075
   epsilon_factor: 3.5
