@@ -1,6 +1,7 @@
 # Joint calibration of the simulated uBot-5 (experiments/ubot_calibration): CMA-ES over the few
 # parameters the thesis and the datasheets leave free, each inside its physical range
-# (varisk_cli/sim/calibration.py: FREE), against every fact at once (TARGETS). One trial = one
+# (varisk_cli/sim/calibration.py: FREE), against every fact at once (TARGETS; the heavy lift's
+# held poses among them since the LQR's wheel scale was re-identified with it). One trial = one
 # candidate parameter set; its terms are the total loss and each fact's measured fraction, over
 # fixed seeds (common random numbers). About 45-80 s a trial on 2 cores.
 #   varisk run configs/ubot_calibration.yaml
@@ -10,7 +11,7 @@ task:
   name: python
   params:
     function: "varisk_cli.sim.calibration:objective"
-    terms: [loss, fixed_5.6, fixed_6.7, forward_6.7, arms_6.7, fixed_9.9, best_9.9, gamble_9.9, arms_14]
+    terms: [loss, fixed_5.6, fixed_6.7, forward_6.7, arms_6.7, fixed_9.9, best_9.9, gamble_9.9, arms_14, lift_hold]
     kwargs: {n_fixed: 12, n_policy: 5, seed: 0, horizon: 4.1}
 policy:
   kind: scalar

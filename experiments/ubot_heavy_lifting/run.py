@@ -345,35 +345,13 @@ def cost_shares(task: Any, theta: np.ndarray, weights: dict[str, float], n: int)
     return out
 
 
-#: arm poses (shoulder, elbow; rad) held with the bottle: the straight line's, and folded ones
-HOLD_POSES = ((0.11, 1.78), (0.5, 1.78), (0.6, 2.2), (0.5, 1.3), (0.86, 1.3), (1.13, 1.1), (1.5, 0.8), (1.8, 1.6),
-              (1.9, 0.83), (2.4, 0.6), (2.95, 0.35))
-
-
 def hold_poses(task: Any, move: float = 3.0, hold: float = 17.0) -> list[dict[str, Any]]:
-    """Move the bottle slowly (``move`` s, three equal segments) from the start pose to each of
-    `HOLD_POSES` and hold it there, noise-free: does the fixed LQR keep the robot up, and where?"""
-    import dataclasses
+    """Move the bottle slowly (``move`` s) from the start pose to each of the lift's poses and hold it
+    there, noise-free (`varisk_cli.sim.lift_hold.held_poses`): does the fixed LQR keep the robot up?"""
+    from varisk_cli.sim.lift_hold import held_poses
 
-    from varisk_cli.policies.lift_spline import LiftSpline
-    from varisk_cli.sim.lift import simulate_lift
-    from varisk_cli.sim.lift_arms import LiftArms
-
-    p = task.sim_params
-    quiet = dataclasses.replace(p, sway_amplitude=0.0, pitch_noise=0.0, gyro_noise=0.0, accel_noise=0.0)
-    rows = []
-    for sh, el in HOLD_POSES:
-        pol = LiftSpline(dict(LiftSpline.default_bounds), start_shoulder=float(task.policy.start[0]),
-                         start_elbow=float(task.policy.start[1]), end_shoulder=sh, end_elbow=el)
-        s, e = pol.start, pol.end
-        seg = move / 3.0
-        th = np.array([[*(s + (e - s) / 3), *(s + 2 * (e - s) / 3), seg, seg, seg]])
-        r = simulate_lift(quiet, task.bottle, LiftArms(th, quiet, pol), [np.random.default_rng(0)], move + hold,
-                          goal_height=9.0, settle=task.params.settle)
-        rows.append({"pose": [sh, el], "fell": bool(r.failed[0]), "fail_time": float(r.fail_time[0]),
-                     "pitch_end": float(r.pitch[0][-1]), "wheel_x_end": float(r.wheel_x[0][-1]),
-                     "max_wheel_current": float(np.abs(r.current[0][:, :2]).max())})
-    return rows
+    return held_poses(task.sim_params, task.bottle, start=tuple(task.policy.start), move=move, hold=hold,
+                      settle=task.params.settle)
 
 
 def straight_line_start(seeds: tuple[int, ...], trials: int = 30) -> list[dict[str, Any]]:

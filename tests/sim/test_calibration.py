@@ -32,7 +32,7 @@ def test_apply_keeps_19_kg_and_splits_the_arm() -> None:
 
 def test_objective_measures_every_fact_on_a_tiny_budget() -> None:
     theta = {k: 0.5 * (f.low + f.high) for k, f in FREE.items()}
-    out = objective(theta, np.random.default_rng(0), n_fixed=1, n_policy=1, horizon=1.0)
+    out = objective(theta, np.random.default_rng(0), n_fixed=1, n_policy=1, horizon=1.0, lift_poses=1, lift_hold=0.5)
     assert set(out) == set(TERMS)
     assert all(0.0 <= out[k] <= 1.0 for k in TARGETS)
     assert out["loss"] == pytest.approx(sum(t.loss(out[k]) for k, t in TARGETS.items()))

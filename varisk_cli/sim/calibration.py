@@ -4,8 +4,9 @@ A handful of `UbotParams` fields are not given by the thesis or a datasheet. The
 together, inside stated physical ranges (`FREE`), by minimising one objective over all the facts
 the model must reproduce (`TARGETS`): fixed-arm recovery rates at 5.6, 6.7, 9.9 and 14 Ns, the
 forward direction of the fixed-arm falls at 6.7 Ns, recovery by an arm response at 6.7 Ns (ch. 3),
-the best exponential-power policy at 9.9 Ns (4.4.3, 6.2), a gamble among those policies, and no
-recovery at 14 Ns whatever the arms do (6.3).
+the best exponential-power policy at 9.9 Ns (4.4.3, 6.2), a gamble among those policies, no
+recovery at 14 Ns whatever the arms do (6.3), and the fixed LQR carrying the heavy lift's 1 kg
+bottle in the lift's poses (3.3.1, 5.3; `varisk_cli.sim.lift_hold`).
 
 `objective` has the signature of varisk's ``python`` task, so the calibration is itself a varisk
 run (``configs/ubot_calibration.yaml``: CMA-ES over `FREE`): every candidate, its measured rates
@@ -104,6 +105,7 @@ TARGETS: dict[str, Target] = {
     "best_9.9": Target(0.80, 1.0, "the best exponential-power policy recovers at 9.9 Ns (4.4.3, 6.2)"),
     "gamble_9.9": Target(0.30, 0.70, "some exponential-power policy is a gamble at 9.9 Ns (4.4.3)"),
     "arms_14": Target(0.0, 0.0, "no arm policy recovers at 14 Ns (6.3)"),
+    "lift_hold": Target(1.0, 1.0, "the fixed LQR stands with the 1 kg bottle held in every lift pose (3.3.1, 5.3)"),
 }
 
 #: Arm responses of ch. 3 tried at 6.7 Ns: [alpha_shoulder, alpha_elbow, t_wp, t_f] as offsets from
@@ -126,8 +128,14 @@ def _rates(p: UbotParams, ctl: ArmController, momentum: float, n_policies: int, 
 
 
 def measure(p: UbotParams, *, n_fixed: int = 16, n_policy: int = 6, seed: int = 0,
-            horizon: float = 4.1) -> dict[str, float]:
-    """Measured fractions of every fact in `TARGETS` (fixed seeds per fact), plus details."""
+            horizon: float = 4.1, lift_poses: int | None = None, lift_hold: float = 7.0) -> dict[str, float]:
+    """Measured fractions of every fact in `TARGETS` (fixed seeds per fact), plus details.
+
+    ``lift_poses``: how many of `varisk_cli.sim.lift_hold.HOLD_POSES` the lift fact holds (all by
+    default; the last ones are the open-elbow poses that fall first), each ``lift_hold`` s after a
+    3 s move."""
+    from varisk_cli.sim.lift_hold import HOLD_POSES, held_fraction
+
     out: dict[str, float] = {}
     for mom in (5.6, 6.7, 9.9, 14.0):
         ok, r = _rates(p, HoldArms(p), mom, 1, n_fixed, int(mom * 10), seed, horizon)
@@ -150,6 +158,8 @@ def measure(p: UbotParams, *, n_fixed: int = 16, n_policy: int = 6, seed: int = 
     th = np.repeat(np.asarray(EXPONENTIALS, dtype=float)[best], n_policy, axis=0)
     ok14, _ = _rates(p, ExponentialArms(th, p, DORSAL_LATERAL, 0.25), 14.0, len(best), n_policy, 1401, seed, horizon)
     out["arms_14"] = float(ok14.max())
+    poses = HOLD_POSES if lift_poses is None else HOLD_POSES[len(HOLD_POSES) - lift_poses:]
+    out["lift_hold"] = held_fraction(p, poses=poses, hold=lift_hold)
     out["loss"] = float(sum(t.loss(out[k]) for k, t in TARGETS.items()))
     return out
 
@@ -159,7 +169,8 @@ TERMS: tuple[str, ...] = ("loss", *TARGETS)
 
 
 def objective(theta: Mapping[str, float], rng: np.random.Generator, *, n_fixed: int = 16, n_policy: int = 6,
-              seed: int = 0, horizon: float = 4.1, base: Mapping[str, Any] | None = None) -> dict[str, float]:
+              seed: int = 0, horizon: float = 4.1, base: Mapping[str, Any] | None = None,
+              lift_poses: int | None = None, lift_hold: float = 7.0) -> dict[str, float]:
     """varisk ``python``-task function: θ (the `FREE` names) → {"loss", one term per fact}.
 
     ``rng`` is unused: episodes use fixed seeds (module docstring). ``base``: UbotParams field
@@ -170,7 +181,8 @@ def objective(theta: Mapping[str, float], rng: np.random.Generator, *, n_fixed: 
     if unknown:
         raise ValueError(f"unknown calibration parameters {unknown}; known: {sorted(FREE)}")
     p = apply(dataclasses.replace(UbotParams(), **dict(base or {})), theta)
-    m = measure(p, n_fixed=n_fixed, n_policy=n_policy, seed=seed, horizon=horizon)
+    m = measure(p, n_fixed=n_fixed, n_policy=n_policy, seed=seed, horizon=horizon, lift_poses=lift_poses,
+                lift_hold=lift_hold)
     if not math.isfinite(m["loss"]):
         raise ValueError("calibration loss is not finite")
     return {k: m[k] for k in TERMS}
