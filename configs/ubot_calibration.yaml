@@ -3,7 +3,8 @@
 # (varisk_cli/sim/calibration.py: FREE), against every fact at once (TARGETS; the heavy lift's
 # held poses among them since the LQR's wheel scale was re-identified with it). One trial = one
 # candidate parameter set; its terms are the total loss and each fact's measured fraction, over
-# fixed seeds (common random numbers). About 45-80 s a trial on 2 cores.
+# fixed seeds (common random numbers). About 40 s a trial on 2 cores. Starts from the current
+# defaults (experiments/ubot_calibration/README.md: the stored run).
 #   varisk run configs/ubot_calibration.yaml
 name: ubot-calibration
 seed: 0
@@ -27,7 +28,7 @@ algorithm:
   name: cmaes
   sigma0: 0.15
   popsize: 8
-  theta0: [90.0, 1.0, 2.4, 0.5, 0.3, 0.43]
+  theta0: [91.7, 0.866, 2.41, 0.502, 1.0, 0.407]
   phases:
     - {criterion: cmaes, trials: 24}
 evaluation: {kappas: [], repeats: 0}
