@@ -51,19 +51,6 @@ LABELS = ("prior learned", "offline κ=0", "offline κ=2", "after 5 κ=2 episode
 #: neighbourhood of the offline selection (unit-scaled): the RSSGD critic's ε = 3.5σ, widened to
 #: the 5th-nearest trial when fewer than the 5 trials Alg. 4 needs lie inside it
 RADIUS = 3.5 * 0.075
-MIN_NEAR = 5
-
-
-def offline_radius(store: RunStore, center: np.ndarray) -> float:
-    """`RADIUS`, or the distance to the `MIN_NEAR`-th nearest trial if that is larger."""
-    from varisk_cli.factory import make_policy
-    from varisk_cli.modelling import unit_box
-    from varisk_cli.offline import stored_config
-
-    box = unit_box(make_policy(stored_config(store).to_dict()["policy"]))
-    h = store.history()
-    d = np.sort(np.linalg.norm(box.to_unit(h.theta) - box.to_unit(center), axis=1))
-    return float(max(RADIUS, d[min(MIN_NEAR, d.size) - 1] * (1 + 1e-9)))
 
 
 def context_weights(ctx: str) -> dict[str, float]:
@@ -120,11 +107,11 @@ def variable_risk(run_dir: Path, seed: int, ctx: str, out: Path, repeats: int, t
     sid = next((s for s in store.selection_ids() if str(store.selection(s).get("label", "")) == label), None)
     final = final_rssgd_policy(store)
     assert final is not None
-    radius = offline_radius(store, final)
-    if sid is None:
-        sid = reselect_run(store, kappas=[0.0, 2.0], weights=weights, local=True, center=final, radius=radius,
-                           label=label)
+    if sid is None:  # the critic's ε, widened to the 5th-nearest trial where fewer lie inside
+        sid = reselect_run(store, kappas=[0.0, 2.0], weights=weights, local=True, center=final, radius=RADIUS,
+                           label=label, widen=True)
     sel = store.selection(sid)
+    radius = float(sel["radius"])
     cfg = load_config(REPO / "configs" / f"ubot_lift_{ctx}.yaml",
                       [f"seed={seed}", f"name=ubot-lift-{ctx}-seed{seed}", f"output.dir={out}",
                        f"algorithm.phases.0.trials={trials}"])
