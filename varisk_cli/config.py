@@ -334,8 +334,9 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
 
     Only existing keys may be overridden (the resolved config holds every default), list
     elements are addressed by index (``algorithm.phases.1.trials=30``); the one exception is a
-    new key inside an open mapping (task params, policy settings, cost weights, or a setting
-    directly under ``algorithm`` such as ``algorithm.batch``), which the validation that follows
+    new key inside an open mapping (task params and the uBot tasks' ``sim`` / ``brace_params`` /
+    ``damage`` overrides, policy settings, cost weights, or a setting directly under ``algorithm``
+    such as ``algorithm.batch``), which the validation that follows
     then checks — so a setting another algorithm takes gets that algorithm's own message.
     """
     out = json.loads(json.dumps(data))
@@ -364,7 +365,8 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
                     node = node[int(part)]
             elif isinstance(node, dict):
                 open_map = ".".join(parts[:i]) in {"task.params", "policy.settings", "cost.weights", "policy.bounds",
-                                                   "algorithm"}
+                                                   "algorithm", "task.params.sim", "task.params.brace_params",
+                                                   "task.params.damage"}
                 if part not in node and not (last and open_map):
                     known = ", ".join(sorted(node)) or "none"
                     raise UserError(key, f"the config has no key {where!r}", f"known keys here: {known}")

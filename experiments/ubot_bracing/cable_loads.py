@@ -27,8 +27,8 @@ from varisk_cli.errors import InfeasibleTheta
 from varisk_cli.factory import build_task, task_spec
 from varisk_cli.seeding import rng_from_seed
 from varisk_cli.sim.arms import ArmController, ArmObs
-from varisk_cli.sim.brace import ELBOW
-from varisk_cli.sim.damage import DamageParams, cable_load, damage_probability
+from varisk_cli.sim.brace import elbow_cable_loads
+from varisk_cli.sim.damage import DamageParams, damage_probability
 from varisk_cli.sim.engine import simulate_batch
 from varisk_cli.sim.model import UbotIndex
 from varisk_cli.sim.params import UbotParams
@@ -51,18 +51,14 @@ class CableMeter:
         return np.asarray(self.inner(obs))
 
     def observe_steps(self, tick: int, states: np.ndarray, sens: np.ndarray, ix: UbotIndex) -> None:
-        p, cols = self.p, list(ELBOW)
-        frc = sens[:, :, ix.frc_sensor[3:]][:, :, cols] * p.arm_gear
-        qd = states[:, :, ix.arm_v][:, :, cols]
-        prev = np.zeros_like(qd[:, :1]) if self._prev is None else self._prev[:, None]
-        qacc = np.diff(np.concatenate([prev, qd], axis=1), axis=1) / p.timestep
-        self._prev = qd[:, -1].copy()
-        load = np.abs(cable_load(frc, qacc, qd, p.arm_rotor_inertia * p.arm_gear**2, p.joint_damping)).max(axis=1)
-        self.peak = load if self.peak is None else np.maximum(self.peak, load)
+        load, self._prev = elbow_cable_loads(states, sens, ix, self.p, self._prev)
+        peak = load.max(axis=1)
+        self.peak = peak if self.peak is None else np.maximum(self.peak, peak)
 
 
-def measure(config: str, n: int, seed: int) -> dict:
-    """Peak elbow cable loads (n, 2) of n random policies of ``config``, one episode each."""
+def measure(config: str, n: int, seed: int, cable_stiffness: float = 0.0) -> dict:
+    """Peak elbow cable loads (n, 2) of n random policies of ``config``, one episode each; with
+    ``cable_stiffness`` > 0 through the elastic cable of that stiffness (N·m/rad), else a rigid one."""
     cfg = load_config(REPO / config, [])
     task = build_task(task_spec(cfg))
     rng = np.random.default_rng(seed)
@@ -76,8 +72,9 @@ def measure(config: str, n: int, seed: int) -> dict:
             continue
         thetas.append(th)
     th = np.array(thetas)
-    meter = CableMeter(task.arm_controller(th), task.sim_params)
-    simulate_batch(task.sim_params, meter, task.params.momentum, [rng_from_seed(seed * 7919 + i) for i in range(n)],
+    sim = dataclasses.replace(task.sim_params, elbow_cable_stiffness=cable_stiffness)
+    meter = CableMeter(task.arm_controller(th), sim)
+    simulate_batch(sim, meter, task.params.momentum, [rng_from_seed(seed * 7919 + i) for i in range(n)],
                    task.sim_horizon, record_hz=task.params.record_hz)
     assert meter.peak is not None
     return {"config": config, "momentum": task.params.momentum, "peak": meter.peak}
@@ -87,6 +84,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policies", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cable-stiffness", type=float, default=0.0,
+                    help="elastic elbow cable (N·m/rad; the sourced one is varisk_cli.sim.params.ELBOW_CABLE_STIFFNESS); "
+                         "0: rigid (default)")
     a = ap.parse_args()
     shipped = DamageParams()
     print(f"strength, shipped: {shipped.strength_mean:.1f} ± {shipped.strength_sd:.1f} N·m; "
@@ -95,7 +95,7 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for config in ("configs/ubot_variable_risk.yaml", "configs/ubot_impact_high.yaml", "configs/ubot_impact_low.yaml"):
         t0 = time.time()
-        r = measure(config, a.policies, a.seed)
+        r = measure(config, a.policies, a.seed, a.cable_stiffness)
         worst = r["peak"].max(axis=1)
         p_old = damage_probability(r["peak"], FIRST_PASS).mean()
         p_new = damage_probability(r["peak"], dataclasses.replace(shipped)).mean()

@@ -202,6 +202,28 @@ def brace_reference(t_response: Array, start: Array, target: Array, speed: float
     return pos, vel
 
 
+def elbow_cable_loads(states: Array, sens: Array, ix: UbotIndex, p: UbotParams,
+                      prev_qd: Array | None) -> tuple[Array, Array]:
+    """|Elbow cable load| (B, k, 2) (left, right; N·m at the joint) at each of the k physics steps of
+    one control period (``states`` (B, k, nstate), ``sens`` (B, k, nsensor)), and the arm joint
+    velocities of the last step (pass them back as ``prev_qd`` next period; None at the start).
+
+    An elastic cable (`UbotParams.elbow_cable_stiffness` > 0, its stretch a joint of the model)
+    carries its spring-damper force k·s + c·ṡ; a rigid one what the drive passes to the link,
+    `varisk_cli.sim.damage.cable_load` (the rigid limit of the same force).
+    """
+    qd = states[:, :, ix.arm_v]  # (B, k, 8)
+    if ix.cable_q.size:
+        s, sd = states[:, :, ix.cable_q], states[:, :, ix.cable_v]
+        return np.abs(p.elbow_cable_stiffness * s + p.elbow_cable_damping * sd), qd[:, -1].copy()
+    cols = list(ELBOW)
+    tau = sens[:, :, ix.frc_sensor[3:]][:, :, cols] * p.arm_gear
+    prev = np.zeros_like(qd[:, :1]) if prev_qd is None else prev_qd[:, None]
+    qacc = np.diff(np.concatenate([prev, qd], axis=1), axis=1) / p.timestep
+    load = cable_load(tau, qacc[:, :, cols], qd[:, :, cols], p.arm_rotor_inertia * p.arm_gear**2, p.joint_damping)
+    return np.abs(load), qd[:, -1].copy()
+
+
 class BraceArms:
     """The brace (module docstring) with stiffness θ per episode, in "pd" mode.
 
@@ -260,16 +282,9 @@ class BraceArms:
     def observe_steps(self, tick: int, states: Array, sens: Array, ix: UbotIndex) -> None:
         """Peak elbow cable loads and belt-slip time over the physics steps of one control period."""
         p = self.p
-        cols = list(ELBOW)
-        frc = sens[:, :, ix.frc_sensor[3:]]  # (B, k, 8) motor-side arm torques
-        qd = states[:, :, ix.arm_v]  # (B, k, 8)
-        prev = np.zeros_like(qd[:, :1]) if self._prev_qd is None else self._prev_qd[:, None]
-        qacc = np.diff(np.concatenate([prev, qd], axis=1), axis=1) / p.timestep
-        self._prev_qd = qd[:, -1].copy()
-        tau = frc * p.arm_gear
-        load = np.abs(cable_load(tau[:, :, cols], qacc[:, :, cols], qd[:, :, cols],
-                                 p.arm_rotor_inertia * p.arm_gear**2, p.joint_damping))
+        load, self._prev_qd = elbow_cable_loads(states, sens, ix, p, self._prev_qd)
         self.peak_cable = np.maximum(self.peak_cable, np.nanmax(load, axis=1))
+        tau = sens[:, :, ix.frc_sensor[3:]] * p.arm_gear  # (B, k, 8) joint-side arm drive torques
         belts = list(self.damage.belt_joints)
         if belts:
             at_cap = np.abs(tau[:, :, belts]) >= self.damage.belt_slip_torque * (1.0 - 1e-9)

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import mujoco
@@ -37,11 +37,28 @@ ARM_JOINTS: tuple[str, ...] = (
 """The 8 arm joints, in the column order of every ``(…, 8)`` arm array."""
 MOTORS: tuple[str, ...] = ("wheel_l", "wheel_r", "trunk_yaw", *ARM_JOINTS)
 """The 11 DC motors, in the column order of every ``(…, 11)`` motor array (currents, voltages)."""
+CABLE_JOINTS: tuple[str, ...] = ("l_elbow_cable", "r_elbow_cable")
+"""The elbows' cable-stretch joints (present when `UbotParams.elbow_cable_stiffness` > 0)."""
+PULLEY_MASS = 1e-3
+"""Mass of the elbow pulley body between the drive and an elastic cable (kg): a numerical placeholder,
+negligible against the arm (its rotor inertia is the drive joint's armature)."""
+PULLEY_INERTIA = 1e-7
 
 
 def _arm_xml(side: str, y: float, p: UbotParams) -> str:
     s = 1.0 if side == "l" else -1.0
     la, lf = p.upper_arm_length, p.forearm_length
+    cable_open = cable_close = ""
+    if p.elbow_cable_stiffness > 0.0:
+        # the elbow drive's pulley (the motor side, where the drive's encoder and PD act) and, behind
+        # the elastic cable, the forearm link: the cable's stretch is the link's angle past the pulley's
+        cable_open = f"""
+            <inertial pos="0 0 0" mass="{PULLEY_MASS:.6g}" diaginertia="{PULLEY_INERTIA:.3g} {PULLEY_INERTIA:.3g} {PULLEY_INERTIA:.3g}"/>
+            <body name="{side}_forearm_link">
+            <joint name="{side}_elbow_cable" axis="0 -1 0" stiffness="{p.elbow_cable_stiffness:.9g}"
+                   damping="{p.elbow_cable_damping:.9g}" armature="0"/>"""
+        cable_close = """
+            </body>"""
     return f"""
         <body name="{side}_upper_arm" pos="0 {y:.6g} {p.torso_size[2] - 0.03:.6g}">
           <joint name="{side}_shoulder_pitch" axis="0 -1 0" range="-3.0 3.0"/>
@@ -49,11 +66,11 @@ def _arm_xml(side: str, y: float, p: UbotParams) -> str:
           <joint name="{side}_shoulder_yaw" axis="0 0 {s:g}" range="-1.6 1.6"/>
           <geom type="capsule" size="0.03" fromto="0 0 0 0 0 {-la:.6g}" mass="{p.upper_arm_mass:.6g}"/>
           <body name="{side}_forearm" pos="0 0 {-la:.6g}">
-            <joint name="{side}_elbow" axis="0 -1 0" range="-2.4 2.4"/>
+            <joint name="{side}_elbow" axis="0 -1 0" range="-2.4 2.4"/>{cable_open}
             <geom type="capsule" size="0.025" fromto="0 0 0 0 0 {-lf:.6g}" mass="{p.forearm_mass:.6g}"/>
             <geom name="{side}_hand" type="sphere" size="{p.hand_radius:.6g}" pos="0 0 {-lf:.6g}"
                   mass="{p.hand_mass:.6g}"/>
-            <site name="{side}_hand" pos="0 0 {-lf:.6g}"/>
+            <site name="{side}_hand" pos="0 0 {-lf:.6g}"/>{cable_close}
           </body>
         </body>"""
 
@@ -116,11 +133,14 @@ def rest_pose(p: UbotParams) -> RestPose:
     d = mujoco.MjData(m)
     ref = np.asarray(p.arm_initial, dtype=float)
     root = int(m.joint("root").qposadr[0])
-    dofs = ix.arm_v - ix.qvel  # arm joints' dof addresses
-    adr = ix.arm_q - 1  # and qpos addresses (the state vector starts with the time)
+    # the unknowns: the arm joints and, with an elastic elbow cable, its stretch (whose spring carries
+    # the forearm's gravity torque at rest)
+    dofs = np.concatenate([ix.arm_v, ix.cable_v]) - ix.qvel  # dof addresses
+    adr = np.concatenate([ix.arm_q, ix.cable_q]) - 1  # and qpos addresses (the state vector starts with the time)
+    n = adr.size
     base = m.body("base").id
     qpos = m.qpos0.copy()
-    qpos[root + 2] += 1.0  # clear of the floor: only gravity and the drivers act on the arms
+    qpos[root + 2] += 1.0  # clear of the floor: only gravity, the drivers and the cables act on the arms
     d.ctrl[ix.arm_ctrl[:, 0]] = ref * p.arm_gear
 
     def residual(q: np.ndarray, pitch: float) -> tuple[np.ndarray, float]:
@@ -130,15 +150,15 @@ def rest_pose(p: UbotParams) -> RestPose:
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
         cx, _, cz = d.subtree_com[base] - d.xpos[base]
-        return d.qfrc_actuator[dofs] - d.qfrc_bias[dofs], math.atan2(-cx, cz)
+        return d.qfrc_actuator[dofs] + d.qfrc_passive[dofs] - d.qfrc_bias[dofs], math.atan2(-cx, cz)
 
-    q, pitch = ref.copy(), 0.0
+    q, pitch = np.concatenate([ref, np.zeros(n - 8)]), 0.0
     torque, turn = residual(q, pitch)
     if np.abs(torque).max() > 1e-12 or abs(turn) > 1e-12:
-        eps = 1e-6  # each joint's driver stiffness, by a central difference
-        stiff = np.empty(8)
-        for k in range(8):
-            e = np.zeros(8)
+        eps = 1e-6  # each joint's driver (or cable) stiffness, by a central difference
+        stiff = np.empty(n)
+        for k in range(n):
+            e = np.zeros(n)
             e[k] = eps
             stiff[k] = (residual(q - e, 0.0)[0][k] - residual(q + e, 0.0)[0][k]) / (2.0 * eps)
         for _ in range(200):
@@ -151,18 +171,23 @@ def rest_pose(p: UbotParams) -> RestPose:
             raise ValueError("no rest pose: the arm drivers cannot hold UbotParams.arm_initial against gravity")
     # the bob hangs behind the tilted torso only in the model built for this pitch
     standing = m if pitch == 0.0 else mujoco.MjModel.from_xml_string(ubot_xml(p, "pd", pitch0=pitch))
-    return RestPose(pitch, tuple(float(x) for x in q), tuple(float(x) for x in _standing_qpos(standing, p, q, pitch)))
+    return RestPose(pitch, tuple(float(x) for x in q[:8]),
+                    tuple(float(x) for x in _standing_qpos(standing, p, q[:8], pitch, q[8:])))
 
 
-def _standing_qpos(m: mujoco.MjModel, p: UbotParams, arm_q: np.ndarray, pitch: float) -> np.ndarray:
-    """qpos with the arms at ``arm_q``, the base pitched by ``pitch`` about the axle and at the height
-    where the soft wheel contacts carry the weight (bisection on the vertical acceleration, arm
-    drivers holding `UbotParams.arm_initial`), so an episode starts without a drop."""
+def _standing_qpos(m: mujoco.MjModel, p: UbotParams, arm_q: np.ndarray, pitch: float,
+                   stretch: np.ndarray | None = None) -> np.ndarray:
+    """qpos with the arms at ``arm_q`` (and the elastic elbow cables at ``stretch``), the base pitched
+    by ``pitch`` about the axle and at the height where the soft wheel contacts carry the weight
+    (bisection on the vertical acceleration, arm drivers holding `UbotParams.arm_initial`), so an
+    episode starts without a drop."""
     d = mujoco.MjData(m)
     ix = model_index(m)
     d.ctrl[ix.arm_ctrl[:, 0]] = np.asarray(p.arm_initial, dtype=float) * p.arm_gear
     qpos = m.qpos0.copy()
     qpos[ix.arm_q - 1] = arm_q  # the state vector's addresses start after the time
+    if ix.cable_q.size and stretch is not None and stretch.size:
+        qpos[ix.cable_q - 1] = stretch
     root = int(m.joint("root").qposadr[0])
     if pitch != 0.0:
         qpos[root + 3:root + 7] = _pitch_quat(pitch)
@@ -264,8 +289,8 @@ def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd", pitch0: float | None = Non
   <contact>
     <pair geom1="floor" geom2="wheel_l"/>
     <pair geom1="floor" geom2="wheel_r"/>
-    <pair geom1="floor" geom2="l_hand"/>
-    <pair geom1="floor" geom2="r_hand"/>
+    <pair geom1="floor" geom2="l_hand" solref="{p.hand_contact_timeconst:.9g} 1"/>
+    <pair geom1="floor" geom2="r_hand" solref="{p.hand_contact_timeconst:.9g} 1"/>
     <pair geom1="floor" geom2="torso"/>
     <pair geom1="floor" geom2="head"/>
     <pair geom1="bob" geom2="torso" condim="1" solref="{ts:.9g} {td:.9g}"/>
@@ -314,6 +339,9 @@ class UbotIndex:
     vel_sensor: np.ndarray
     motorconst: np.ndarray
     resistance: np.ndarray
+    cable_q: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    """State addresses of the elbow cables' stretch (l, r); empty for a rigid cable."""
+    cable_v: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
 
 def model_index(m: mujoco.MjModel) -> UbotIndex:
@@ -335,6 +363,7 @@ def model_index(m: mujoco.MjModel) -> UbotIndex:
         return int(m.sensor(name).adr[0])
 
     motor_ids = [m.actuator(n).id for n in MOTORS]
+    elastic = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, CABLE_JOINTS[0]) >= 0
     return UbotIndex(
         nstate=mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS),
         nu=mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_CTRL),
@@ -359,6 +388,8 @@ def model_index(m: mujoco.MjModel) -> UbotIndex:
         vel_sensor=np.array([sa(f"vel_{n}") for n in MOTORS]),
         motorconst=np.array([m.actuator_gainprm[i, 1] for i in motor_ids]),
         resistance=np.array([m.actuator_gainprm[i, 0] for i in motor_ids]),
+        cable_q=np.array([jq(j) for j in CABLE_JOINTS] if elastic else [], dtype=int),
+        cable_v=np.array([jv(j) for j in CABLE_JOINTS] if elastic else [], dtype=int),
     )
 
 

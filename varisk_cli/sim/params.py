@@ -33,7 +33,7 @@ from dataclasses import dataclass, fields
 
 _MAY_BE_ZERO = frozenset({
     "yaw_damping", "joint_damping", "sway_amplitude", "bob_gap", "momentum_spread", "momentum_sd",
-    "pitch_noise", "gyro_noise", "accel_noise", "response_delay",
+    "pitch_noise", "gyro_noise", "accel_noise", "response_delay", "elbow_cable_stiffness",
 })
 
 
@@ -83,6 +83,8 @@ class UbotParams:
     """Initial (and held) arm joint angles in `ARM_JOINTS` order (rad); assumed: arms hanging."""
     hand_radius: float = 0.03
     """Spherical endpoint radius (m); assumed."""
+    hand_contact_timeconst: float = 0.02
+    """MuJoCo solref time constant of the hand-floor contacts (s; damping ratio 1); assumed."""
 
     # --- DC motors (thesis: 13.1 V, 5π/4 rad/s) ---
     supply_voltage: float = 13.1
@@ -128,6 +130,13 @@ class UbotParams:
     """Low-gain retraction controller damping in power mode (N·m·s/rad); assumed."""
     joint_damping: float = 0.05
     """Passive viscous friction of every arm/trunk joint (N·m·s/rad); assumed."""
+    elbow_cable_stiffness: float = 0.0
+    """Torsional stiffness of each elbow's steel drive cable, at the joint (N·m/rad); 0 models the cable
+    as rigid (every task but the brace, where the cable's load decides the damage of thesis 6.3).
+    `ELBOW_CABLE_STIFFNESS` is the sourced value."""
+    elbow_cable_damping: float = 0.1
+    """Viscous damping of the elastic elbow cable, at the joint (N·m·s/rad); assumed: structural damping
+    of a few percent of critical for the cable against the forearm (2·0.03·√(k·I), I ≈ 0.034 kg·m²)."""
 
     # --- balance LQR on (pitch, pitch rate, wheel position, wheel velocity) ---
     lqr_q: tuple[float, float, float, float] = (200.0, 5.0, 20.0, 10.0)
@@ -230,6 +239,21 @@ class UbotParams:
         return self.wheel_motor_no_load_speed / self.wheel_gear
 
 
+CABLE_METALLIC_AREA = 2.41e-6
+"""Metallic area of the 3/32" 7x19 stainless elbow cable (m²): 133 wires of 0.152 mm (catalog)."""
+CABLE_MODULUS = 70e9
+"""Effective Young's modulus of 7x19 stainless wire rope on its metallic area (Pa); class range 50-100 GPa
+(a stranded rope stretches more than its wire: 9-11 Mpsi quoted for 7x19)."""
+CABLE_FREE_LENGTH = 0.15
+"""Free length of each cable strand between the drive's pulley and the elbow pulley (m); assumed within
+0.10-0.20 (the motor sits in a 0.21 m upper arm)."""
+CABLE_PULLEY_RADIUS = 0.012
+"""Elbow pulley radius (m); the same as `varisk_cli.sim.damage.DamageParams.pulley_radius` (tested)."""
+ELBOW_CABLE_STIFFNESS = 2.0 * CABLE_MODULUS * CABLE_METALLIC_AREA * CABLE_PULLEY_RADIUS**2 / CABLE_FREE_LENGTH
+"""Torsional stiffness of a pre-tensioned closed cable loop at the elbow, k = 2·E·A·r²/L (N·m/rad): both
+strands carry the load while neither goes slack. 324 N·m/rad; over the ranges above 170-700."""
+
+
 @dataclass(frozen=True)
 class Source:
     """Where a physical value comes from (the `SOURCES` tables of `UbotParams`, and of `BottleParams`,
@@ -269,6 +293,7 @@ SOURCES: dict[str, Source] = {
                           "real robot holds them forward (6.5), which measured no gain in arm authority here "
                           "(experiments/ubot_calibration/arm_pose.py); any pose stands in its rest pose"),
     "hand_radius": Source("assumed", "spherical endpoint contact", (0.02, 0.04)),
+    "hand_contact_timeconst": Source("assumed", "hand-floor contact softness", (0.002, 0.02)),
     "supply_voltage": Source("thesis", "13.1 V system voltage (3.3.3)", (13.1, 13.1)),
     "arm_gear": Source("class", "planetary gearhead ratio of a 25-30 mm arm drive", (100.0, 250.0)),
     "arm_motor_resistance": Source("identified", "12 V 25-35 mm brushed motor", (0.5, 2.0)),
@@ -286,6 +311,8 @@ SOURCES: dict[str, Source] = {
     "retract_kp": Source("assumed", "'low-gain' retraction controller (4.4.3)", (2.0, 20.0)),
     "retract_kd": Source("assumed", "'low-gain' retraction controller (4.4.3)", (0.2, 2.0)),
     "joint_damping": Source("assumed", "gear and bearing viscous losses", (0.0, 0.2)),
+    "elbow_cable_stiffness": Source("class", "0 (rigid) or the elastic cable of ELBOW_CABLE_STIFFNESS", (0.0, 1000.0)),
+    "elbow_cable_damping": Source("assumed", "a few percent of critical damping of the cable-forearm mode", (0.02, 0.5)),
     "lqr_q": Source("identified", "LQR state weights; the wheel x/ẋ weights scale by lqr_wheel_scale ∈ [0.05, 1], "
                     "identified by the impact facts together with the heavy lift's held poses (5.3)"),
     "lqr_r": Source("assumed", "LQR input weight (only Q/R matters)", (1.0, 100.0)),

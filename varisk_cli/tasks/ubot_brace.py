@@ -101,7 +101,9 @@ class BraceTaskParams(UbotTaskParams):
                "takes ~0.65 s from a high release"})
     sim: dict[str, Any] = field(default_factory=lambda: {"pendulum_length": 1.5}, metadata={
         "doc": "overrides of varisk_cli.sim.params.UbotParams; default a 1.5 m pendulum (its SOURCES range is "
-               "1.0-2.0 m): at 1.2 m, 16 Ns would need a release beyond horizontal"})
+               "1.0-2.0 m): at 1.2 m, 16 Ns would need a release beyond horizontal. The elbow cable is rigid "
+               "unless elbow_cable_stiffness is set (the sourced elastic cable: 324 N·m/rad, ELBOW_CABLE_STIFFNESS; "
+               "experiments/ubot_bracing/load_paths.py compares both)"})
     brace_params: dict[str, Any] = field(default_factory=dict, metadata={
         "doc": "overrides of varisk_cli.sim.brace.BraceParams (configuration, k_p and PWM ranges), e.g. {elbow: 0.5}"})
     damage: dict[str, Any] = field(default_factory=dict, metadata={
