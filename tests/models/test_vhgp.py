@@ -143,8 +143,25 @@ def test_restarts_on_subsets_for_large_data():
     y = np.sin(6 * X[:, 0]) + 0.1 * rng.normal(size=60)
     m = VHGP(restarts=2, restart_subset=20, random_state=0).fit(X, y)
     # two subset restarts; three informed starts, the default and the best subset optimum in full
-    assert m.n_restarts_run_ == 7
+    # (capped at refine_evals), then the best of those polished to convergence
+    assert m.n_restarts_run_ == 8
     assert np.all(np.isfinite(m.predict(X)[1]))
+
+
+def test_polish_solves_the_capped_winner_to_convergence():
+    """On large data the full-data solves stop at ``refine_evals``; the winner is then solved on to
+    ``max_evals`` (issue 13's N = 200 misses were capped solves): never lower, here higher."""
+    rng = np.random.default_rng(1)
+    X = rng.uniform(size=(60, 2))
+    y = np.sin(6 * X[:, 0]) + X[:, 1] + np.exp(-2 + 2 * X[:, 1]) * rng.normal(size=60)
+    kw = dict(restarts=2, restart_subset=20, refine_evals=5, random_state=0)
+    capped = VHGP(polish=False, **kw).fit(X, y)
+    polished = VHGP(**kw).fit(X, y)
+    assert polished.objective_ > capped.objective_ + 1e-3
+    assert polished.n_restarts_run_ == capped.n_restarts_run_ + 1
+    # a warm refit stays cheap: no polish there
+    warm = VHGP(**kw).fit(X, y, warm_start=polished.state())
+    assert warm.n_restarts_run_ == VHGP(polish=False, **kw).fit(X, y, warm_start=polished.state()).n_restarts_run_
 
 
 @pytest.mark.parametrize("case", ROBUST_CASES)

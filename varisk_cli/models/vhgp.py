@@ -246,6 +246,11 @@ class VHGP:
             refinement and the warm start). On the benchmark data at N = 500 the predictive mean
             and sd after 30-60 refinement evaluations differ from the converged fit by under 3%,
             while each evaluation costs O(N³).
+        polish: on large data, solve the best capped full-data candidate of a cold fit on to
+            ``max_evals`` (default on). The cap can stop a solve short of its optimum: on the
+            optimum benchmark (tests/models/test_vhgp_optima.py) N = 200, D = 4, seed 1 ends 0.44
+            nats below the best of 30 full solves capped, 0.01 polished, for one more solve that
+            starts next to its optimum (3.8 → 3.9 s). Warm refits stay capped.
 
     Fitted attributes: X_, y_, Lambda_ (N,), lengthscales_ (D,), lengthscales_g_ (D,), signal_sd_
     (cost units), signal_sd_g_, mu0_ (cost units, log variance), bound_ (F of eq. 4.5 in cost units),
@@ -273,6 +278,7 @@ class VHGP:
         warm_restarts: int = 0,
         warm_evals: int = 15,
         screen_keep: int = 1,
+        polish: bool = True,
     ) -> None:
         self.restarts = restarts
         self.log_ls_prior = log_ls_prior
@@ -290,6 +296,7 @@ class VHGP:
         self.warm_restarts = warm_restarts
         self.warm_evals = warm_evals
         self.screen_keep = screen_keep
+        self.polish = polish
         if optimizer not in OPTIMIZERS:
             raise ModelError(f"optimizer must be one of {OPTIMIZERS}, got {optimizer!r}")
 
@@ -364,7 +371,8 @@ class VHGP:
           GP's σ_f, ℓ_f and noise level in three shapes, Λ by the fixed point λ = ½(1 + w∘r)) and
           the default start
           are solved in full; then ``restarts`` random starts are screened and the best screened
-          one is solved in full (see the class docstring);
+          one is solved in full (see the class docstring); on large data (N > ``restart_subset``)
+          the full solves stop at ``refine_evals`` and the best of them is then polished (``polish``);
         * warm-started refit: the warm start (a previous `state()`: its hyperparameters, and Λ of
           the points it shares with X; new points get λ = ½) and, up to ``restart_subset``
           points, the three informed starts (their GP from its default start only) are solved for
@@ -439,7 +447,12 @@ class VHGP:
             x, f = self._solve(x0, X, z, full_evals)
             candidates.append((f, x))
             n_solves += 1
-        best = min(candidates, key=lambda c: c[0])[1]
+        f_best, best = min(candidates, key=lambda c: c[0])
+        if warm_start is None and large and full_evals < self.max_evals and self.polish:
+            x, f = self._solve(best, X, z, self.max_evals)
+            n_solves += 1
+            if f < f_best:
+                best = x
         self._fit_params(X, y, std, best, n_solves)
         return self
 
@@ -617,6 +630,7 @@ class VHGP:
             "warm_restarts": int(self.warm_restarts),
             "warm_evals": int(self.warm_evals),
             "screen_keep": int(self.screen_keep),
+            "polish": int(self.polish),
         }
         for name in self._PRIOR_NAMES:
             st[name] = prior_to_array(getattr(self, name))
@@ -638,6 +652,7 @@ class VHGP:
             warm_restarts=int(state.get("warm_restarts", 0)),
             warm_evals=int(state.get("warm_evals", 15)),
             screen_keep=int(state.get("screen_keep", 1)),
+            polish=bool(state.get("polish", 1)),
             log_ls_prior=prior_from_array(state["log_ls_prior"]),
             log_ls_g_prior=prior_from_array(state["log_ls_g_prior"]),
             log_sf_prior=prior_from_array(state["log_sf_prior"]),
