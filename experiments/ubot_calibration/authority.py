@@ -1,0 +1,75 @@
+"""How far do the arms move the impact the robot survives? Fixed-arm and exponential-policy recovery
+counts over a momentum grid, on the calibrated model or a variant of it.
+
+The thesis needs the arms to move the 50 %-survival momentum from ≈ 6.7 Ns (fixed arms, 3.4.2)
+past 9.9 Ns (4.4.3): a factor ≥ 1.5. This script measures the factor of a variant, for the
+calibration README's table of what does and does not change it. Each cell: episodes recovered of
+``--episodes`` seeded impacts (the task's own sway and 0.1 Ns momentum variation), 4.1 s each.
+
+    python experiments/ubot_calibration/authority.py                                  # the defaults, ~30 s
+    python experiments/ubot_calibration/authority.py --set head_mass=1.6 --set base_mass=2.5 --set torso_mass=7.68
+    python experiments/ubot_calibration/authority.py task.params.power_direction=[-1,1,1,1,-1,1,1,1]
+
+``--set NAME=VALUE`` replaces a `UbotParams` field (keep the total at 19 kg through torso_mass);
+other arguments are config overrides of `configs/ubot_variable_risk.yaml`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from varisk_cli.config import load_config
+from varisk_cli.factory import build_task, task_spec
+from varisk_cli.seeding import rng_from_seed
+from varisk_cli.sim.arms import HoldArms
+from varisk_cli.sim.engine import simulate_batch
+
+REPO = Path(__file__).resolve().parents[2]
+FIXED_MOMENTA = (6.0, 6.7, 7.5, 8.0, 8.5)
+ARM_MOMENTA = (8.5, 9.9, 10.5, 11.0)
+POLICIES = ((2.0, 2.0, 2.0), (2.0, 2.0, 15.0), (1.0, 1.0, 15.0), (3.0, 3.0, 3.0))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("overrides", nargs="*", help="config overrides, e.g. task.params.power_direction=[...]")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a UbotParams field")
+    ap.add_argument("--episodes", type=int, default=8)
+    a = ap.parse_args()
+    task = build_task(task_spec(load_config(REPO / "configs" / "ubot_variable_risk.yaml", a.overrides)))
+    changes = {}
+    for item in a.set:
+        name, raw = item.split("=", 1)
+        value = yaml.safe_load(raw)
+        changes[name] = tuple(value) if isinstance(value, list) else value
+    p = dataclasses.replace(task.sim_params, **changes)
+    n = a.episodes
+    t0 = time.time()
+
+    def row(theta: tuple[float, ...] | None, momenta: tuple[float, ...]) -> str:
+        cells = []
+        for mom in momenta:
+            ctl = HoldArms(p) if theta is None else task.controller(np.array([theta] * n))
+            r = simulate_batch(p, ctl, mom, [rng_from_seed(1000 + i) for i in range(n)], 4.1, record_hz=100)
+            cells.append(f"{int((~r.failed).sum())}/{n}")
+        return " | ".join(cells)
+
+    print(f"variant: {changes or 'defaults'} {a.overrides or ''}")
+    print("| policy | " + " | ".join(f"{m:g} Ns" for m in FIXED_MOMENTA) + " |")
+    print("|---|" + "---|" * len(FIXED_MOMENTA))
+    print(f"| fixed arms | {row(None, FIXED_MOMENTA)} |")
+    print("| policy | " + " | ".join(f"{m:g} Ns" for m in ARM_MOMENTA) + " |")
+    print("|---|" + "---|" * len(ARM_MOMENTA))
+    for th in POLICIES:
+        print(f"| λ = {list(th)} | {row(th, ARM_MOMENTA)} |")
+    print(f"({time.time() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
