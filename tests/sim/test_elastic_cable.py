@@ -96,3 +96,14 @@ def test_sim_overrides_reach_the_task_and_unknown_fields_are_named() -> None:
     with pytest.raises(UserError):
         load_config(root / "ubot_brace.yaml", ["task.params.nosuch.deep=1"])
     assert math.isfinite(ELBOW_CABLE_STIFFNESS)
+
+
+def test_hand_contact_softness_is_written_only_when_not_mujocos_default() -> None:
+    """The default model's MJCF stays what it was (its hash is in every run's provenance)."""
+    default = ubot_xml(UbotParams())
+    assert 'geom2="l_hand"/>' in default and "elbow_cable" not in default
+    hard = ubot_xml(dataclasses.replace(UbotParams(), hand_contact_timeconst=0.005))
+    assert 'geom2="l_hand" solref="0.005 1"/>' in hard
+    m = mujoco.MjModel.from_xml_string(hard)
+    pair = next(i for i in range(m.npair) if m.pair_geom2[i] == m.geom("l_hand").id)
+    assert m.pair_solref[pair][0] == pytest.approx(0.005)

@@ -247,6 +247,9 @@ def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd", pitch0: float | None = Non
     shoulder_y = wy / 2.0 + 0.04
     ts, td = p.bob_timeconst, p.bob_dampratio
     mu = p.tyre_friction
+    # MuJoCo's default contact solref is (0.02 s, 1): written out only when it differs, so the default
+    # model's MJCF (and its hash in the runs' provenance) stays what it was
+    hand_solref = "" if p.hand_contact_timeconst == 0.02 else f' solref="{p.hand_contact_timeconst:.9g} 1"'
     return f"""<mujoco model="ubot5">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{p.timestep:.9g}" integrator="implicitfast">
@@ -289,8 +292,8 @@ def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd", pitch0: float | None = Non
   <contact>
     <pair geom1="floor" geom2="wheel_l"/>
     <pair geom1="floor" geom2="wheel_r"/>
-    <pair geom1="floor" geom2="l_hand" solref="{p.hand_contact_timeconst:.9g} 1"/>
-    <pair geom1="floor" geom2="r_hand" solref="{p.hand_contact_timeconst:.9g} 1"/>
+    <pair geom1="floor" geom2="l_hand"{hand_solref}/>
+    <pair geom1="floor" geom2="r_hand"{hand_solref}/>
     <pair geom1="floor" geom2="torso"/>
     <pair geom1="floor" geom2="head"/>
     <pair geom1="bob" geom2="torso" condim="1" solref="{ts:.9g} {td:.9g}"/>
