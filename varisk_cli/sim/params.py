@@ -131,12 +131,13 @@ class UbotParams:
     joint_damping: float = 0.05
     """Passive viscous friction of every arm/trunk joint (N·m·s/rad); assumed."""
     elbow_cable_stiffness: float = 0.0
-    """Torsional stiffness of each elbow's steel drive cable, at the joint (N·m/rad); 0 models the cable
-    as rigid (every task but the brace, where the cable's load decides the damage of thesis 6.3).
-    `ELBOW_CABLE_STIFFNESS` is the sourced value."""
+    """Torsional stiffness of each elbow's steel drive cable, at the joint (N·m/rad). 0, the default of
+    every task, models the cable as rigid; `ELBOW_CABLE_STIFFNESS` is the sourced elastic value, which
+    `experiments/ubot_bracing/load_paths.py` compares with the rigid cable (the brace's loads differ by
+    1-3 N·m). Above 0 the model gets a stretch joint between the drive's pulley and the forearm."""
     elbow_cable_damping: float = 0.1
     """Viscous damping of the elastic elbow cable, at the joint (N·m·s/rad); assumed: structural damping
-    of a few percent of critical for the cable against the forearm (2·0.03·√(k·I), I ≈ 0.034 kg·m²)."""
+    of the cable-forearm mode, 2ζ·√(k·I) with ζ ≈ 0.015 at k = 324 N·m/rad, I ≈ 0.034 kg·m²."""
 
     # --- balance LQR on (pitch, pitch rate, wheel position, wheel velocity) ---
     lqr_q: tuple[float, float, float, float] = (200.0, 5.0, 20.0, 10.0)
@@ -312,7 +313,7 @@ SOURCES: dict[str, Source] = {
     "retract_kd": Source("assumed", "'low-gain' retraction controller (4.4.3)", (0.2, 2.0)),
     "joint_damping": Source("assumed", "gear and bearing viscous losses", (0.0, 0.2)),
     "elbow_cable_stiffness": Source("class", "0 (rigid) or the elastic cable of ELBOW_CABLE_STIFFNESS", (0.0, 1000.0)),
-    "elbow_cable_damping": Source("assumed", "a few percent of critical damping of the cable-forearm mode", (0.02, 0.5)),
+    "elbow_cable_damping": Source("assumed", "1-7 % of critical damping of the cable-forearm mode", (0.02, 0.5)),
     "lqr_q": Source("identified", "LQR state weights; the wheel x/ẋ weights scale by lqr_wheel_scale ∈ [0.05, 1], "
                     "identified by the impact facts together with the heavy lift's held poses (5.3)"),
     "lqr_r": Source("assumed", "LQR input weight (only Q/R matters)", (1.0, 100.0)),
