@@ -11,6 +11,9 @@ phases draw them), one episode each, and the damage probability p(damage | L) of
 the shipped `DamageParams` and under the first pass' (1200 N × 0.8 × 12 mm, cv 0.15).
 
     python experiments/ubot_bracing/cable_loads.py --policies 40
+    python experiments/ubot_bracing/cable_loads.py --policies 40 --cable-stiffness 323.904   # the elastic cable
+
+(`load_paths.py` puts these loads beside the braces' under each cable and contact model.)
 """
 
 from __future__ import annotations
