@@ -56,3 +56,34 @@ def test_threshold_and_small_data():
     assert coverage_threshold(10) < coverage_threshold(1000) <= 0.9545 - 0.10 + 1e-12
     with pytest.raises(ValueError, match="at least 3"):
         kfold_check(GP(restarts=0).fit(np.array([[0.1], [0.9]]), np.array([1.0, 2.0])))
+
+
+def test_mean_share_is_the_fitted_means_share_of_the_costs_spread():
+    class Stub:
+        X_ = np.array([[0.0], [0.5], [1.0]])
+        y_ = np.array([1.0, 3.0, 5.0])
+
+        def moments(self, X):
+            return Moments(np.array([2.5, 3.0, 3.5]), np.ones(3), np.zeros(3), np.zeros(3))
+
+    from varisk_cli.models.check import mean_share
+
+    assert mean_share(Stub()) == pytest.approx(np.std([2.5, 3.0, 3.5]) / np.std([1.0, 3.0, 5.0]))
+    Stub.y_ = np.full(3, 2.0)
+    assert math.isnan(mean_share(Stub()))
+
+
+def test_flat_mean_is_flagged_and_a_structured_one_is_not():
+    """A GP whose signal is pinned at 1e-3 of the data's sd explains a clear trend as noise."""
+    rng = np.random.default_rng(2)
+    X = rng.uniform(size=(25, 1))
+    y = 3.0 * X[:, 0] + 0.1 * rng.normal(size=25)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        flat = GP(restarts=0, random_state=0, log_sf_prior=(math.log(1e-3), 0.01)).fit(X, y)
+        good = GP(restarts=1, random_state=0).fit(X, y)
+    chk = kfold_check(flat)
+    assert chk.mean_share < 0.1 and chk.mean_warning and "flat" in chk.mean_warning
+    ok = kfold_check(good)
+    assert ok.mean_share > 0.9 and ok.mean_warning is None
+    assert ok.to_dict()["mean_share"] == ok.mean_share

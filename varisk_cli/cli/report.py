@@ -62,6 +62,8 @@ def command(
             theta = ", ".join(f"{k}={v:.4g}" for k, v in s["best"]["theta"].items())
             c.print(f"best trial {s['best']['trial']}: cost {s['best']['cost']:.4g} at {theta}")
         chk = s.get("model_check") or {}
+        if chk.get("mean_warning"):
+            c.print(f"[bold yellow]model check:[/] {chk['mean_warning']}.")
         if chk.get("warning"):
             c.print(f"[bold yellow]model check:[/] {chk['warning']}.")
         elif "coverage_2sd" in chk:

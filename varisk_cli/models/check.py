@@ -10,7 +10,16 @@ held-out costs y_j under its predictive q (eq. 4.8, the Gauss–Hermite mixture 
 
 A coverage far below 95 % means the model is over-confident: e.g. a rare failure (one cost of
 ~30 among costs of ~10, 4.4.3) that the VHGP explains as a narrow low-noise region. With N ≤
-`LOO_MAX` points every fold holds one point (leave-one-out). numpy/scipy only.
+`LOO_MAX` points every fold holds one point (leave-one-out).
+
+The check also measures how much of the costs' variation the fitted model puts into its *mean*:
+
+    mean share = sd over the data of E_q[Ĵ(θ_i)] / sd of the costs y_i.
+
+Below `FLAT_MEAN` the model explains the differences between the costs as noise, not as an effect
+of θ (the VHGP can: a few recoveries among failures, 4.4.3 at 9.9 Ns, seed 0, give a mean that
+varies by 0.07 over every trial while the costs span 11.9-32), and a CB/VaR/CVaR pick then
+follows the predicted spread alone. numpy/scipy only.
 """
 
 from __future__ import annotations
@@ -30,6 +39,8 @@ Array = np.ndarray
 LOO_MAX = 20
 #: Nominal coverage of ± 2 sd for a Gaussian.
 NOMINAL = 0.9545
+#: Mean share (module docstring) below which the check says the fitted mean is flat.
+FLAT_MEAN = 0.1
 
 
 @dataclass
@@ -40,6 +51,8 @@ class ModelCheck:
         n: held-out points scored. folds: K. coverage: fraction within ± 2 sd. nlpd: mean −log q.
         threshold: coverage below which `warning` is set. warning: one sentence, or None.
         outside: indices (into the model's data) of the points outside ± 2 sd.
+        mean_share: sd of the fitted model's predictive mean over its data / sd of the costs (NaN for
+            constant costs). mean_warning: one sentence when it is below `FLAT_MEAN`, or None.
     """
 
     n: int
@@ -49,10 +62,22 @@ class ModelCheck:
     threshold: float
     warning: str | None
     outside: list[int]
+    mean_share: float = math.nan
+    mean_warning: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {"n": self.n, "folds": self.folds, "coverage_2sd": self.coverage, "nlpd": self.nlpd,
-                "warning_below": self.threshold, "warning": self.warning, "outside_2sd": self.outside}
+                "warning_below": self.threshold, "warning": self.warning, "outside_2sd": self.outside,
+                "mean_share": self.mean_share, "mean_warning": self.mean_warning}
+
+
+def mean_share(model: Any) -> float:
+    """sd over the model's data of its predictive mean / sd of the costs (NaN for constant costs)."""
+    y = np.asarray(model.y_, dtype=float)
+    sd_y = float(np.std(y))
+    if not sd_y > 0.0:
+        return math.nan
+    return float(np.std(model.moments(np.asarray(model.X_, dtype=float)).mean)) / sd_y
 
 
 def coverage_threshold(n: int) -> float:
@@ -99,4 +124,11 @@ def kfold_check(model: Any, *, folds: int = 5, seed: int = 0) -> ModelCheck:
                    f"(a calibrated model: about 95 %; warning below {thr:.0%}); its risk estimates "
                    "(sd, CB, VaR/CVaR) understate the spread there. Look at the points outside — often "
                    "rare failures — and evaluate more where they lie")
-    return ModelCheck(N, k, cov, float(-np.mean(logq)), thr, warning, np.flatnonzero(~inside).tolist())
+    share = mean_share(model)
+    flat = None
+    if share < FLAT_MEAN:
+        flat = (f"the fitted mean is flat: it varies by {share:.1%} of the costs' spread over the data, so the "
+                "model explains the differences between the costs as noise, not as an effect of the policy, "
+                "and a risk-sensitive pick (CB, VaR, CVaR) follows the predicted spread alone. Often a few good "
+                "(or bad) outcomes in a narrow region; evaluate more there, or compare with a GP (model.kind: gp)")
+    return ModelCheck(N, k, cov, float(-np.mean(logq)), thr, warning, np.flatnonzero(~inside).tolist(), share, flat)
