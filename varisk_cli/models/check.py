@@ -130,5 +130,6 @@ def kfold_check(model: Any, *, folds: int = 5, seed: int = 0) -> ModelCheck:
         flat = (f"the fitted mean is flat: it varies by {share:.1%} of the costs' spread over the data, so the "
                 "model explains the differences between the costs as noise, not as an effect of the policy, "
                 "and a risk-sensitive pick (CB, VaR, CVaR) follows the predicted spread alone. Often a few good "
-                "(or bad) outcomes in a narrow region; evaluate more there, or compare with a GP (model.kind: gp)")
+                "(or bad) outcomes in a narrow region; evaluate more there, or compare with the homoscedastic GP of a "
+                "`bo` run on the same task")
     return ModelCheck(N, k, cov, float(-np.mean(logq)), thr, warning, np.flatnonzero(~inside).tolist(), share, flat)
