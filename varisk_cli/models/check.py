@@ -17,8 +17,8 @@ The check also measures how much of the costs' variation the fitted model puts i
     mean share = sd over the data of E_q[Ĵ(θ_i)] / sd of the costs y_i.
 
 Below `FLAT_MEAN` the model explains the differences between the costs as noise, not as an effect
-of θ (the VHGP can: a few recoveries among failures, 4.4.3 at 9.9 Ns, seed 0, give a mean that
-varies by 0.07 over every trial while the costs span 11.9-32), and a CB/VaR/CVaR pick then
+of θ (the VHGP can: with 9 recoveries among 36 failures, 4.4.3 at 9.9 Ns, seed 0, its cold refit's
+mean varies by 0.07 over the trials while the costs span 11.9-33.5), and a CB/VaR/CVaR pick then
 follows the predicted spread alone. numpy/scipy only.
 """
 
