@@ -129,3 +129,17 @@ def test_local_reselect_defaults_to_the_updated_rssgd_policy(tmp_path):
     assert final is not None and not np.allclose(final, last_centre)
     sid = reselect_run(store, kappas=[0.0], local=True, radius=0.5)
     assert np.allclose(store.selection(sid)["center"], final)
+
+
+def test_selections_carry_the_models_mean_share(two_terms):
+    """A structured fit's share is near 1; a GP whose signal is pinned at 1e-3 of the data's sd calls
+    the trend noise (share < FLAT_MEAN), and the selection says so."""
+    from varisk_cli.models.check import FLAT_MEAN
+
+    policy, hist = two_terms
+    rng = np.random.default_rng(3)
+    (good,) = reselect(hist, policy, model_settings=GP, snapshot=None, kappas=[0.0], starts=4, rng=rng)
+    assert good.mean_share > 0.9
+    flat_gp = {"kind": "gp", "restarts": 0, "log_sf_prior": [float(np.log(1e-3)), 0.01]}
+    (flat,) = reselect(hist, policy, model_settings=flat_gp, snapshot=None, kappas=[0.0], starts=4, rng=rng)
+    assert flat.mean_share < FLAT_MEAN

@@ -115,6 +115,9 @@ def reselect_record(store: RunStore, sid: int, *, criterion: str, local: bool,
     if local:  # the neighbourhood Alg. 4 used (``--widen`` may have enlarged it)
         out["radius"] = float(sel.get("radius", math.nan))
         out["n_data"] = int(sel.get("n_data", 0))
+    # the model's mean share of the costs' spread (`varisk_cli.models.check`; NaN in older selections)
+    share = float(sel.get("mean_share", math.nan))
+    out["mean_share"] = share if math.isfinite(share) else None
     return out
 
 

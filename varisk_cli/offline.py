@@ -111,6 +111,7 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
         "center": np.asarray(center if center is not None else [], dtype=float),
         "radius": float(selections[0].radius) if selections and selections[0].radius is not None else math.nan,
         "n_data": int(selections[0].n_data) if selections else 0,
+        "mean_share": float(selections[0].mean_share) if selections else math.nan,
         "model": json.dumps(settings),
         "criterion_options": json.dumps({k: v for k, v in (("alpha", alpha), ("spread", spread)) if v is not None}),
     }

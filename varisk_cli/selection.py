@@ -40,6 +40,7 @@ from varisk_cli.modelling import (
     unit_box,
     usable_data,
 )
+from varisk_cli.models.check import mean_share
 from varisk_cli.policies.base import Policy
 
 Array = np.ndarray
@@ -60,6 +61,9 @@ class Selection:
         local: chosen by Alg. 4. center: (D,) physical centre of the neighbourhood, or None.
         radius: unit-scaled neighbour radius, or None. n_data: trials the model was fitted on.
         weights: the cost weights used (empty: the run's stored totals).
+        mean_share: the fitted model's mean share of the costs' spread (`varisk_cli.models.check`):
+            below `FLAT_MEAN` the model calls the costs' differences noise and the pick follows the
+            predicted spread alone.
     """
 
     label: str
@@ -73,6 +77,7 @@ class Selection:
     radius: float | None
     n_data: int
     weights: dict[str, float] = field(default_factory=dict)
+    mean_share: float = math.nan
 
 
 def reweighted_cost(history: History, weights: Mapping[str, float]) -> Array:
@@ -204,6 +209,7 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
                                  rng=r_fit, cost=cost)
         theta, _, _ = usable_data(history, cost)
         X = box.to_unit(theta)
+    share = mean_share(model)
     out = []
     for k, r_opt in zip(ks, r_opts, strict=True):
         params = criterion_params(criterion, model, X, kappa=0.0 if math.isnan(k) else k, alpha=alpha,
@@ -224,5 +230,5 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
             label += f" spread={params['spread']}"
         out.append(Selection(label + (" local" if local else ""), criterion, k, th, float(mean[0]),
                              float(sd[0]), local, None if ctr is None else ctr.copy(), rad, int(X.shape[0]),
-                             dict(weights or {})))
+                             dict(weights or {}), share))
     return out

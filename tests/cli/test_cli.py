@@ -91,6 +91,7 @@ def test_reselect_and_evaluate(run_dir: Path) -> None:
     assert code == 0, out
     sel = json.loads(out)
     assert [r["kappa"] for r in sel["rows"]] == [-1.0, 0.0, 1.0]
+    assert 0.0 <= sel["mean_share"] <= 1.5  # the model's mean share of the costs' spread, stored with it
     code, out = _run("evaluate", str(run_dir), "--selection", str(sel["selection"]), "--repeats", "3", "--json")
     assert code == 0, out
     ev = json.loads(out)
