@@ -10,7 +10,7 @@ import typer
 
 from varisk_cli.cli.common import console, guarded, print_json
 from varisk_cli.errors import UserError
-from varisk_cli.models.check import FLAT_MEAN
+from varisk_cli.models.check import flat_mean_warning
 
 #: Most κ values one reselect takes: each is an optimisation, and a selection file holds them all.
 MAX_KAPPAS = 1000
@@ -161,9 +161,7 @@ def command(
         t.add_row(f"{r['kappa']:g}", *[f"{v:.4g}" for v in r["theta"].values()], f"{r['pred_mean']:.4g}", f"{r['pred_sd']:.4g}")
     out = console()
     out.print(t)
-    share = record.get("mean_share")
-    if share is not None and share < FLAT_MEAN:
-        out.print(f"[bold yellow]warning:[/] the model's mean is flat ({share:.1%} of the costs' spread over its "
-                  "data): it calls the costs' differences noise, so these picks follow its predicted spread alone. "
-                  "Evaluate more near the low costs, or compare with a bo run's GP.")
+    flat = flat_mean_warning(record.get("mean_share"))
+    if flat:
+        out.print(f"[bold yellow]warning:[/] {flat}.")
     out.print(f"stored as selection {sid}; evaluate it with: varisk evaluate {store.dir} --selection {sid} --repeats 10")

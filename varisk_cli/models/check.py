@@ -80,6 +80,17 @@ def mean_share(model: Any) -> float:
     return float(np.std(model.moments(np.asarray(model.X_, dtype=float)).mean)) / sd_y
 
 
+def flat_mean_warning(share: float | None) -> str | None:
+    """One sentence when the mean share is below `FLAT_MEAN` (NaN or None: no warning)."""
+    if share is None or not share < FLAT_MEAN:
+        return None
+    return (f"the fitted mean is flat: it varies by {share:.1%} of the costs' spread over the data, so the "
+            "model explains the differences between the costs as noise, not as an effect of the policy, "
+            "and a risk-sensitive pick (CB, VaR, CVaR) follows the predicted spread alone. Often a few good "
+            "(or bad) outcomes in a narrow region; evaluate more there, or compare with the homoscedastic GP of a "
+            "`bo` run on the same task")
+
+
 def coverage_threshold(n: int) -> float:
     """Coverage below which a check warns: 95 % less the larger of 10 points and 3 binomial sds."""
     return NOMINAL - max(0.10, 3.0 * math.sqrt(NOMINAL * (1.0 - NOMINAL) / max(n, 1)))
@@ -125,11 +136,5 @@ def kfold_check(model: Any, *, folds: int = 5, seed: int = 0) -> ModelCheck:
                    "(sd, CB, VaR/CVaR) understate the spread there. Look at the points outside — often "
                    "rare failures — and evaluate more where they lie")
     share = mean_share(model)
-    flat = None
-    if share < FLAT_MEAN:
-        flat = (f"the fitted mean is flat: it varies by {share:.1%} of the costs' spread over the data, so the "
-                "model explains the differences between the costs as noise, not as an effect of the policy, "
-                "and a risk-sensitive pick (CB, VaR, CVaR) follows the predicted spread alone. Often a few good "
-                "(or bad) outcomes in a narrow region; evaluate more there, or compare with the homoscedastic GP of a "
-                "`bo` run on the same task")
-    return ModelCheck(N, k, cov, float(-np.mean(logq)), thr, warning, np.flatnonzero(~inside).tolist(), share, flat)
+    return ModelCheck(N, k, cov, float(-np.mean(logq)), thr, warning, np.flatnonzero(~inside).tolist(), share,
+                      flat_mean_warning(share))

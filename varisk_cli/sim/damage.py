@@ -39,7 +39,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy.stats import norm
 
-from varisk_cli.sim.params import Source
+from varisk_cli.sim.params import CABLE_PULLEY_RADIUS, Source
 
 Array = np.ndarray
 
@@ -54,7 +54,7 @@ class DamageParams:
     (see `SOURCES`; the first pass' 3/64" 7x7, 270 lbf, broke a cable in every simulated 4.4.3 trial)."""
     termination_efficiency: float = 0.8
     """Share of the breaking force a crimped/swaged termination keeps (assumed within 0.7-0.95)."""
-    pulley_radius: float = 0.012
+    pulley_radius: float = CABLE_PULLEY_RADIUS
     """Elbow cable pulley radius (m); assumed for a 25-30 mm gearhead drive in a 0.21 m upper arm."""
     strength_cv: float = 0.15
     """Trial-to-trial coefficient of variation of the cable strength (wear, fraying over the pulley,

@@ -26,7 +26,7 @@ from typing import Literal
 import mujoco
 import numpy as np
 
-from varisk_cli.sim.params import UbotParams
+from varisk_cli.sim.params import MUJOCO_DEFAULT_TIMECONST, UbotParams
 
 ArmMode = Literal["pd", "power"]
 
@@ -249,7 +249,8 @@ def ubot_xml(p: UbotParams, arm_mode: ArmMode = "pd", pitch0: float | None = Non
     mu = p.tyre_friction
     # MuJoCo's default contact solref is (0.02 s, 1): written out only when it differs, so the default
     # model's MJCF (and its hash in the runs' provenance) stays what it was
-    hand_solref = "" if p.hand_contact_timeconst == 0.02 else f' solref="{p.hand_contact_timeconst:.9g} 1"'
+    hand_solref = ("" if p.hand_contact_timeconst == MUJOCO_DEFAULT_TIMECONST
+                   else f' solref="{p.hand_contact_timeconst:.9g} 1"')
     return f"""<mujoco model="ubot5">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{p.timestep:.9g}" integrator="implicitfast">

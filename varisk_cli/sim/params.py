@@ -84,7 +84,8 @@ class UbotParams:
     hand_radius: float = 0.03
     """Spherical endpoint radius (m); assumed."""
     hand_contact_timeconst: float = 0.02
-    """MuJoCo solref time constant of the hand-floor contacts (s; damping ratio 1); assumed."""
+    """MuJoCo solref time constant of the hand-floor contacts (s; damping ratio 1); assumed: MuJoCo's
+    default (`MUJOCO_DEFAULT_TIMECONST`)."""
 
     # --- DC motors (thesis: 13.1 V, 5π/4 rad/s) ---
     supply_voltage: float = 13.1
@@ -240,6 +241,8 @@ class UbotParams:
         return self.wheel_motor_no_load_speed / self.wheel_gear
 
 
+MUJOCO_DEFAULT_TIMECONST = 0.02
+"""MuJoCo's default contact solref time constant (s)."""
 CABLE_METALLIC_AREA = 2.41e-6
 """Metallic area of the 3/32" 7x19 stainless elbow cable (m²): 133 wires of 0.152 mm (catalog)."""
 CABLE_MODULUS = 70e9
@@ -249,7 +252,8 @@ CABLE_FREE_LENGTH = 0.15
 """Free length of each cable strand between the drive's pulley and the elbow pulley (m); assumed within
 0.10-0.20 (the motor sits in a 0.21 m upper arm)."""
 CABLE_PULLEY_RADIUS = 0.012
-"""Elbow pulley radius (m); the same as `varisk_cli.sim.damage.DamageParams.pulley_radius` (tested)."""
+"""Elbow pulley radius (m): the default of `varisk_cli.sim.damage.DamageParams.pulley_radius` (the cable's
+strength as a joint torque) and of the elastic cable's stiffness below."""
 ELBOW_CABLE_STIFFNESS = 2.0 * CABLE_MODULUS * CABLE_METALLIC_AREA * CABLE_PULLEY_RADIUS**2 / CABLE_FREE_LENGTH
 """Torsional stiffness of a pre-tensioned closed cable loop at the elbow, k = 2·E·A·r²/L (N·m/rad): both
 strands carry the load while neither goes slack. 324 N·m/rad; over the ranges above 170-700."""
