@@ -39,7 +39,8 @@ def command(
         print_json(result)
         return
     c = console()
-    state = "diverged" if result["diverged"] else "failed" if result["failed"] else "recovered"
+    # the filmstrip's own words (a brace: "braced, no damage"; an impact: "recovered" / "failed at …")
+    state = result.get("outcome") or ("diverged" if result["diverged"] else "failed" if result["failed"] else "recovered")
     if "reached" in result:  # a lift (ubot_lift) has no impact
         state = "diverged" if result["diverged"] else "fell" if result["failed"] else (
             f"goal at {result['end_time']:.2f} s" if result["reached"] else "no goal by T")

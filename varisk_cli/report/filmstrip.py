@@ -297,7 +297,7 @@ def render_trial(run_dir: str | Path, trial: int, *, out: Path | None = None, fr
     write_strip(Path(target), images, times, r, title)
     result: dict[str, Any] = {
         "png": str(target), "trial": trial, "theta": theta.tolist(), "seed": seed, "stored_cost": stored,
-        "replayed_cost": cost, "matches": matches, "failed": r.failed, "diverged": r.diverged,
+        "replayed_cost": cost, "matches": matches, "failed": r.failed, "diverged": r.diverged, "outcome": outcome,
         "momentum": r.info["momentum"], "frame_times": (times - r.info["window_start"]).tolist(),
         "mjcf_matches": store.provenance().get("mjcf_sha256") == task.provenance()["mjcf_sha256"],
     }
