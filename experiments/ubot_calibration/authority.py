@@ -10,14 +10,15 @@ calibration README's table of what does and does not change it. Each cell: episo
     python experiments/ubot_calibration/authority.py --set head_mass=1.6 --set base_mass=2.5 --set torso_mass=7.68
     python experiments/ubot_calibration/authority.py task.params.power_direction=[-1,1,1,1,-1,1,1,1]
 
-``--set NAME=VALUE`` replaces a `UbotParams` field (keep the total at 19 kg through torso_mass);
-other arguments are config overrides of `configs/ubot_variable_risk.yaml`.
+``--set NAME=VALUE`` replaces a `UbotParams` field (keep the total at 19 kg through torso_mass) as
+the override ``task.params.sim.NAME=VALUE``, so the engine and the policies' controller (its hold
+before the response, its retraction and nominal pose) see the same variant; other arguments are
+config overrides of `configs/ubot_variable_risk.yaml`.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 from pathlib import Path
 
@@ -42,13 +43,16 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="a UbotParams field")
     ap.add_argument("--episodes", type=int, default=8)
     a = ap.parse_args()
-    task = build_task(task_spec(load_config(REPO / "configs" / "ubot_variable_risk.yaml", a.overrides)))
     changes = {}
     for item in a.set:
         name, raw = item.split("=", 1)
-        value = yaml.safe_load(raw)
-        changes[name] = tuple(value) if isinstance(value, list) else value
-    p = dataclasses.replace(task.sim_params, **changes)
+        changes[name] = yaml.safe_load(raw)
+    # through the task's own `sim` overrides, so that the policies' controller (its hold, retraction
+    # and nominal pose) and the engine see the same variant
+    sim = [f"task.params.sim.{name}={yaml.safe_dump(value, default_flow_style=True).strip()}"
+           for name, value in changes.items()]
+    task = build_task(task_spec(load_config(REPO / "configs" / "ubot_variable_risk.yaml", [*a.overrides, *sim])))
+    p = task.sim_params
     n = a.episodes
     t0 = time.time()
 
