@@ -69,13 +69,18 @@ def comparison() -> ModuleType:
     return mod
 
 
+def in_region(theta: np.ndarray, optimum: float, tol: float) -> np.ndarray:
+    """(N,) whether each θ's true CB(−2) is within ``tol`` of ``optimum``."""
+    task = build_task(task_spec(load_config(ROOT / "configs" / "pendulum_vbo.yaml")))
+    mean, sd = task.truth(np.asarray(theta, dtype=float))
+    return np.asarray((mean - 2.0 * sd) - optimum <= tol)
+
+
 def region_area(points: int, optimum: float, tol: float) -> dict[str, Any]:
     """Fraction of the box whose true CB(−2) is within ``tol`` of ``optimum`` (a points² grid)."""
-    task = build_task(task_spec(load_config(ROOT / "configs" / "pendulum_vbo.yaml")))
     axis = np.linspace(0.0, 1.5, points)
     nodes = np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
-    mean, sd = task.truth(nodes)
-    inside = (mean - 2.0 * sd) - optimum <= tol
+    inside = in_region(nodes, optimum, tol)
     frac = float(inside.mean())
     return {"points": points, "tol": tol, "fraction": frac,
             "p_hit_15_random": 1.0 - (1.0 - frac) ** 15, "p_hit_40_random": 1.0 - (1.0 - frac) ** 40,
@@ -87,13 +92,6 @@ def _job(args: tuple[str, int, str]) -> tuple[str, int, list[dict[str, Any]]]:
     rows = comparison().run_seed("vbo", seed, Path(out) / f"v{list(VARIANTS).index(variant)}",
                                  (VARIANTS[variant],), ("total", "supported"))
     return variant, seed, rows
-
-
-def trials_in_region(run_dir: Path, optimum: float, tol: float) -> int:
-    task = build_task(task_spec(load_config(ROOT / "configs" / "pendulum_vbo.yaml")))
-    theta = np.asarray(RunStore.open(run_dir).history().theta)
-    mean, sd = task.truth(theta)
-    return int(((mean - 2.0 * sd) - optimum <= tol).sum())
 
 
 def binomial_tail(n: int, k: int, p: float) -> float:
@@ -117,30 +115,30 @@ def main(seeds: int, out: Path, workers: int, points: int, tol: float) -> None:
         results = list(pool.map(_job, jobs))
     table: dict[str, dict[str, Any]] = {}
     for variant, seed, rows in results:
-        row = table.setdefault(variant, {"in_region": [], "pick_total": 0, "pick_supported": 0,
-                                         "pick_seeds_total": [], "pick_seeds_supported": [], "errors": []})
+        row = table.setdefault(variant, {"in_region": [], "pick_seeds_total": [], "pick_seeds_supported": [],
+                                         "errors": []})
         if "error" in rows[0]:
             row["errors"].append(f"seed {seed}: {rows[0]['error']}")
             continue
         run_dir = out / f"v{list(VARIANTS).index(variant)}" / "vbo" / f"seed_{seed}"
-        row["in_region"].append(trials_in_region(run_dir, optimum, tol))
+        row["in_region"].append(int(in_region(RunStore.open(run_dir).history().theta, optimum, tol).sum()))
         for r in rows:
             cb = r["true_cb"][r["kappa"].index(-2.0)]
             rule = "supported" if r["algorithm"].endswith("/supported") else "total"
             if cb - optimum <= tol:
-                row[f"pick_{rule}"] += 1
                 row[f"pick_seeds_{rule}"].append(seed)
     print("\n| VBO phases (40 trials) | trials in the region, per seed | seeds with any "
           "| κ = −2 pick in it: total / supported | those seeds |")
     print("|---|---|---|---|---|")
     for variant, row in table.items():
-        hits = sum(c > 0 for c in row["in_region"])
-        print(f"| {variant} | {row['in_region']} | {hits}/{len(row['in_region'])} | "
-              f"{row['pick_total']}/{len(row['in_region'])} / {row['pick_supported']}/{len(row['in_region'])} | "
-              f"{row['pick_seeds_total']} / {row['pick_seeds_supported']} |")
+        runs, hits = len(row["in_region"]), sum(c > 0 for c in row["in_region"])
+        total, supported = row["pick_seeds_total"], row["pick_seeds_supported"]
+        print(f"| {variant} | {row['in_region']} | {hits}/{runs} | {len(total)}/{runs} / {len(supported)}/{runs} | "
+              f"{total} / {supported} |")
         for e in row["errors"]:
             print(f"  failed run: {e}")
-    p_thesis = max(sum(c > 0 for c in table[next(iter(VARIANTS))]["in_region"]) / max(seeds, 1), 1e-9)
+    thesis = table[next(iter(VARIANTS))]["in_region"]
+    p_thesis = sum(c > 0 for c in thesis) / len(thesis)
     print(f"\nWith the thesis' protocol a seed's data reach the region with p ≈ {p_thesis:.2f}; "
           f"P(>= 8 of 10 seeds) = {binomial_tail(10, 8, p_thesis):.4f}. [{time.time() - t0:.0f} s]")
     out.mkdir(parents=True, exist_ok=True)

@@ -31,6 +31,7 @@ from varisk_cli.config import load_config
 from varisk_cli.factory import build_task, task_spec
 from varisk_cli.seeding import rng_from_seed
 from varisk_cli.sim.arms import HoldArms
+from varisk_cli.sim.calibration import forward_falls
 from varisk_cli.sim.engine import simulate_batch
 from varisk_cli.sim.params import UbotParams
 
@@ -94,8 +95,7 @@ def window(task: Any, p: UbotParams, momentum: float, n: int) -> str:
     r = simulate_batch(p, task.controller(batch), momentum, [rng_from_seed(1000 + i % n) for i in range(len(batch))],
                        4.1, record_hz=100)
     ok = (~r.failed & ~r.diverged).reshape(len(thetas), n)
-    first = np.argmax(np.abs(r.pitch) > p.fail_pitch, axis=1)  # the sample where the detector latched
-    forward = (r.failed & (r.pitch[np.arange(len(batch)), first] > 0)).reshape(len(thetas), n)
+    forward = forward_falls(r).reshape(len(thetas), n)
     lines = [f"recovered of {n} at {momentum:g} Ns (forward falls in brackets), λ = [a, a, b]:", "",
              "| a (dorsal, both arms) | " + " | ".join(f"b = {b:g}" for b in WINDOW_LATERAL) + " |",
              "|---|" + "---|" * len(WINDOW_LATERAL)]

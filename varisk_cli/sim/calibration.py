@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from varisk_cli.sim.arms import ArmController, HoldArms
-from varisk_cli.sim.engine import simulate_batch
+from varisk_cli.sim.engine import BatchResult, simulate_batch
 from varisk_cli.sim.params import UbotParams
 from varisk_cli.sim.policy_controllers import ExponentialArms, SplineArms
 
@@ -116,6 +116,12 @@ EXPONENTIALS = ((1, 1, 15), (2, 2, 15), (4, 4, 15), (8, 8, 15), (15, 15, 15), (8
                 (15, 15, 1), (15, 1, 3))
 
 
+def forward_falls(r: BatchResult) -> np.ndarray:
+    """(B,) the episode failed and fell forward (its forward pitch excursion exceeds the backward one),
+    the direction of the thesis' falls (Fig. 3.4: the safety rig catches a forward fall)."""
+    return r.failed & (np.nanmax(r.pitch, axis=1) > -np.nanmin(r.pitch, axis=1))
+
+
 def _seeds(tag: int, n: int, seed: int) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in np.random.SeedSequence([seed, tag]).spawn(n)]
 
@@ -141,9 +147,8 @@ def measure(p: UbotParams, *, n_fixed: int = 16, n_policy: int = 6, seed: int = 
         ok, r = _rates(p, HoldArms(p), mom, 1, n_fixed, int(mom * 10), seed, horizon)
         out[f"fixed_{mom:g}"] = float(ok[0])
         if mom == 6.7:
-            fails = np.flatnonzero(r.failed)
-            fwd = sum(1 for i in fails if np.nanmax(r.pitch[i]) > -np.nanmin(r.pitch[i]))
-            out["forward_6.7"] = fwd / len(fails) if len(fails) else 1.0
+            fails = int(r.failed.sum())
+            out["forward_6.7"] = int(forward_falls(r).sum()) / fails if fails else 1.0
     nominal = np.asarray(p.arm_initial)[[0, 3]]
     th = np.repeat(np.asarray(SPLINES, dtype=float), n_policy, axis=0)
     ok, _ = _rates(p, SplineArms(th, p, nominal), 6.7, len(SPLINES), n_policy, 671, seed, horizon)
