@@ -148,6 +148,31 @@ def test_lock_is_exclusive_within_a_process(tmp_path: Path) -> None:
     assert not (tmp_path / ".lock").exists()
 
 
+_SLOW_WRITER = """
+import fcntl, json, os, socket, sys, time
+fd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT, 0o644)
+fcntl.flock(fd, fcntl.LOCK_EX)
+print("flocked", flush=True)
+time.sleep(0.3)
+os.write(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": time.time(),
+                          "command": "slow writer"}).encode())
+time.sleep(30)
+"""
+
+
+def test_a_refusal_names_a_holder_that_has_just_locked(tmp_path: Path) -> None:
+    """The window between a holder's flock and its info (CI saw "another process") is waited out."""
+    path = tmp_path / ".lock"
+    proc = subprocess.Popen([sys.executable, "-c", _SLOW_WRITER, str(path)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "flocked"
+        with pytest.raises(UserError, match=f"being written by process {proc.pid} .*slow writer"):
+            RunLock(path).acquire()
+    finally:
+        proc.kill()
+        proc.wait()
+
+
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "missing", "foreign"])
 def test_not_a_run_or_corrupt_index(tmp_path: Path, damage: str) -> None:
     cfg = load_config(write_config(tmp_path))

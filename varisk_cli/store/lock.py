@@ -32,6 +32,8 @@ from varisk_cli.errors import UserError
 Note = Callable[[str], None]
 #: How long an index change may keep another writer waiting before it is reported as stuck.
 INDEX_WAIT_S = 120.0
+#: How long a refused writer waits for a just-locked holder to write who it is.
+INFO_SETTLE_S = 1.0
 
 
 def _alive(pid: int) -> bool:
@@ -121,7 +123,13 @@ class RunLock:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
+            # The holder writes its info just after its flock; give it a moment so that the
+            # message can name it rather than "another process".
             info = _read_info(fd)
+            settle = time.monotonic() + INFO_SETTLE_S
+            while (not info or info.get("unreadable")) and time.monotonic() < settle:
+                time.sleep(0.01)
+                info = _read_info(fd)
             os.close(fd)
             return False, info
         try:
