@@ -2,7 +2,9 @@
 
 Generated once with the code *before* batch proposals existed (commit 65caab0), so
 `test_batch.py::test_q1_reproduces_the_tables_from_before_batching` checks that `batch: 1` (the
-default) still gives those tables bit for bit. Rerun only to document a deliberate change:
+default) still gives those tables (to 1e-5 in the floats, which absorbs another CPU's or BLAS's
+rounding in the optimisers' stopping points; bit for bit between `batch: 1` and the default).
+Rerun only to document a deliberate change:
 
     python tests/algorithms/make_q1_golden.py
 """

@@ -40,17 +40,37 @@ def _golden_module() -> Any:
 GOLDEN = _golden_module()
 
 
+def _close(got: Any, want: Any, rtol: float = 1e-5) -> bool:
+    """Same structure and strings; numbers equal to ``rtol`` (NaN == NaN); JSON in strings is read."""
+    if isinstance(want, str) and want.startswith("{") and isinstance(got, str):
+        return _close(json.loads(got), json.loads(want), rtol)
+    if isinstance(want, dict):
+        return isinstance(got, dict) and got.keys() == want.keys() and all(_close(got[k], want[k], rtol) for k in want)
+    if isinstance(want, list):
+        return isinstance(got, list) and len(got) == len(want) and all(_close(g, w, rtol) for g, w in zip(got, want, strict=True))
+    if isinstance(want, (int, float)) and not isinstance(want, bool) and want is not None:
+        return isinstance(got, (int, float)) and bool(np.isclose(got, want, rtol=rtol, atol=1e-9, equal_nan=True))
+    return bool(got == want)
+
+
 @pytest.mark.parametrize("case", sorted(GOLDEN.CASES))
 def test_q1_reproduces_the_tables_from_before_batching(tmp_path: Path, case: str) -> None:
-    """Tables recorded at commit 65caab0 (before `batch` existed); the default and an explicit
-    ``algorithm.batch=1`` must give them bit for bit."""
+    """Tables recorded at commit 65caab0 (before `batch` existed). The default and an explicit
+    ``algorithm.batch=1`` must give the same table bit for bit, and that table must be the recorded
+    one. Against the recording the floats are compared to 1e-5: the optimisers inside stop at a
+    tolerance, so another BLAS or CPU (the recording's Intel against an AMD EPYC) moves the
+    proposals by ~1e-7; a change of the proposal logic moves them by far more."""
     golden = json.loads((HERE / "data" / "q1_golden.json").read_text())[case]
+    tables = []
     for extra in ((), ("algorithm.batch=1",)):
         (tmp_path / f"x{len(extra)}").mkdir()
         got = GOLDEN.run_case(tmp_path / f"x{len(extra)}", case, GOLDEN.CASES[case], extra)
         assert got.keys() == golden.keys()
         for k in golden:
-            assert json.dumps(got[k]) == json.dumps(golden[k]), (case, extra, k)  # NaN == NaN, exact floats
+            assert _close(got[k], golden[k]), (case, extra, k, got[k], golden[k])
+        tables.append(got)
+    for k in golden:
+        assert json.dumps(tables[0][k]) == json.dumps(tables[1][k]), (case, k)  # NaN == NaN, exact floats
 
 
 def _data(seed: int = 0, n: int = 12, d: int = 2) -> tuple[np.ndarray, np.ndarray]:
