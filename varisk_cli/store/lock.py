@@ -32,7 +32,8 @@ from varisk_cli.errors import UserError
 Note = Callable[[str], None]
 #: How long an index change may keep another writer waiting before it is reported as stuck.
 INDEX_WAIT_S = 120.0
-#: How long a refused writer waits for a just-locked holder to write who it is.
+#: How long past its wait a refused writer keeps trying while the holder's info is empty or
+#: unreadable: a holder writes it just after its flock, and the refusal should name it.
 INFO_SETTLE_S = 1.0
 
 
@@ -123,13 +124,7 @@ class RunLock:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            # The holder writes its info just after its flock; give it a moment so that the
-            # message can name it rather than "another process".
             info = _read_info(fd)
-            settle = time.monotonic() + INFO_SETTLE_S
-            while (not info or info.get("unreadable")) and time.monotonic() < settle:
-                time.sleep(0.01)
-                info = _read_info(fd)
             os.close(fd)
             return False, info
         try:
@@ -163,7 +158,9 @@ class RunLock:
                 return self
             if info and info.get("retry"):
                 continue
-            if time.monotonic() >= deadline:
+            now = time.monotonic()
+            named = info is not None and not info.get("unreadable")
+            if now >= deadline and (named or now >= deadline + INFO_SETTLE_S):
                 waited = f" (waited {self.wait:g} s)" if self.wait else ""
                 raise UserError(
                     "RUN", f"{self.path.parent} is being written by {_describe(info)}{waited}",
