@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -108,7 +109,9 @@ def test_gradient_is_continuous_across_the_tiny_s2_switch():
     grads = []
     for s2 in (0.9e-10, 1.1e-10):
         m = Moments(np.array([0.1]), np.array([0.3]), np.array([-1.0]), np.array([s2]), D, D, D, np.ones((1, 1)))
-        grads.append(C.expected_improvement(m, 0.0)[1])
+        g = C.expected_improvement(m, 0.0)[1]
+        assert g is not None
+        grads.append(g)
     np.testing.assert_allclose(grads[0], grads[1], rtol=1e-4)
 
 
@@ -274,7 +277,7 @@ def test_bad_shapes_are_named():
                        np.zeros((2, 1)), None, None, np.zeros((2, 3))))
 
 
-finite = {"allow_nan": False, "allow_infinity": False}
+finite: dict[str, Any] = {"allow_nan": False, "allow_infinity": False}
 moments_st = st.tuples(
     st.floats(-3, 3, **finite), st.floats(0, 4, **finite), st.floats(-6, 2, **finite), st.floats(0, 3, **finite),
 ).map(lambda t: Moments(np.array([t[0]]), np.array([t[1]]), np.array([t[2]]), np.array([t[3]]),
@@ -288,6 +291,7 @@ xi_st = st.floats(0, 1, **finite)
 def test_ei_is_nonnegative_and_pi_a_probability(m, mu_best, xi):
     ei, dei = C.expected_improvement(m, mu_best, xi)
     pi, _ = C.probability_of_improvement(m, mu_best, xi)
+    assert dei is not None
     assert np.all(ei >= 0.0) and np.all(np.isfinite(dei))
     assert np.all((pi >= 0.0) & (pi <= 1.0))
 

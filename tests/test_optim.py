@@ -200,6 +200,7 @@ def test_maximises_expected_improvement_built_from_moments():
 
     def fun(x):
         v, g = expected_improvement(moments(x, True), 0.1, 0.05)
+        assert g is not None
         return float(v[0]), g[0]
 
     r = optimize(fun, np.zeros(3), np.ones(3), rng=np.random.default_rng(0), maximize=True,

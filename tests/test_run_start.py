@@ -121,6 +121,8 @@ def test_reselect_centres_on_rssgd_s_final_policy(source: tuple[Path, int], tmp_
 
     store = RunStore.open(fin)
     sel = store.selection(store.selection_ids()[-1])
-    np.testing.assert_allclose(sel["center"], final_rssgd_policy(store))
+    center = final_rssgd_policy(store)
+    assert center is not None
+    np.testing.assert_allclose(sel["center"], center)
     code, out = _cli("reselect", str(run_dir), "--local", "--center", "final", "--radius", "2", "--kappa", "0")
     assert code == 2 and "--center" in out and "RSSGD" in out

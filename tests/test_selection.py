@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -75,7 +77,7 @@ def test_local_selection_stays_in_the_ball():
 def test_user_errors(two_terms):
     policy, hist = two_terms
     rng = np.random.default_rng(0)
-    kw = {"model_settings": GP, "snapshot": None, "rng": rng, "starts": 2}
+    kw: dict[str, Any] = {"model_settings": GP, "snapshot": None, "rng": rng, "starts": 2}
     with pytest.raises(UserError, match="radius"):
         reselect(hist, policy, kappas=[0.0], local=True, center=np.array([0.5]), radius=0.01, **kw)
     # widened, the same request uses the 5th-nearest trial's distance

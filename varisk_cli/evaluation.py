@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import stats
 
 Array = np.ndarray
@@ -53,7 +54,7 @@ class PairComparison:
     f: TwoSampleTest
 
 
-def summarize(label: str, costs: Array, failed: Array | None = None) -> PolicyStats:
+def summarize(label: str, costs: ArrayLike, failed: ArrayLike | None = None) -> PolicyStats:
     """`PolicyStats` of costs of shape (n,) and optional failure flags of shape (n,)."""
     x = np.asarray(costs, dtype=float).ravel()
     sd = float(np.std(x, ddof=1)) if x.size >= 2 else float("nan")
@@ -61,7 +62,7 @@ def summarize(label: str, costs: Array, failed: Array | None = None) -> PolicySt
     return PolicyStats(label, int(x.size), float(np.mean(x)) if x.size else float("nan"), sd, n_failed)
 
 
-def welch_test(a: Array, b: Array) -> TwoSampleTest:
+def welch_test(a: ArrayLike, b: ArrayLike) -> TwoSampleTest:
     """Welch's unequal-variance t-test of H0: E[a] = E[b].
 
     t = (ā − b̄) / sqrt(s_a²/n_a + s_b²/n_b), with Welch–Satterthwaite degrees of freedom
@@ -80,7 +81,7 @@ def welch_test(a: Array, b: Array) -> TwoSampleTest:
     return TwoSampleTest(float(res.statistic), df, float(res.pvalue))
 
 
-def f_test(a: Array, b: Array) -> TwoSampleTest:
+def f_test(a: ArrayLike, b: ArrayLike) -> TwoSampleTest:
     """Two-sided F-test of H0: V[a] = V[b].
 
     F = s_a² / s_b² ~ F(n_a − 1, n_b − 1) under H0; p = 2 min(P(F' <= F), P(F' >= F)), capped at 1.
@@ -102,7 +103,7 @@ def f_test(a: Array, b: Array) -> TwoSampleTest:
     return TwoSampleTest(f, float(d1), p, float(d2))
 
 
-def compare(costs: Mapping[str, Array], failed: Mapping[str, Array] | None = None
+def compare(costs: Mapping[str, ArrayLike], failed: Mapping[str, ArrayLike] | None = None
             ) -> tuple[list[PolicyStats], list[PairComparison]]:
     """Summaries of every policy and the tests between every pair (in the mapping's order).
 

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import nlopt
 import numpy as np
+from numpy.typing import ArrayLike
 
 Array = np.ndarray
 Objective = Callable[[Array], tuple[float, Array]]
@@ -279,7 +280,7 @@ def optimize(fun: Objective, lower: Array, upper: Array, *,
              batch_fun: Callable[[Array], Array] | None = None, maximize: bool = False,
              method: str = "slsqp", max_evals: int = 100, xtol_rel: float = 1e-6,
              n_candidates: int | None = None, feas_tol: float = 1e-8,
-             center: Array | None = None, radius: float | Array | None = None) -> OptResult:
+             center: Array | None = None, radius: ArrayLike | None = None) -> OptResult:
     """Multi-start local optimisation of ``fun`` over a box with inequality constraints c(x) <= 0.
 
     Start points: uniform in the box, rejection-sampled to satisfy the constraints, plus the rows
@@ -327,7 +328,7 @@ def optimize(fun: Objective, lower: Array, upper: Array, *,
 
 
 def _neighbourhood_box(lo: Array, hi: Array, center: Array | None,
-                       radius: float | Array | None) -> tuple[Array, Array]:
+                       radius: ArrayLike | None) -> tuple[Array, Array]:
     if center is None or radius is None:
         raise ValueError("center and radius must be given together")
     c = np.asarray(center, dtype=float).reshape(-1)

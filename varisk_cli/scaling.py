@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 Array = np.ndarray
 ConstraintFn = Callable[[Array], tuple[Array, Array]]
@@ -24,7 +25,7 @@ class UnitBox:
         upper: upper bounds, shape (D,), finite, upper > lower elementwise.
     """
 
-    def __init__(self, lower: Array, upper: Array) -> None:
+    def __init__(self, lower: ArrayLike, upper: ArrayLike) -> None:
         lower = np.atleast_1d(np.asarray(lower, dtype=float))
         upper = np.atleast_1d(np.asarray(upper, dtype=float))
         if lower.ndim != 1 or lower.shape != upper.shape:

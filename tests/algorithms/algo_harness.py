@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -49,7 +50,7 @@ def drive(alg: Algorithm, objective: Objective, seed: int, *, batch: int = 1,
     dim = alg.policy.dim
     hist = history if history is not None else History.empty(dim, ("cost",))
     proposals: list[Proposal] = []
-    snaps = []
+    snaps: list[dict[str, Any] | None] = []
     start = 0
     for ph in alg.phases:
         end = start + ph.trials

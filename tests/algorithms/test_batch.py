@@ -19,6 +19,7 @@ from varisk_cli.algorithms.registry import get_algorithm_class
 from varisk_cli.cli.app import app
 from varisk_cli.config import load_config
 from varisk_cli.models import make_model
+from varisk_cli.models.gp import GP
 from varisk_cli.models.kernels import se
 from varisk_cli.policies.scalar import Scalar
 from varisk_cli.runner import execute
@@ -84,6 +85,7 @@ def _data(seed: int = 0, n: int = 12, d: int = 2) -> tuple[np.ndarray, np.ndarra
 def test_fantasised_gp_is_the_gp_refitted_on_the_lies_with_its_hyperparameters(lie: str) -> None:
     X, y = _data()
     gp = make_model("gp", restarts=2, random_state=np.random.default_rng(1)).fit(X, y)
+    assert isinstance(gp, GP)
     F = np.array([[0.3, 0.6], [0.8, 0.1]])
     fant = Fantasised(gp, F, lie)
     lies = gp.moments(F).a if lie == "mean" else np.full(2, y.max())
@@ -108,6 +110,7 @@ def test_fantasised_gradients_match_finite_differences(kind: str) -> None:
     fant = Fantasised(model, np.array([[0.4, 0.5], [0.45, 0.55], [0.9, 0.2]]), "max")
     Q = np.random.default_rng(4).uniform(size=(6, 2))
     m = fant.moments(Q, grad=True)
+    assert m.da is not None and m.dc2 is not None
     h = 1e-6
     for d in range(2):
         e = np.zeros(2)

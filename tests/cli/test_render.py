@@ -102,7 +102,7 @@ def test_replay_reproduces_the_rollout_without_gl(kind: str) -> None:
     from varisk_cli.tasks.ubot_impact import ImpactParams, UbotImpact
     from varisk_cli.tasks.ubot_variable_risk import UbotVariableRisk, VariableRiskParams
 
-    fresh = {"horizon": 0.3, "sim": {"fail_pitch": 0.4499 if kind == "impact" else 0.4498}}
+    fresh: dict[str, Any] = {"horizon": 0.3, "sim": {"fail_pitch": 0.4499 if kind == "impact" else 0.4498}}
     if kind == "impact":
         task: Any = UbotImpact(ImpactParams(momentum=6.7, **fresh), CubicSpline(CubicSpline.default_bounds))
         theta = np.array([-0.5, 0.4, 0.25, 0.6])

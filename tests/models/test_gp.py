@@ -70,6 +70,7 @@ def test_moments_input_gradients_match_finite_differences():
     Xs = np.random.default_rng(3).uniform(size=(5, 2))
     mo = m.moments(Xs, grad=True)
     h = 1e-6
+    assert mo.da is not None and mo.dc2 is not None
     for d in range(2):
         e = np.zeros(2)
         e[d] = h

@@ -2,6 +2,7 @@
 robustness, warm starts and the state round trip."""
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -154,7 +155,7 @@ def test_polish_solves_the_capped_winner_to_convergence():
     rng = np.random.default_rng(1)
     X = rng.uniform(size=(60, 2))
     y = np.sin(6 * X[:, 0]) + X[:, 1] + np.exp(-2 + 2 * X[:, 1]) * rng.normal(size=60)
-    kw = dict(restarts=2, restart_subset=20, refine_evals=5, random_state=0)
+    kw: dict[str, Any] = dict(restarts=2, restart_subset=20, refine_evals=5, random_state=0)
     capped = VHGP(polish=False, **kw).fit(X, y)
     polished = VHGP(**kw).fit(X, y)
     assert polished.objective_ > capped.objective_ + 1e-3

@@ -18,7 +18,7 @@ def test_tangent_method_by_hand() -> None:
     # elbow slopes -0.6/0.3, +0.2/0.3, -0.8/0.4: the sign changes at both via points, so 0
     pos = np.array([[-0.2, 1.6], [0.5, 1.0], [1.8, 1.2], [2.6, 0.4]])
     vel = tangent_velocities(pos, np.array([0.0, 0.3, 0.6, 1.0]))
-    np.testing.assert_allclose(vel, [[0, 0], [v1_s, 0], [v2_s, 0], [0, 0]], atol=1e-12)
+    np.testing.assert_allclose(vel, np.array([[0, 0], [v1_s, 0], [v2_s, 0], [0, 0]]), atol=1e-12)
     # the middle segment's shoulder cubic at its midpoint: Hermite with ends (0.5, v1), (1.8, v2), Δt 0.3
     dt, s = 0.3, 0.15
     c = (3 * 1.3 - (2 * v1_s + v2_s) * dt) / dt**2

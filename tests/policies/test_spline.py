@@ -111,6 +111,7 @@ def test_min_time_is_the_peak_speed_bound() -> None:
 
 def test_default_is_the_thesis_minimum_time_and_admits_its_learned_policies() -> None:
     p = get_policy_class("spline")(CubicSpline.default_bounds)
+    assert isinstance(p, CubicSpline)
     d, _ = min_times(np.array([-0.681, 0.681, 0.174, 1.5]), [0.0, 0.0], p.max_speed, 0.0)
     np.testing.assert_allclose(d, 0.681 / (5 * np.pi / 4))
     assert p.violation(np.array([-0.681, 0.681, 0.174, 1.5])) == ""  # θ_low of thesis 3.4

@@ -20,6 +20,7 @@ def test_every_field_has_a_source_and_lies_in_its_range() -> None:
     names = {f.name for f in dataclasses.fields(p)}
     assert names == set(SOURCES)
     for name, src in SOURCES.items():
+        assert src.range is not None, name
         lo, hi = src.range
         assert lo <= getattr(p, name) <= hi, name
     assert p.mass == pytest.approx(1.0)  # the thesis' 1 kg bottle

@@ -8,6 +8,7 @@ from varisk_cli.config import load_config
 from varisk_cli.factory import build_task, task_spec
 from varisk_cli.seeding import rng_from_seed
 from varisk_cli.sim.brace import BraceArms, stiffness_gains
+from varisk_cli.tasks.ubot_brace import UbotBrace
 
 
 def test_delivered_power_below_the_pwm_ceiling_after_the_reach() -> None:
@@ -16,6 +17,7 @@ def test_delivered_power_below_the_pwm_ceiling_after_the_reach() -> None:
     (V·I < 0) may carry the current limit at a higher |V|: it generates, and is not counted."""
     cfg = load_config("configs/ubot_brace.yaml", ["task.params.horizon=0.8"])
     task = build_task(task_spec(cfg))
+    assert isinstance(task, UbotBrace)
     p = task.sim_params
     res = task.simulate(np.zeros((2, 1)), [rng_from_seed(11), rng_from_seed(12)])
     _, pwm = stiffness_gains(0.0, task.brace)

@@ -43,6 +43,7 @@ def test_objective_measures_every_fact_on_a_tiny_budget() -> None:
 def test_calibration_config_searches_exactly_the_free_parameters() -> None:
     cfg = load_config(ROOT / "configs" / "ubot_calibration.yaml", [])
     bounds = cfg.policy.bounds
+    assert bounds is not None
     assert set(bounds) == set(FREE)
     for k, (lo, hi) in bounds.items():
         assert (lo, hi) == (FREE[k].low, FREE[k].high)

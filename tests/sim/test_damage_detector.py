@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Literal
 
 import numpy as np
 import pytest
@@ -111,7 +112,7 @@ def test_voltage_variant_reproduces_power_mode() -> None:
     power = ExponentialArms(theta, P, DORSAL_LATERAL, 0.25)
 
     class Through:
-        mode = "pd"
+        mode: Literal["pd", "power"] = "pd"
 
         def __init__(self) -> None:
             self.variant = np.zeros(1, dtype=int)

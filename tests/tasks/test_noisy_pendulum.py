@@ -2,6 +2,7 @@
 
 import math
 from dataclasses import fields, replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -23,7 +24,7 @@ RISK_SEEKING = np.array([1.03, 1.5])  # thesis 4.4.2, κ = -2
 RISK_AVERSE = np.array([0.63, 1.14])  # thesis 4.4.2, κ = +2
 
 
-def make_task(**params: float) -> NoisyPendulum:
+def make_task(**params: Any) -> NoisyPendulum:
     return NoisyPendulum(PendulumParams(**params), BangBang(BangBang.default_bounds))
 
 
@@ -196,7 +197,9 @@ def test_aggressive_policy_has_the_larger_cost_spread() -> None:
 
 def test_truth_agrees_with_monte_carlo() -> None:
     task = make_task(truth_nodes=50)
-    mean, sd = task.truth(np.vstack([RISK_SEEKING, RISK_AVERSE]))
+    truth = task.truth(np.vstack([RISK_SEEKING, RISK_AVERSE]))
+    assert truth is not None
+    mean, sd = truth
     assert mean.shape == sd.shape == (2,)
     taus = np.random.default_rng(5).normal(4.0, 0.3, 400)
     for i, theta in enumerate((RISK_SEEKING, RISK_AVERSE)):

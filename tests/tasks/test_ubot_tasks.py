@@ -205,7 +205,7 @@ def test_spline_angles_are_offsets_from_the_arm_pose() -> None:
     and θ_high lie on the speed boundary with Δα = α), and a spline that stays put is fixed arms."""
     forward = [0.6, 0.0, 0.0, 0.4, 0.6, 0.0, 0.0, 0.4]
     task = impact(momentum=6.7, sim={"arm_initial": forward})
-    ref = task.controller(SPLINES[:1])
+    ref: Any = task.controller(SPLINES[:1])  # its private per-joint trajectory
     theta = SPLINES[0]
     pos, _ = ref._pitch(np.array([0]), float(theta[2]))[0]  # at t_wp: the waypoint
     np.testing.assert_allclose(pos, np.array([0.6, 0.4]) + theta[:2])

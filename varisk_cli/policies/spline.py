@@ -29,6 +29,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from varisk_cli.errors import UserError
 from varisk_cli.policies.base import Policy
@@ -40,8 +41,8 @@ Array = np.ndarray
 PEAK_FACTOR = 1.5
 
 
-def cubic_coefficients(alpha_i: Array, alpha_next: Array, vel_i: Array, vel_next: Array,
-                       duration: Array) -> tuple[Array, Array, Array, Array]:
+def cubic_coefficients(alpha_i: ArrayLike, alpha_next: ArrayLike, vel_i: ArrayLike, vel_next: ArrayLike,
+                       duration: ArrayLike) -> tuple[Array, Array, Array, Array]:
     """Solve eqs 3.1-3.4 for the segment from knot i to knot i+1 (all arguments broadcast).
 
     α_i = a, α_{i+1} = a + b·Δt + c·Δt² + d·Δt³, α̇_i = b, α̇_{i+1} = b + 2c·Δt + 3d·Δt², so::

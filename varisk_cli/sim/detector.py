@@ -18,6 +18,7 @@ hand-computed sequence in tests/sim/test_detector.py).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.special import expit
 
 Array = np.ndarray
@@ -30,7 +31,7 @@ GAIN = 50.0
 """Slope of the switch's sigmoid (1/(rad/s); eq. 6.2)."""
 
 
-def filter_rates(rates: Array, beta: float = BETA) -> Array:
+def filter_rates(rates: ArrayLike, beta: float = BETA) -> Array:
     """The filtered rates α̇_filt,k of a sequence of gyro rates (…, K), along the last axis."""
     rates = np.asarray(rates, dtype=float)
     out = np.empty_like(rates)
@@ -41,7 +42,7 @@ def filter_rates(rates: Array, beta: float = BETA) -> Array:
     return out
 
 
-def detect(rates: Array, beta: float = BETA, threshold: float = THRESHOLD) -> tuple[int, float]:
+def detect(rates: ArrayLike, beta: float = BETA, threshold: float = THRESHOLD) -> tuple[int, float]:
     """(k, I) for a 1-D sequence of gyro rates: the first step k at which the filtered magnitude
     decreased from above ``threshold``, and I = |α̇_filt,k−1|; (-1, nan) if none."""
     mag = np.abs(filter_rates(np.asarray(rates, dtype=float), beta))
