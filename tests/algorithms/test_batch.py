@@ -49,7 +49,7 @@ def _close(got: Any, want: Any, rtol: float = 1e-5) -> bool:
         return isinstance(got, dict) and got.keys() == want.keys() and all(_close(got[k], want[k], rtol) for k in want)
     if isinstance(want, list):
         return isinstance(got, list) and len(got) == len(want) and all(_close(g, w, rtol) for g, w in zip(got, want, strict=True))
-    if isinstance(want, (int, float)) and not isinstance(want, bool) and want is not None:
+    if isinstance(want, (int, float)) and not isinstance(want, bool):
         return isinstance(got, (int, float)) and bool(np.isclose(got, want, rtol=rtol, atol=1e-9, equal_nan=True))
     return bool(got == want)
 
