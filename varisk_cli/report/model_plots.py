@@ -34,6 +34,14 @@ def _no_cost_band(ax: Any, y0: float, y1: float) -> None:
     ax.text(0.005, y1 - 0.005, "failed, no cost", transform=ax.transAxes, fontsize=6, color=RED, va="top")
 
 
+def _fit_legend_markers(legend: Any, area: float = 60.0) -> None:
+    """Cap the legend's scatter markers at ``area`` (pt²): the θ* stars (s = 150) and the
+    extrapolation rings (s = 420) are drawn large on the plot and would overflow the legend box."""
+    for handle in legend.legend_handles:
+        if hasattr(handle, "get_sizes") and len(handle.get_sizes()):
+            handle.set_sizes(np.minimum(handle.get_sizes(), area))
+
+
 def _data_points(ax: Any, rm: RunModel, xi: int, yi: int | None, y: Array | None = None) -> None:
     """Trials on an axis: model data (filled), trials the model has not seen (hollow), failed (×).
 
@@ -119,7 +127,7 @@ def model_figure(rm: RunModel, points: list[dict[str, Any]], path: Path, title: 
         sc = _selections(ax, points, rm.names[0], None, lambda t: model_data.predictive(rm, t[:, None])["mean"], flags)
         ax.set_xlabel(rm.policy.label(rm.names[0]))
         ax.set_ylabel("cost")
-        ax.legend(fontsize=7, loc="best")
+        _fit_legend_markers(ax.legend(fontsize=7, loc="best"))
         if sc is not None:
             fig.colorbar(sc, ax=ax, label="κ", pad=0.01)
     else:
@@ -144,7 +152,7 @@ def model_figure(rm: RunModel, points: list[dict[str, Any]], path: Path, title: 
             title += " — slice at " + ", ".join(f"{n}={v:.3g}" for d, (n, v) in enumerate(zip(rm.names, g["fixed"], strict=True))
                                                 if d not in (i, j))
         handles, labels = axes[0].get_legend_handles_labels()
-        fig.legend(handles, labels, fontsize=7, loc="outside lower left", ncol=2, frameon=False)
+        _fit_legend_markers(fig.legend(handles, labels, fontsize=7, loc="outside lower left", ncol=2, frameon=False))
     fig.suptitle(title)
     return _save(fig, path)
 
