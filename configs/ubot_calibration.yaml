@@ -1,7 +1,8 @@
 # Joint calibration of the simulated uBot-5 (experiments/ubot_calibration): CMA-ES over the few
 # parameters the thesis and the datasheets leave free, each inside its physical range
 # (varisk_cli/sim/calibration.py: FREE), against every fact at once (TARGETS; the heavy lift's
-# held poses among them since the LQR's wheel scale was re-identified with it). One trial = one
+# held poses among them since the LQR's wheel scale was re-identified with it; since issue 24 at the
+# impacts the thesis' measurement errors allow: the high impact 7.7 Ns, the 4.4.3 impact 9.1 Ns). One trial = one
 # candidate parameter set; its terms are the total loss and each fact's measured fraction, over
 # fixed seeds (common random numbers). About 40 s a trial on 2 cores. Starts from the current
 # defaults (experiments/ubot_calibration/README.md: the stored run).
@@ -12,7 +13,8 @@ task:
   name: python
   params:
     function: "varisk_cli.sim.calibration:objective"
-    terms: [loss, fixed_5.6, fixed_6.7, forward_6.7, arms_6.7, fixed_9.9, best_9.9, gamble_9.9, arms_14, lift_hold]
+    terms: [loss, fixed_5.6, fixed_high, forward_falls, arms_high, fixed_vr, best_vr, gamble_vr, failures_cost_more, arms_14,
+            lift_hold]
     kwargs: {n_fixed: 12, n_policy: 5, seed: 0, horizon: 4.1}
 policy:
   kind: scalar

@@ -31,7 +31,7 @@ from varisk_cli.config import load_config
 from varisk_cli.factory import build_task, task_spec
 from varisk_cli.seeding import rng_from_seed
 from varisk_cli.sim.arms import HoldArms
-from varisk_cli.sim.calibration import forward_falls
+from varisk_cli.sim.calibration import WINDOW_DORSAL, WINDOW_LATERAL, forward_falls
 from varisk_cli.sim.engine import simulate_batch
 from varisk_cli.sim.params import UbotParams
 
@@ -39,8 +39,6 @@ REPO = Path(__file__).resolve().parents[2]
 FIXED_MOMENTA = (6.0, 6.7, 7.5, 8.0, 8.5)
 ARM_MOMENTA = (8.5, 9.9, 10.5, 11.0)
 POLICIES = ((2.0, 2.0, 2.0), (2.0, 2.0, 15.0), (1.0, 1.0, 15.0), (3.0, 3.0, 3.0))
-WINDOW_DORSAL = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 8.0, 15.0)
-WINDOW_LATERAL = (1.0, 3.0, 8.0, 15.0)
 
 
 def main() -> None:

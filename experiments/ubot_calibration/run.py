@@ -24,7 +24,17 @@ import mujoco
 import numpy as np
 
 from varisk_cli.sim import UbotParams
-from varisk_cli.sim.calibration import EXPONENTIALS, FREE, SPLINES, TARGETS, measure
+from varisk_cli.sim.calibration import (
+    EXPONENTIALS,
+    FIXED_GRID,
+    FREE,
+    HIGH_IMPACT,
+    SPLINES,
+    TARGETS,
+    VR_IMPACT,
+    WINDOW,
+    measure,
+)
 from varisk_cli.sim.model import build_model, initial_state, release_angle
 
 
@@ -99,15 +109,27 @@ def main() -> None:
     print(f"Facts on the default parameters, {args.episodes} seeded impacts per fact and policy (seed {args.seed}):\n")
     print("| fact (thesis) | target | measured | met |")
     print("|---|---|---|---|")
+    half_ok = 5.7 <= m["fixed_half"] <= 7.7
+    print(f"| the fixed arms' 50 % point lies inside the high impact's 6.7 ± 1.0 Ns (3.3.2, 3.4.2) | 5.7–7.7 Ns "
+          f"| {m['fixed_half']:.2f} Ns | {'yes' if half_ok else 'no'} |")
     for k, t in TARGETS.items():
         target = f"{t.low:.0%}" if t.low == t.high else f"{t.low:.0%}–{t.high:.0%}"
-        print(f"| {t.doc} | {target} | {m[k]:.0%} | {'yes' if t.loss(m[k]) == 0 else 'no'} |")
-    contact = {mom: 1000.0 * contact_duration(p, mom) for mom in (5.6, 6.7, 9.9, 14.0)}
+        extra = ""
+        if k == "failures_cost_more":
+            extra = f" (cheapest failure {m['failure_cost_min']:.2f}, dearest recovery {m['recovery_cost_max']:.2f})"
+        print(f"| {t.doc} | {target} | {m[k]:.0%}{extra} | {'yes' if t.loss(m[k]) == 0 else 'no'} |")
+    momenta = (5.6, HIGH_IMPACT, VR_IMPACT, 14.0)
+    contact = {mom: 1000.0 * contact_duration(p, mom) for mom in momenta}
     ok = all(40.0 <= c <= 80.0 for c in contact.values())
     print(f"| contact duration (3.3.2) | 40–80 ms | {', '.join(f'{c:.0f}' for c in contact.values())} ms "
-          f"at 5.6/6.7/9.9/14 Ns | {'yes' if ok else 'no'} |")
-    print(f"\nBest exponential policy at 9.9 Ns: λ = {list(EXPONENTIALS[int(m['best_9.9_policy'])])}; "
-          f"arm responses tried at 6.7 Ns: {[list(s) for s in SPLINES]}.")
+          f"at {'/'.join(f'{x:g}' for x in momenta)} Ns | {'yes' if ok else 'no'} |")
+    print("\nFixed arms recovered, by momentum: " + ", ".join(f"{x:g} Ns {m[f'fixed_curve_{x:g}']:.0%}"
+                                                         for x in FIXED_GRID) + ".")
+    gamble = (list(EXPONENTIALS) + list(WINDOW))[int(m["gamble_vr_policy"])]
+    print(f"\nGamble at {VR_IMPACT:g} Ns: λ = {list(gamble)} recovers {m['gamble_vr']:.0%} (the listed policies' "
+          f"nearest: {m['gamble_vr_listed']:.0%}).")
+    print(f"\nBest exponential policy at {VR_IMPACT:g} Ns: λ = {list(EXPONENTIALS[int(m['best_vr_policy'])])}; "
+          f"arm responses tried at {HIGH_IMPACT:g} Ns: {[list(s) for s in SPLINES]}.")
     mag = cost_magnitudes(10, args.seed)
     print(f"\nEq. 3.10, fixed arms at 5.6 Ns (10 impacts): cost {mag['cost_mean']:.0f} (thesis 1554.59), of which "
           f"energy 0.001 × {mag['energy_J_mean']:.0f} J = {100 * mag['energy_share']:.2f} % "
