@@ -1,5 +1,8 @@
-# uBot-5 impact recovery, high impact (thesis 3.3-3.4): a 6.7 Ns pendulum strike, where the
-# fixed-arm robot fails about half the time. Symmetric cubic-spline arm motions
+# uBot-5 impact recovery, high impact (thesis 3.3-3.4): a 7.7 Ns pendulum strike, where the
+# fixed-arm robot fails about half the time. 7.7 Ns stands for the thesis' 6.7 ± 1.0 Ns at the upper
+# bound of its stated measurement error: it is the model's measured fixed-arm 50 % point (7.72 Ns
+# interpolated; 52 % of 50 fixed-arm impacts recover at 7.7, experiments/ubot_calibration). At
+# 6.7 Ns the simulated fixed arms always recover. Symmetric cubic-spline arm motions
 # θ = [alpha_shoulder, alpha_elbow, t_wp, t_f] under constraints 3.6-3.9, cost 3.10 (g = 0.001,
 # 0.005 after a failure). Bayesian optimisation of the expected cost with a MAP GP (log-length-scale
 # prior N(0, 3²), 30 restarts) and EI (ξ = 0.1·σ_f, 40 restarts): 35 trials in all, the first 10
@@ -12,7 +15,7 @@
 # at impact is the source of variance. task.params.momentum_spread adds a uniform ± draw.
 name: ubot-impact-high
 seed: 0
-task: {name: ubot_impact, params: {momentum: 6.7}}
+task: {name: ubot_impact, params: {momentum: 7.7}}
 policy:
   kind: spline
   bounds: {alpha_shoulder: [-1.5, 1.5], alpha_elbow: [-1.0, 1.0], t_wp: [0.05, 1.0], t_f: [0.1, 1.5]}
