@@ -1,5 +1,7 @@
 # Brace-or-recover switching of the uBot-5 (thesis 6.4, eqs. 6.2-6.3, Fig. 6.7): impacts of
-# 11 ± 3 Ns, from arm-recoverable (≤ ~10 Ns here) to far beyond. The robot infers the impact's
+# 10.5 ± 2.5 Ns, "from moderate (arm recovery succeeds) to very large (arm recovery fails)": from
+# 8 Ns (fixed arms fail from ~8, the recovery policy recovers 16/16 up to 9.0 Ns) to 13 Ns (it
+# recovers 0/16 from 10 Ns; 13 lies inside the bracing study's 14 ± 2 Ns). The robot infers the impact's
 # magnitude I from its gyro (β = 0.3, threshold 1.0 rad/s) and braces with probability
 # 1/(1 + e^{-50(I - θ)}); otherwise it runs the arm recovery policy, and braces late if that fails.
 # θ = threshold ∈ [1, 2.5] rad/s (filtered first peaks here: ~1.0 rad/s at 8 Ns to ~2.0 at 14 Ns).
@@ -7,8 +9,8 @@
 # the VHGP fitted on all of them, then the κ sweep of Fig. 6.7:
 #   varisk run configs/ubot_switch.yaml
 #   varisk reselect results/ubot-switch --kappa -0.5:2:11
-# The branch policies here are explicit: λ = [2, 2, 15] (the calibration's best recovery policy) and
-# stiffness 0.5. To run the policies of stored runs instead (resolved at validation, kept in the
+# The branch policies here are explicit: λ = [13.25, 2.76, 14.91] (the risk-averse κ = 2 pick of
+# configs/ubot_variable_risk.yaml seed 0 at 9.1 Ns, rounded) and stiffness 0.5. To run the policies of stored runs instead (resolved at validation, kept in the
 # resolved config and the provenance):
 #   varisk run configs/ubot_switch.yaml \
 #     'task.params.recovery={run: results/ubot-variable-risk, selection: 0, kappa: 2}' \
@@ -18,7 +20,7 @@ name: ubot-switch
 seed: 0
 task:
   name: ubot_switch
-  params: {momentum: 11.0, momentum_spread: 3.0, horizon: 3.5, recovery: [2.0, 2.0, 15.0], brace: 0.5}
+  params: {momentum: 10.5, momentum_spread: 2.5, horizon: 3.5, recovery: [13.25, 2.76, 14.91], brace: 0.5}
 policy: {kind: scalar, bounds: {threshold: [1.0, 2.5]}}
 cost: {weights: {outcome: 10.0, accel: 0.005, energy: 5.0, diverged: 100.0}}
 algorithm:

@@ -1,7 +1,7 @@
 """Thesis 6.4 in simulation: brace-or-recover switching and its κ sweep (Fig. 6.7).
 
 1. ``ground_truth``: every switching threshold of a grid rolled out ``--episodes`` times with impacts
-   of 11 ± 3 Ns: the sample mean and sd of eq. 6.3's cost, the brace rate, the share of recovery
+   of the config's 10.5 ± 2.5 Ns: the sample mean and sd of eq. 6.3's cost, the brace rate, the share of recovery
    attempts that failed, and per κ of the sweep the threshold minimising mean + κ·sd.
 2. ``learn``: `configs/ubot_switch.yaml` per seed (50 uniform thresholds, the VHGP on all), then
    ``varisk reselect --kappa -0.5:2:11`` (CB selection): θ*(κ) per seed, whether it decreases

@@ -1,7 +1,8 @@
 """Brace-or-recover switching of the uBot-5 under a κ sweep (thesis 6.4, eqs. 6.2-6.3, Fig. 6.7).
 
 Impacts are drawn from moderate (the arm recovery succeeds) to very large (it fails): a uniform
-``momentum`` ± ``momentum_spread`` (default 10 ± 4 Ns) plus the usual 0.1 Ns normal variation. The
+``momentum`` ± ``momentum_spread`` (default 10.5 ± 2.5 Ns: from 8 Ns, past the fixed arms' limit,
+where the default recovery policy always recovers, to 13 Ns, far past its ≈ 9.5 Ns limit) plus the usual 0.1 Ns normal variation. The
 robot infers the impact's magnitude I from its filtered gyro and braces with probability
 p(brace | I, θ) = 1/(1 + e^{−50(I − θ)}), θ = the policy's switching ``threshold`` (rad/s); otherwise
 it runs the risk-averse arm recovery policy of a variable-risk run (4.4.3), and if that fails it
@@ -59,9 +60,10 @@ from varisk_cli.tasks.ubot_variable_risk import DORSAL_LATERAL
 
 Array = np.ndarray
 
-#: The recovery policy when none is referenced: λ = [2, 2, 15], the calibration's best exponential
-#: policy (100 % recovery at 9.9 Ns, experiments/ubot_calibration).
-DEFAULT_RECOVERY = (2.0, 2.0, 15.0)
+#: The recovery policy when none is referenced: λ = [13.25, 2.76, 14.91], the κ = 2 (risk-averse) pick
+#: of `configs/ubot_variable_risk.yaml` seed 0 at the 4.4.3 impact of 9.1 Ns, rounded (recovers 16/16
+#: up to 9.0 Ns, 7/16 at 9.5 and 0/16 from 10 Ns; experiments/ubot_switching).
+DEFAULT_RECOVERY = (13.25, 2.76, 14.91)
 #: Keys of a reference after it was resolved (what the resolved config stores).
 RESOLVED_KEYS = ("run", "selection", "row", "kappa", "theta", "criterion", "config_hash", "retract_below")
 
@@ -70,9 +72,10 @@ RESOLVED_KEYS = ("run", "selection", "row", "kappa", "theta", "criterion", "conf
 class SwitchTaskParams(UbotTaskParams):
     """Parameters of `ubot_switch` (see `UbotTaskParams`)."""
 
-    momentum: float = field(default=11.0, metadata={"doc": "centre of the impact momenta (Ns)"})
-    momentum_spread: float | None = field(default=3.0, metadata={
-        "doc": "half-width of the uniform momentum draw (Ns): 11 ± 3 spans arm-recoverable (≤ ~10 Ns) to far beyond"})
+    momentum: float = field(default=10.5, metadata={"doc": "centre of the impact momenta (Ns)"})
+    momentum_spread: float | None = field(default=2.5, metadata={
+        "doc": "half-width of the uniform momentum draw (Ns): 10.5 ± 2.5 spans arm-recoverable (≤ ~9.3 Ns with "
+               "the default recovery policy; fixed arms fail from ~8) to far beyond"})
     horizon: float = field(default=3.5, metadata={"doc": "cost window T after the detected impact (s); thesis 6.4: 3.5"})
     recovery: Any = field(default=DEFAULT_RECOVERY, metadata={
         "doc": "the recovery branch's exponential policy: explicit [lam_left, lam_right, lam_lateral], or a "
