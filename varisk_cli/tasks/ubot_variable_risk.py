@@ -1,8 +1,9 @@
 """Variable-risk impact recovery of the uBot-5 with exponential arm power (thesis sec. 4.4.3).
 
-The simulated robot is struck by the pendulum with 9.9 Ns (the thesis' 9.9 ± 0.8 Ns; ± is its measurement
-error, here a trial-to-trial s.d. of 0.1 Ns), which the wheel LQR alone cannot
-absorb. About 50 ms after the IMU detects the impact every arm joint is driven with the commanded
+The simulated robot is struck by the pendulum with ``momentum`` (default 9.9 Ns, the thesis' 9.9 ± 0.8 Ns; ±
+is its measurement error, here a trial-to-trial s.d. of 0.1 Ns; `configs/ubot_variable_risk.yaml` runs
+9.1 Ns, the error's lower bound, where the simulated arms have the authority the experiment needs:
+experiments/ubot_variable_risk), which the wheel LQR alone cannot absorb. About 50 ms after the IMU detects the impact every arm joint is driven with the commanded
 motor power τ_i(t) = e^{−λ_i t} (`varisk_cli.policies.exponential`) as a terminal-voltage fraction:
 θ = [lam_left, lam_right, lam_lateral] ∈ [1, 15]³ sets the left and right shoulder/elbow pitch
 (dorsal) and the mirrored shoulder roll/yaw (lateral) motions, each joint in the direction
