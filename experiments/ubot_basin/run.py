@@ -24,10 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from varisk_cli.sim import HoldArms, UbotParams, simulate_batch
-from varisk_cli.sim.calibration import DORSAL_LATERAL
+from varisk_cli.sim.calibration import DORSAL_LATERAL, HIGH_IMPACT, VR_IMPACT
 from varisk_cli.sim.policy_controllers import ExponentialArms
 
-MOMENTA = (4.0, 5.6, 6.7, 8.0, 9.9)
+#: Fixed-arm impacts: the thesis' low 5.6 and high 6.7 Ns, the model's high impact (its fixed-arm
+#: 50 % point, 7.7 Ns), 8.5 Ns (past it) and the default 4.4.3 impact (9.1 Ns), the last one also
+#: the arm response's (panel b).
+MOMENTA = (4.0, 5.6, 6.7, HIGH_IMPACT, 8.5, VR_IMPACT)
 HORIZON = 3.6
 
 
