@@ -1,7 +1,8 @@
 """Impact recovery of the uBot-5 with cubic-spline arm motions (thesis ch. 3, sec. 3.3-3.4).
 
 The simulated robot (`varisk_cli.sim`) is struck in the back by the 3.3 kg pendulum bob with a
-momentum drawn around ``momentum`` (thesis: 5.6 Ns low, 6.7 Ns high; normal trial-to-trial variation
+momentum drawn around ``momentum`` (thesis: 5.6 Ns low, 6.7 ± 1.0 Ns high, which
+`configs/ubot_impact_high.yaml` runs at 7.7 Ns, the model's fixed-arm 50 % point; normal trial-to-trial variation
 of s.d. 0.1 Ns, see `varisk_cli.tasks._ubot`). About 50 ms after the IMU detects the impact both arms follow the symmetric cubic spline of
 θ = [alpha_shoulder, alpha_elbow, t_wp, t_f] (`varisk_cli.policies.spline`, eqs. 3.1-3.5, zero
 waypoint velocities), tracked by the fixed joint PD drivers; the constraints 3.6-3.9 are checked
