@@ -1,4 +1,4 @@
-"""Thesis 3.4 in simulation: learned vs fixed arms after the low (5.6 Ns) and high (6.7 Ns) impact.
+"""Thesis 3.4 in simulation: learned vs fixed arms after the low (5.6 Ns) and high (config: 7.7 Ns) impact.
 
 For each impact: Bayesian optimisation of the spline arm response (`configs/ubot_impact_low.yaml`,
 `configs/ubot_impact_high.yaml`), the greedy policy picked by probability of improvement at the end
@@ -153,7 +153,7 @@ def seed_table(rows: list[dict]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--low-trials", type=int, default=30, help="BO trials at 5.6 Ns (thesis: 30)")
-    ap.add_argument("--high-trials", type=int, default=35, help="BO trials at 6.7 Ns (thesis: 35)")
+    ap.add_argument("--high-trials", type=int, default=35, help="BO trials at the high impact (thesis: 35)")
     ap.add_argument("--n0", type=int, default=10, help="random trials before EI")
     ap.add_argument("--restarts", type=int, default=30, help="GP hyperparameter restarts (thesis: 30)")
     ap.add_argument("--starts", type=int, default=40, help="EI optimisation restarts (thesis: 40)")

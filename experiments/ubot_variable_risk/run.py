@@ -7,11 +7,12 @@ cost distribution and rolling each out ``repeats`` times; adds ``repeats`` fixed
 each policy's predicted mean and sd next to its sample mean, sd and failures, and the Welch / F
 tests of every κ against κ = 2.
 
-``--scan`` first rolls out fixed arms and a few hand-picked θ at ``--scan-momentum`` (the thesis'
-9.9 Ns) to show how the simulated robot fares at the thesis' impact; ``--authority`` repeats that
+``--scan`` first rolls out fixed arms and a few hand-picked θ at ``--scan-momentum`` (default the
+config's 9.1 Ns; the thesis' 9.9 by ``--scan-momentum 9.9``) to show how the simulated robot fares at the thesis' impact; ``--authority`` repeats that
 at the first of them with stronger, faster and heavier arms than the calibrated ones (`AUTHORITY`).
 
-    python experiments/ubot_variable_risk/run.py --momentum 7.0,6.4 --seeds 0,1,2 --scan --readme
+    python experiments/ubot_variable_risk/run.py --momentum 9.1 --seeds 0,1,2,3,4 --scan --scan-episodes 10 --readme
+    python experiments/ubot_variable_risk/run.py --momentum 9.9 --seeds 0,1,2 --scan --scan-momentum 9.9 --authority
 """
 
 from __future__ import annotations
@@ -140,13 +141,14 @@ def study(momentum: float, phases: list[int], repeats: int, seed: int, out: Path
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--momentum", default="9.9",
-                    help="impact momentum of the VBO study, or a comma-separated list of studies (thesis: 9.9 Ns)")
+    ap.add_argument("--momentum", default="9.1",
+                    help="impact momentum of the VBO study, or a comma-separated list of studies (the config: 9.1 Ns, "
+                         "the lower bound of the thesis' 9.9 ± 0.8)")
     ap.add_argument("--phases", default="15,15,15", help="trials of the random, EI and rCB phases (thesis: 15,15,15)")
     ap.add_argument("--repeats", type=int, default=10, help="evaluation rollouts per policy (thesis: 10)")
     ap.add_argument("--seeds", default="0", help="comma-separated run seeds; the first one gets the full table")
     ap.add_argument("--scan", action="store_true", help="first scan fixed arms and a few θ at --scan-momentum")
-    ap.add_argument("--scan-momentum", default="9.9", help="comma-separated momenta of the scans (Ns)")
+    ap.add_argument("--scan-momentum", default="9.1", help="comma-separated momenta of the scans (Ns)")
     ap.add_argument("--scan-episodes", type=int, default=6)
     ap.add_argument("--authority", action="store_true",
                     help="also scan the policies at --scan-momentum with weaker arms (AUTHORITY ablations)")
