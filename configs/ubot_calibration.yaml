@@ -1,11 +1,13 @@
 # Joint calibration of the simulated uBot-5 (experiments/ubot_calibration): CMA-ES over the few
 # parameters the thesis and the datasheets leave free, each inside its physical range
 # (varisk_cli/sim/calibration.py: FREE), against every fact at once (TARGETS; the heavy lift's
-# held poses among them since the LQR's wheel scale was re-identified with it; since issue 24 at the
-# impacts the thesis' measurement errors allow: the high impact 7.7 Ns, the 4.4.3 impact 9.1 Ns). One trial = one
-# candidate parameter set; its terms are the total loss and each fact's measured fraction, over
-# fixed seeds (common random numbers). About 40 s a trial on 2 cores with the old facts; 54 s (16 s CPU) with the restated ones, which add the fixed-arm grid and the gamble window. Starts from the current
-# defaults (experiments/ubot_calibration/README.md: the stored run).
+# held poses among them since the LQR's wheel scale was re-identified with it; since issue 24 at
+# the impacts the thesis' measurement errors allow: the high impact 7.7 Ns, the 4.4.3 impact
+# 9.1 Ns). One trial = one candidate parameter set; its terms are the total loss and each fact's
+# measured fraction, over fixed seeds (common random numbers). About 40 s a trial on 2 cores with
+# the old facts; 54 s wall (16 s CPU) on the loaded machine with the restated ones, which add the
+# fixed-arm grid and the gamble window. Starts from the current defaults
+# (experiments/ubot_calibration/README.md: the stored run).
 #   varisk run configs/ubot_calibration.yaml
 name: ubot-calibration
 seed: 0
