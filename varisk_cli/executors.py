@@ -1,9 +1,13 @@
 """Where rollouts run: in-process, a local process pool, or a Dask cluster.
 
-Every executor evaluates a batch ``(thetas (B, D), seeds (B,))`` and returns the B rollouts in
-order. A rollout depends only on its θ and its own seed, so the trials table is identical whatever
-the executor and worker count (tested). Batches are split into one contiguous chunk per worker and
-each chunk goes through ``Task.rollout_batch`` (the MuJoCo tasks step a chunk together).
+Every executor evaluates a batch ``(thetas (B, D), seeds (B,))`` (and the trial index of each
+rollout, None for evaluation rollouts) and returns the B rollouts in order. A rollout depends only
+on its θ and its own seed, so the trials table is identical whatever the executor and worker count
+(tested). Batches are split into one contiguous chunk per worker and each chunk goes through
+``Task.rollout_seeds`` (the MuJoCo tasks step a chunk together).
+
+Local pool workers die with the process that started them (Linux: ``PR_SET_PDEATHSIG``), so a
+``kill -9`` of `varisk run` leaves no worker behind, nor the `command` processes a worker started.
 """
 
 from __future__ import annotations
@@ -16,21 +20,27 @@ import numpy as np
 
 from varisk_cli.errors import UserError
 from varisk_cli.factory import TaskSpec, build_task
-from varisk_cli.seeding import rng_from_seed
 from varisk_cli.tasks.base import Rollout
 
+Trials = Sequence[int | None] | None
 
-def _ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the parent, which stops the run after the shard in flight."""
+
+def _worker_init(parent: int) -> None:
+    """Workers leave Ctrl-C to the parent, which stops the run after the shard in flight, and die
+    with it: a worker outliving a killed run would finish its chunk (and its commands) for nobody."""
     import signal
 
+    from varisk_cli.processes import die_with_parent
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(signal.SIGKILL, parent)
 
 
-def run_chunk(spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]:
+def run_chunk(spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int], trials: Trials = None) -> list[Rollout]:
     """Evaluate one chunk in this process (the function worker processes run)."""
     task = build_task(spec)
-    return task.rollout_batch(np.asarray(thetas, dtype=float), [rng_from_seed(s) for s in seeds])
+    return task.rollout_seeds(np.asarray(thetas, dtype=float), [int(s) for s in seeds],
+                              list(trials) if trials is not None else [None] * len(seeds))
 
 
 def build_check(spec: TaskSpec) -> str:
@@ -47,8 +57,12 @@ def _chunks(n: int, parts: int) -> list[slice]:
     return [slice(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
 
 
+def _part(trials: Trials, s: slice) -> list[int | None] | None:
+    return None if trials is None else list(trials[s])
+
+
 class Executor(Protocol):
-    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]: ...
+    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int], trials: Trials = None) -> list[Rollout]: ...
 
     def close(self) -> None: ...
 
@@ -58,8 +72,8 @@ class SerialExecutor:
 
     workers = 1
 
-    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]:
-        return run_chunk(spec, thetas, seeds)
+    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int], trials: Trials = None) -> list[Rollout]:
+        return run_chunk(spec, thetas, seeds, trials)
 
     def close(self) -> None:
         pass
@@ -70,14 +84,16 @@ class ProcessExecutor:
 
     def __init__(self, workers: int) -> None:
         import multiprocessing as mp
+        import os
         from concurrent.futures import ProcessPoolExecutor
 
         self.workers = workers
         self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                         initializer=_ignore_sigint)
+                                         initializer=_worker_init, initargs=(os.getpid(),))
 
-    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]:
-        futs = [self._pool.submit(run_chunk, spec, thetas[s], list(seeds[s])) for s in _chunks(len(seeds), self.workers)]
+    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int], trials: Trials = None) -> list[Rollout]:
+        futs = [self._pool.submit(run_chunk, spec, thetas[s], list(seeds[s]), _part(trials, s))
+                for s in _chunks(len(seeds), self.workers)]
         return [r for f in futs for r in f.result()]
 
     def close(self) -> None:
@@ -122,8 +138,8 @@ class DaskExecutor:
             raise UserError("--address", f"a worker of the Dask cluster at {self.address} cannot import varisk: {exc}",
                             "install varisk (pip install 'varisk[dask]') in every worker's environment") from None
 
-    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int]) -> list[Rollout]:
-        futs = [self._client.submit(run_chunk, spec, thetas[s], list(seeds[s]), pure=False)
+    def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int], trials: Trials = None) -> list[Rollout]:
+        futs = [self._client.submit(run_chunk, spec, thetas[s], list(seeds[s]), _part(trials, s), pure=False)
                 for s in _chunks(len(seeds), self.workers)]
         return [r for chunk in self._client.gather(futs) for r in chunk]
 

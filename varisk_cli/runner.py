@@ -414,7 +414,7 @@ def _loop(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, spec: An
             chunk = proposals[start:stop]
             seeds = [rollout_seed(cfg.seed, i) for i in trials]
             t0 = time.time()
-            rollouts = ex.map(spec, np.array([p.theta for p in chunk]), seeds)
+            rollouts = ex.map(spec, np.array([p.theta for p in chunk]), seeds, trials)
             secs = time.time() - t0
             models = {decision: snapshot} if (start == 0 and snapshot is not None) else {}
             store.append_shard(

@@ -8,7 +8,9 @@ computed by the task: it is ``Σ_k w_k · terms[k]`` with weights from the confi
 
 Randomness enters only through the ``rng`` argument, so an episode is replayable from its stored
 seed. ``rollout_batch`` may step many episodes together (the MuJoCo tasks do); it must return
-exactly what ``rollout`` returns for each (theta, rng) pair.
+exactly what ``rollout`` returns for each (theta, rng) pair. Executors call ``rollout_seeds``
+with the stored seeds themselves; it builds the generators (`seeding.rng_from_seed`), except in a
+task whose episodes run in another process (`command`), which hands the seed on instead.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from varisk_cli.policies.base import Policy
+from varisk_cli.seeding import rng_from_seed
 
 Array = np.ndarray
 
@@ -37,7 +40,8 @@ class Rollout:
         failed: the episode failed (robot fell, user function raised, ...).
         diverged: the simulation became numerically unstable (NaN state, MuJoCo warnings).
         error: error or warning text when failed/diverged.
-        info: scalar diagnostics (e.g. the impact momentum drawn), ``name -> float``.
+        info: scalar diagnostics (e.g. the impact momentum drawn), ``name -> float`` (any JSON
+            value for a `command` task: what the command reported, or its stderr tail).
     """
 
     terms: dict[str, float]
@@ -112,6 +116,15 @@ class Task(ABC):
     def rollout_batch(self, thetas: Array, rngs: Sequence[np.random.Generator]) -> list[Rollout]:
         """Run len(rngs) episodes; ``thetas`` has shape (B, D). Default: one by one."""
         return [self.rollout(th, r) for th, r in zip(np.asarray(thetas, dtype=float), rngs, strict=True)]
+
+    def rollout_seeds(self, thetas: Array, seeds: Sequence[int], trials: Sequence[int | None]) -> list[Rollout]:
+        """Run len(seeds) episodes from their stored seeds (what every executor calls).
+
+        ``thetas`` has shape (B, D); ``trials`` holds each episode's trial index, or None for an
+        evaluation rollout. Default: `rollout_batch` with the generators ``rng_from_seed(seed)``,
+        so a trial replays from its stored seed alone.
+        """
+        return self.rollout_batch(thetas, [rng_from_seed(s) for s in seeds])
 
     def provenance(self) -> dict[str, str]:
         """Extra provenance entries stored with a run (e.g. the hash of a model file)."""
