@@ -12,8 +12,8 @@ What is guaranteed, on Linux:
   its group is killed with SIGKILL. Not guaranteed: a process the command moved out of its group
   (``setsid``, a daemon) after varisk was killed -9, since nothing of varisk is left to kill it.
 
-Output is read by `subprocess.Popen.communicate` (both pipes drained together, so a command that
-writes megabytes to stderr before stdout cannot deadlock with varisk) with the timeout.
+Both pipes are drained while the command runs (threads), so a command that writes megabytes to
+stderr before it answers on stdout cannot deadlock with varisk.
 """
 
 from __future__ import annotations
@@ -22,8 +22,10 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import IO
 
 #: prctl option number (linux/prctl.h).
 PR_SET_PDEATHSIG = 1
@@ -79,9 +81,27 @@ class Finished:
     timed_out: bool
 
 
+def _drain(pipe: IO[bytes], into: list[bytes]) -> None:
+    with pipe:
+        while chunk := os.read(pipe.fileno(), 1 << 16):
+            into.append(chunk)
+
+
+def _feed(pipe: IO[bytes], data: bytes) -> None:
+    try:
+        with pipe:
+            pipe.write(data)
+    except OSError:  # the command exited without reading its input: its answer will tell
+        pass
+
+
 def run(argv: Sequence[str], *, stdin: bytes, cwd: str, env: Mapping[str, str], timeout: float) -> Finished:
     """Run ``argv`` in ``cwd`` with ``env``, write ``stdin`` and close it, wait at most ``timeout``
-    seconds; the process group is killed afterwards whatever happened (see the module docstring).
+    seconds for it to exit; then every process left in its group is killed (see the module docstring).
+
+    The pipes are drained by threads while varisk waits for the command itself, not for the end
+    of its output: a helper the command left running with the command's stdout open is killed
+    with the group instead of holding the episode up to its timeout.
 
     Raises OSError when the command cannot be started (not found, not executable).
     """
@@ -89,23 +109,25 @@ def run(argv: Sequence[str], *, stdin: bytes, cwd: str, env: Mapping[str, str], 
     proc = subprocess.Popen(list(argv), cwd=cwd, env=dict(env), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, start_new_session=True,
                             preexec_fn=lambda: die_with_parent(signal.SIGTERM, parent))
+    assert proc.stdin is not None and proc.stdout is not None and proc.stderr is not None
+    out: list[bytes] = []
+    err: list[bytes] = []
+    threads = [threading.Thread(target=_feed, args=(proc.stdin, stdin), daemon=True),
+               threading.Thread(target=_drain, args=(proc.stdout, out), daemon=True),
+               threading.Thread(target=_drain, args=(proc.stderr, err), daemon=True)]
+    for t in threads:
+        t.start()
     timed_out = False
     try:
         try:
-            out, err = proc.communicate(stdin, timeout=timeout)
+            proc.wait(timeout)
         except subprocess.TimeoutExpired:
             timed_out = True
-            kill_group(proc.pid)
-            try:
-                out, err = proc.communicate(timeout=DRAIN_SECONDS)
-            except subprocess.TimeoutExpired as exc:  # an escaped process keeps the pipes open
-                out, err = exc.output or b"", exc.stderr or b""
-                for pipe in (proc.stdout, proc.stderr):
-                    if pipe is not None:
-                        pipe.close()
-    finally:  # leftovers of a finished command, or everything on Ctrl-C / an error in varisk
+    finally:  # leftovers of a finished command, everything at the timeout or on Ctrl-C
         kill_group(proc.pid)
         if proc.returncode is None:
             proc.kill()
             proc.wait()
-    return Finished(int(proc.returncode), out, err, timed_out)
+    for t in threads:  # the pipes close once the group is gone (unless a process escaped it)
+        t.join(DRAIN_SECONDS)
+    return Finished(int(proc.returncode), b"".join(list(out)), b"".join(list(err)), timed_out)
