@@ -457,6 +457,7 @@ def _task_params(cfg: ExperimentConfig, task_cls: Any, problems: list[UserError]
     fields = task_cls.param_fields()
     hints = typing.get_type_hints(task_cls.Params)
     params: dict[str, Any] = {}
+    before = len(problems)
     for key, value in cfg.task.params.items():
         if key not in fields:
             known = ", ".join(sorted(fields)) or "none"
@@ -465,14 +466,20 @@ def _task_params(cfg: ExperimentConfig, task_cls: Any, problems: list[UserError]
         try:
             checked = TypeAdapter(hints.get(key, Any)).validate_python(value, strict=isinstance(value, str) and hints.get(key) in (float, int))
         except ValidationError as err:
-            problems.append(UserError(f"task.params.{key}", err.errors()[0]["msg"], "correct the value", value))
+            if isinstance(value, str) and typing.get_origin(hints.get(key)) is tuple:  # argv: "python sim.py"
+                problems.append(UserError(f"task.params.{key}", "must be a list, not one string",
+                                          "write it as a YAML list, e.g. [python, sim.py]", value))
+            else:
+                problems.append(UserError(f"task.params.{key}", err.errors()[0]["msg"], "correct the value", value))
             continue
         if isinstance(checked, float) and not math.isfinite(checked):
             problems.append(UserError(f"task.params.{key}", "must be a finite number, not NaN or inf", "correct the value", value))
             continue
         params[key] = checked
     hook = getattr(task_cls, "resolve_params", None)
-    if hook is not None:  # a task whose params may reference another stored run (varisk_cli.references)
+    # a task whose params may reference another stored run (varisk_cli.references) or name a program
+    # (command); it sees checked values only, so a value refused above is not reported twice
+    if hook is not None and len(problems) == before:
         try:
             params = hook(params)
         except UserError as err:
