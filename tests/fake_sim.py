@@ -4,8 +4,9 @@
 (trial null) as ``ok``. Modes: ok (cost from the seed), failed (a failed episode with a cost),
 exit (status 3), signal (kills itself), sleep (outlives any short timeout), garbage, array,
 missing, unknown, nan, string, big (megabytes on stdout and stderr, then a good answer), bigexit
-(megabytes on stderr, then status 1), pid
-(writes its pid to $FAKE_SIM_PIDS/<pid>, then sleeps: for the kill test).
+(megabytes on stderr, then status 1); for the process tests, each writes its pid (and its
+child's) as a file into $FAKE_SIM_PIDS: pid (then sleeps), spawn (starts a sleeping child, then
+sleeps), leave (starts a sleeping child, then answers and exits).
 """
 
 from __future__ import annotations
@@ -61,9 +62,18 @@ def main() -> int:
     elif mode == "bigexit":
         sys.stderr.write("e" * 3_000_000 + "\nthe last words\n")
         return 1
-    elif mode == "pid":
-        with open(os.path.join(os.environ["FAKE_SIM_PIDS"], str(os.getpid())), "w") as f:
-            f.write(str(os.getpid()))
+    elif mode in ("pid", "spawn", "leave"):
+        import subprocess
+
+        pids = [os.getpid()]
+        if mode != "pid":  # a child of its own, in the command's process group
+            pids.append(subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"]).pid)
+        for pid in pids:
+            with open(os.path.join(os.environ["FAKE_SIM_PIDS"], str(pid)), "w") as f:
+                f.write(mode)
+        if mode == "leave":  # answers and exits, its child still running
+            print(json.dumps({"cost": cost}))
+            return 0
         time.sleep(60)
     return 0
 

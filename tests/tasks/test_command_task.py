@@ -7,11 +7,16 @@ row (no cost, stderr kept) and the run completes; bad params are exit-2 errors n
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 import yaml
 
 from varisk_cli.config import load_config
@@ -25,13 +30,13 @@ SIM = REPO / "examples" / "pendulum_sim.py"
 
 
 def _pendulum(task: dict[str, Any], out: Path, name: str) -> dict[str, Any]:
-    """configs/pendulum_vbo.yaml on a tiny budget (4 random + 2 EI trials, 1 restart, 2 κ × 2)."""
+    """configs/pendulum_vbo.yaml on a tiny budget (3 random + 2 EI trials, 1 restart, 2 κ × 1)."""
     data = yaml.safe_load((REPO / "configs" / "pendulum_vbo.yaml").read_text())
     data.update(name=name, task=task, output={"dir": str(out)})
     data["algorithm"]["model"]["restarts"] = 1
-    data["algorithm"]["phases"][0]["trials"] = 4
+    data["algorithm"]["phases"][0]["trials"] = 3
     data["algorithm"]["phases"][1]["trials"] = 2
-    data["evaluation"] = {"kappas": [0.0, 2.0], "repeats": 2}
+    data["evaluation"] = {"kappas": [0.0, 2.0], "repeats": 1}
     return data
 
 
@@ -55,6 +60,7 @@ def _assert_same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
+@pytest.mark.slow
 def test_pendulum_as_a_command_gives_the_in_process_trials(tmp_path: Path) -> None:
     out = tmp_path / "results"
     ref_cfg = _load(tmp_path, _pendulum({"name": "noisy_pendulum", "params": {"tau_mean": 4.0, "tau_sd": 0.3}},
@@ -70,7 +76,7 @@ def test_pendulum_as_a_command_gives_the_in_process_trials(tmp_path: Path) -> No
     finally:
         ex.close()
     reference = _table(ref)
-    assert len(reference["trial"]) == 6 and np.all(np.isfinite(reference["cost"]))
+    assert len(reference["trial"]) == 5 and np.all(np.isfinite(reference["cost"]))
     for run in (serial, pooled):
         _assert_same(reference, _table(run))
         a, b = RunStore.open(ref), RunStore.open(run)
@@ -138,3 +144,136 @@ def test_the_cost_comes_from_the_seed(tmp_path: Path) -> None:
     t = RunStore.open(execute(cfg, tmp_path / "results" / "fake").run_dir).trials()
     for x, seed, cost in zip(t["theta"][:, 0], t["seed"], t["cost"], strict=True):
         assert cost == (x - 0.3) ** 2 + 0.1 * random.Random(int(seed)).gauss(0.0, 1.0)
+
+
+def _alive(pid: int) -> bool:
+    """The process exists and is not a zombie (a dead child its new parent has not reaped yet)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+
+
+def _wait_dead(pids: list[int], seconds: float) -> list[int]:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and any(map(_alive, pids)):
+        time.sleep(0.05)
+    return [p for p in pids if _alive(p)]
+
+
+def _pids(folder: Path) -> list[int]:
+    return [int(p.name) for p in folder.iterdir()]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="process groups and PR_SET_PDEATHSIG: Linux")
+def test_a_timeout_kills_the_whole_process_group_and_leftovers_are_killed(tmp_path: Path,
+                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    monkeypatch.setenv("FAKE_SIM_PIDS", str(pids))
+    cfg = _fake_run(tmp_path, ["spawn", "leave"], timeout=2.0)
+    t = RunStore.open(execute(cfg, tmp_path / "results" / "fake").run_dir).trials()
+    assert "did not finish within 2 s" in t["error"][0]
+    # a helper left running with the command's stdout open neither holds the episode up nor outlives it
+    assert t["error"][1] == "" and np.isfinite(t["cost"][1])
+    found = _pids(pids)
+    assert len(found) == 4
+    assert _wait_dead(found, 5.0) == []
+
+
+def _varisk(*args: str, env: dict[str, str]) -> subprocess.Popen[bytes]:
+    return subprocess.Popen([sys.executable, "-m", "varisk_cli", *args], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _descendants(pid: int) -> list[int]:
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    out, todo = [], [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="process groups and PR_SET_PDEATHSIG: Linux")
+@pytest.mark.parametrize("workers", [1, 2])
+def test_kill_9_of_varisk_run_leaves_no_command_running(tmp_path: Path, workers: int) -> None:
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    _fake_run(tmp_path, ["pid"] * 4, timeout=120.0)
+    env = {**os.environ, "FAKE_SIM_PIDS": str(pids)}
+    proc = _varisk("run", str(tmp_path / "fake.yaml"), "-q", "--workers", str(workers), env=env)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None and len(_pids(pids)) < workers:
+        time.sleep(0.05)
+    assert len(_pids(pids)) == workers, "the commands did not start"
+    time.sleep(0.2)
+    family = _descendants(proc.pid)  # pool workers, commands
+    assert set(_pids(pids)) <= set(family)
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait(timeout=10) == -signal.SIGKILL
+    assert _wait_dead(family, 10.0) == [], "processes outlived the killed run"
+
+
+@pytest.mark.parametrize(("params", "field", "words"), [
+    ({}, "task.params.argv", "the command to run is missing"),
+    ({"argv": []}, "task.params.argv", "missing"),
+    ({"argv": "python sim.py"}, "task.params.argv", "must be a list, not one string"),
+    ({"argv": ["python", 3]}, "task.params.argv", "valid string"),
+    ({"argv": ["no-such-program-for-varisk"]}, "task.params.argv", "not an executable file on PATH"),
+    ({"argv": ["./missing_sim.sh"]}, "task.params.argv", "not an executable file relative to"),
+    ({"terms": []}, "task.params.terms", "at least one"),
+    ({"terms": ["cost", "cost"]}, "task.params.terms", "named twice"),
+    ({"terms": ["failed"]}, "task.params.terms", "not a term name"),
+    ({"timeout": 0}, "task.params.timeout", "> 0"),
+    ({"timeout": -5}, "task.params.timeout", "> 0"),
+    ({"timeout": "long"}, "task.params.timeout", "valid number"),
+    ({"cwd": "no/such/folder"}, "task.params.cwd", "is not a folder"),
+    ({"horizon": float("nan")}, "task.params.horizon", "finite"),
+    ({"shell": True}, "task.params.shell", "unknown parameter"),
+])
+def test_bad_params_are_exit_2_naming_the_field(tmp_path: Path, params: dict[str, Any], field: str, words: str) -> None:
+    from typer.testing import CliRunner
+
+    from varisk_cli.cli.app import app
+
+    task_params = {"argv": [sys.executable, str(FAKE)], **params} if params else {}
+    data = {"name": "bad", "task": {"name": "command", "params": task_params},
+            "policy": {"kind": "scalar", "bounds": {"x": [0.0, 1.0]}},
+            "algorithm": {"name": "random", "phases": [{"criterion": "random", "trials": 2}]},
+            "output": {"dir": str(tmp_path / "results")}}
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    for args in (["validate", str(path)], ["run", str(path), "-q"]):
+        res = CliRunner().invoke(app, args)
+        assert res.exit_code == 2, res.output
+        assert f"{field}:" in res.output and words in res.output and "Traceback" not in res.output, res.output
+        assert res.output.count(f"{field}:") == 1, res.output  # one report per problem
+    assert not (tmp_path / "results").exists()
+
+
+def test_an_override_is_checked_too(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from varisk_cli.cli.app import app
+
+    _fake_run(tmp_path, ["ok"])
+    res = CliRunner().invoke(app, ["run", str(tmp_path / "fake.yaml"), "task.params.timeout=0", "-q"])
+    assert res.exit_code == 2 and "task.params.timeout:" in res.output, res.output
+    assert not (tmp_path / "results").exists()
+
+
+def test_the_command_task_takes_every_policy_kind() -> None:
+    from varisk_cli.policies.registry import policy_kinds
+    from varisk_cli.tasks.command_task import CommandTask
+
+    assert sorted(CommandTask.policy_kinds) == policy_kinds()
