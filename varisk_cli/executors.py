@@ -7,7 +7,8 @@ on its θ and its own seed, so the trials table is identical whatever the execut
 ``Task.rollout_seeds`` (the MuJoCo tasks step a chunk together).
 
 Local pool workers die with the process that started them (Linux: ``PR_SET_PDEATHSIG``), so a
-``kill -9`` of `varisk run` leaves no worker behind, nor the `command` processes a worker started.
+``kill -9`` of `varisk run` leaves no worker behind, nor the `command` processes a worker started;
+a second Ctrl-C kills them too, instead of waiting for every chunk in flight.
 """
 
 from __future__ import annotations
@@ -94,7 +95,17 @@ class ProcessExecutor:
     def map(self, spec: TaskSpec, thetas: np.ndarray, seeds: Sequence[int], trials: Trials = None) -> list[Rollout]:
         futs = [self._pool.submit(run_chunk, spec, thetas[s], list(seeds[s]), _part(trials, s))
                 for s in _chunks(len(seeds), self.workers)]
-        return [r for f in futs for r in f.result()]
+        try:
+            return [r for f in futs for r in f.result()]
+        except KeyboardInterrupt:  # the second Ctrl-C: stop now, not after every worker's chunk
+            self._kill_workers()
+            raise
+
+    def _kill_workers(self) -> None:
+        """SIGKILL the pool's processes (their commands get SIGTERM, `processes.die_with_parent`);
+        the chunks in flight are lost, as the shard they belong to is never stored."""
+        for proc in list((getattr(self._pool, "_processes", None) or {}).values()):
+            proc.kill()
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)

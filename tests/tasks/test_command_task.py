@@ -277,3 +277,48 @@ def test_the_command_task_takes_every_policy_kind() -> None:
     from varisk_cli.tasks.command_task import CommandTask
 
     assert sorted(CommandTask.policy_kinds) == policy_kinds()
+
+
+@pytest.mark.slow
+def test_batches_on_dask_give_the_serial_trials(tmp_path: Path) -> None:
+    """algorithm.batch proposes two trials per decision; the Dask workers run them side by side
+    and each command is told its own trial index."""
+    import json
+
+    from varisk_cli.executors import DaskExecutor
+
+    data = yaml.safe_load(yaml.safe_dump(_fake_run(tmp_path, ["ok"]).to_dict()))
+    data["algorithm"] = {"name": "bo", "model": {"kind": "gp", "restarts": 1}, "batch": 2,
+                         "phases": [{"criterion": "random", "trials": 2}, {"criterion": "ei", "trials": 4}]}
+    cfg = _load(tmp_path, data)
+    serial = _table(execute(cfg, tmp_path / "serial").run_dir)
+    dask = DaskExecutor(2)
+    try:
+        distributed = _table(execute(cfg, tmp_path / "dask", executor=dask).run_dir)
+    finally:
+        dask.close()
+    _assert_same(serial, distributed)
+    assert list(serial["batch_size"][2:]) == [2, 2, 2, 2]
+    assert [json.loads(s)["env_trial"] for s in serial["rollout_info"]] == [str(i) for i in range(6)]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="process groups and PR_SET_PDEATHSIG: Linux")
+def test_a_second_ctrl_c_stops_a_pool_run_at_once(tmp_path: Path) -> None:
+    """Without killing the workers, the pool would first finish every chunk in flight (minutes)."""
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    _fake_run(tmp_path, ["pid"] * 4, timeout=120.0)
+    proc = _varisk("run", str(tmp_path / "fake.yaml"), "-q", "--workers", "2", env={**os.environ, "FAKE_SIM_PIDS": str(pids)})
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None and len(_pids(pids)) < 2:
+        time.sleep(0.05)
+    assert len(_pids(pids)) == 2, "the commands did not start"
+    time.sleep(0.2)
+    family = _descendants(proc.pid)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=20) == 130
+    assert _wait_dead(family, 10.0) == [], "processes outlived the stopped run"
+    assert RunStore.open(tmp_path / "results" / "fake").n_trials == 0
