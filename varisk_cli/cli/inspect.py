@@ -66,7 +66,8 @@ def ls(
     c = console()
     c.print(table, markup=False)
     c.print("failed episodes: the episode ran and failed (e.g. the robot fell; the cost is stored); errors: no cost "
-            "(a user function raised or returned NaN; `varisk show RUN --trial N` shows the error text)", markup=False)
+            "(a user function raised or returned NaN, a command failed or gave no answer; `varisk show RUN --trial N` "
+            "shows the error text)", markup=False)
     for b in broken:
         c.print(f"unreadable: {b['run']}: {b['error']}", markup=False)
 
