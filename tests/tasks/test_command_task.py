@@ -7,7 +7,10 @@ row (no cost, stderr kept) and the run completes; bad params are exit-2 errors n
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -107,8 +110,6 @@ def _fake_run(tmp_path: Path, modes: list[str], **params: Any) -> Any:
 
 
 def test_every_bad_answer_is_an_error_row_and_the_run_completes(tmp_path: Path) -> None:
-    import json
-
     modes = list(MODES)
     cfg = _fake_run(tmp_path, modes, horizon=2.5)
     store = RunStore.open(execute(cfg, tmp_path / "results" / "fake").run_dir)
@@ -138,12 +139,17 @@ def test_every_bad_answer_is_an_error_row_and_the_run_completes(tmp_path: Path) 
 
 def test_the_cost_comes_from_the_seed(tmp_path: Path) -> None:
     """A deterministic command replays a trial from its stored seed: the same seed, the same cost."""
-    import random
-
     cfg = _fake_run(tmp_path, ["ok"] * 3)
-    t = RunStore.open(execute(cfg, tmp_path / "results" / "fake").run_dir).trials()
+    store = RunStore.open(execute(cfg, tmp_path / "results" / "fake").run_dir)
+    t = store.trials()
     for x, seed, cost in zip(t["theta"][:, 0], t["seed"], t["cost"], strict=True):
         assert cost == (x - 0.3) ** 2 + 0.1 * random.Random(int(seed)).gauss(0.0, 1.0)
+    # the simulator's source is in the provenance, so `varisk diff` shows an edited one
+    prov = store.provenance()
+    assert json.loads(prov["command_files_sha256"]) == {
+        sys.executable: hashlib.sha256(Path(sys.executable).read_bytes()).hexdigest(),
+        str(FAKE): hashlib.sha256(FAKE.read_bytes()).hexdigest()}
+    assert prov["command_cwd"] == str(Path.cwd()) and prov["command_program"] == sys.executable
 
 
 def _alive(pid: int) -> bool:
@@ -283,8 +289,6 @@ def test_the_command_task_takes_every_policy_kind() -> None:
 def test_batches_on_dask_give_the_serial_trials(tmp_path: Path) -> None:
     """algorithm.batch proposes two trials per decision; the Dask workers run them side by side
     and each command is told its own trial index."""
-    import json
-
     from varisk_cli.executors import DaskExecutor
 
     data = yaml.safe_load(yaml.safe_dump(_fake_run(tmp_path, ["ok"]).to_dict()))

@@ -66,6 +66,8 @@ from varisk_cli.tasks.registry import register_task
 STDERR_TAIL = 2000
 #: Characters of the last stdout line kept when it was not a valid answer.
 STDOUT_TAIL = 500
+#: Largest argument file whose sha256 goes into the provenance.
+HASH_MAX_BYTES = 256 << 20
 #: Keys of the answer that are not cost terms.
 RESERVED = ("failed", "info")
 
@@ -208,11 +210,15 @@ class CommandTask(Task):
         hashes = {}
         for arg in self.params.argv:
             path = Path(self.cwd, arg)
-            if path.is_file():
-                try:
-                    hashes[arg] = hashlib.sha256(path.read_bytes()).hexdigest()
-                except OSError:
-                    hashes[arg] = "unreadable"
+            if not path.is_file():
+                continue
+            try:
+                if path.stat().st_size > HASH_MAX_BYTES:  # a data file or a huge binary: not read at every start
+                    hashes[arg] = f"not hashed: over {HASH_MAX_BYTES >> 20} MiB"
+                    continue
+                hashes[arg] = hashlib.sha256(path.read_bytes()).hexdigest()
+            except OSError:
+                hashes[arg] = "unreadable"
         return {"command_argv": json.dumps(list(self.params.argv)), "command_cwd": self.cwd,
                 "command_program": executable(self.params.argv[0], self.cwd) or "not found",
                 "command_files_sha256": json.dumps(hashes, sort_keys=True)}
