@@ -326,3 +326,16 @@ def test_a_second_ctrl_c_stops_a_pool_run_at_once(tmp_path: Path) -> None:
     assert proc.wait(timeout=20) == 130
     assert _wait_dead(family, 10.0) == [], "processes outlived the stopped run"
     assert RunStore.open(tmp_path / "results" / "fake").n_trials == 0
+
+
+def test_varisk_tasks_lists_the_command_task_with_its_params() -> None:
+    from typer.testing import CliRunner
+
+    from varisk_cli.cli.app import app
+
+    res = CliRunner().invoke(app, ["tasks", "--json"])
+    assert res.exit_code == 0, res.output
+    (row,) = [t for t in json.loads(res.output) if t["name"] == "command"]
+    assert set(row["params"]) == {"argv", "terms", "timeout", "cwd", "horizon"}
+    assert all(p["doc"] for p in row["params"].values())
+    assert row["params"]["timeout"]["default"] == "600.0"
