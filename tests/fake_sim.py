@@ -3,7 +3,7 @@
 ``python fake_sim.py MODE [MODE ...]``: trial i behaves as MODE[i mod len], evaluation rollouts
 (trial null) as ``ok``. Modes: ok (cost from the seed), failed (a failed episode with a cost),
 exit (status 3), signal (kills itself), sleep (outlives any short timeout), garbage, array,
-missing, unknown, nan, string, big (megabytes on stdout and stderr, then a good answer), bigexit
+missing, unknown, nan, string, hugeint, deep, big (megabytes on stdout and stderr, then a good answer), bigexit
 (megabytes on stderr, then status 1); for the process tests, each writes its pid (and its
 child's) as a file into $FAKE_SIM_PIDS: pid (then sleeps), spawn (starts a sleeping child, then
 sleeps), leave (starts a sleeping child, then answers and exits).
@@ -53,6 +53,10 @@ def main() -> int:
         print(json.dumps({"cost": 1.0, "energy": 2.0}))
     elif mode == "nan":
         print('{"cost": NaN}')
+    elif mode == "hugeint":
+        print('{"cost": 1' + "0" * 400 + "}")
+    elif mode == "deep":
+        print("[" * 100_000 + "]" * 100_000)
     elif mode == "string":
         print(json.dumps({"cost": "1.0"}))
     elif mode == "big":

@@ -94,7 +94,8 @@ MODES = {
     "ok": (False, ""), "exit": (True, "exited with status 3; stderr: boom"), "signal": (True, "killed by signal 9"),
     "sleep": (True, "did not finish within 3 s"), "garbage": (True, "not JSON"), "array": (True, "JSON list"),
     "missing": (True, "missing terms ['cost']"), "unknown": (True, "unknown keys ['energy']"),
-    "nan": (True, "'cost' is NaN"), "string": (True, "'cost' is \"1.0\""), "big": (False, ""), "failed": (False, ""),
+    "nan": (True, "'cost' is NaN"), "string": (True, "'cost' is \"1.0\""), "hugeint": (True, "not a finite number"),
+    "deep": (True, "not JSON"), "big": (False, ""), "failed": (False, ""),
     "bigexit": (True, "status 1; stderr: the last words"),
 }
 

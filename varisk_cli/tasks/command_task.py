@@ -131,7 +131,10 @@ def executable(name: str, cwd: str) -> str | None:
 def _real(value: Any) -> float | None:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         return None
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # an integer beyond float range (JSON has no limit)
+        return math.inf
 
 
 def _tail(data: bytes, n: int) -> str:
@@ -145,7 +148,7 @@ def parse_answer(stdout: bytes, terms: Sequence[str]) -> tuple[dict[str, float],
         return "the command printed nothing on stdout (expected a JSON object of its terms as the last line)"
     try:
         out = json.loads(lines[-1])
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: nested deeper than Python's stack
         return "the last line of stdout is not JSON"
     if not isinstance(out, dict):
         return f"the last line of stdout is JSON {type(out).__name__}, not an object of terms"
@@ -182,7 +185,7 @@ class CommandTask(Task):
     def resolve_params(cls, params: dict[str, Any]) -> dict[str, Any]:
         """Validation hook (`varisk_cli.config`): check every field, store ``cwd`` absolute."""
         out = dict(params)
-        out["cwd"] = str(Path(os.getcwd(), str(out.get("cwd") or ".")).expanduser().resolve())
+        out["cwd"] = str(Path(os.getcwd(), Path(str(out.get("cwd") or ".")).expanduser()).resolve())
         defaults = {f.name: f.default for f in fields(CommandParams)}
         why = _problem({**defaults, **out})
         if why is not None:
