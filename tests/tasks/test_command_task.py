@@ -340,3 +340,19 @@ def test_varisk_tasks_lists_the_command_task_with_its_params() -> None:
     assert set(row["params"]) == {"argv", "terms", "timeout", "cwd", "horizon"}
     assert all(p["doc"] for p in row["params"].values())
     assert row["params"]["timeout"]["default"] == "600.0"
+
+
+def test_direct_rollouts_and_a_command_that_ignores_its_input(tmp_path: Path) -> None:
+    """``rollout(theta, rng)`` (no stored seed) sends a seed drawn from the rng: the same generator
+    state, the same episode; a command may exit without reading stdin."""
+    from varisk_cli.policies.scalar import Scalar
+    from varisk_cli.seeding import rng_from_seed
+    from varisk_cli.tasks.command_task import CommandParams, CommandTask
+
+    policy = Scalar({"x": (0.0, 1.0)})
+    task = CommandTask(CommandParams(argv=(sys.executable, str(FAKE)), cwd=str(tmp_path)), policy)
+    a, b = task.rollout(np.array([0.4]), rng_from_seed(5)), task.rollout(np.array([0.4]), rng_from_seed(5))
+    assert a.terms == b.terms and a.info["env_trial"] == "" and a.info["cwd"] == str(tmp_path)
+    echo = CommandTask(CommandParams(argv=("sh", "-c", 'echo \'{"cost": 1.5}\''), cwd=str(tmp_path)), policy)
+    (r,) = echo.rollout_seeds(np.array([[0.4]]), [1], [0])
+    assert r.terms == {"cost": 1.5} and not r.failed
