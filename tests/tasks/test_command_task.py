@@ -352,7 +352,7 @@ def test_direct_rollouts_and_a_command_that_ignores_its_input(tmp_path: Path) ->
     policy = Scalar({"x": (0.0, 1.0)})
     task = CommandTask(CommandParams(argv=(sys.executable, str(FAKE)), cwd=str(tmp_path)), policy)
     a, b = task.rollout(np.array([0.4]), rng_from_seed(5)), task.rollout(np.array([0.4]), rng_from_seed(5))
-    assert a.terms == b.terms and a.info["env_trial"] == "" and a.info["cwd"] == str(tmp_path)
+    assert a.terms == b.terms and a.info["env_trial"] == "" and a.info["cwd"] == str(tmp_path.resolve())
     echo = CommandTask(CommandParams(argv=("sh", "-c", 'echo \'{"cost": 1.5}\''), cwd=str(tmp_path)), policy)
     (r,) = echo.rollout_seeds(np.array([[0.4]]), [1], [0])
     assert r.terms == {"cost": 1.5} and not r.failed
