@@ -155,7 +155,7 @@ class Run:
         self.store = store
 
     def __repr__(self) -> str:
-        return f"Run({str(self.path)!r}, {self.store.n_trials} trials, {self.attrs.get('status')})"
+        return f"Run({str(self.path)!r}, {self.store.n_trials} trials, {self.status})"
 
     @property
     def path(self) -> Path:
@@ -179,6 +179,24 @@ class Run:
     @property
     def provenance(self) -> dict[str, str]:
         return self.store.provenance()
+
+    @property
+    def status(self) -> str:
+        """running (a live process holds the run lock), interrupted (stored running, no live
+        writer: continue with `resume_command`), complete, failed, or waiting (an external run
+        between asks)."""
+        return self.store.status()
+
+    @property
+    def resume_command(self) -> str:
+        """The `varisk run ... --resume` that continues this run."""
+        return self.store.resume_command()
+
+    @property
+    def extensions(self) -> list[dict[str, Any]]:
+        """Each extension of the run (`--resume` with more trials in the last phase): budget
+        before and after, trials, selections and end-of-run steps at that moment, time, command."""
+        return list(json.loads(str(self.attrs.get("extensions", "[]"))))
 
     @property
     def theta_names(self) -> list[str]:
@@ -273,7 +291,7 @@ def diff_runs(a: RunStore, b: RunStore) -> dict[str, Any]:
 
     ca = {k: json.loads(v) for k, v in flatten(yaml.safe_load(a.config_yaml) or {}).items()}
     cb = {k: json.loads(v) for k, v in flatten(yaml.safe_load(b.config_yaml) or {}).items()}
-    side = [{"run": str(s.dir), "name": s.attrs.get("name"), "status": s.attrs.get("status"), "n_trials": s.n_trials,
+    side = [{"run": str(s.dir), "name": s.attrs.get("name"), "status": s.status(), "n_trials": s.n_trials,
              "created": s.attrs.get("created"), "config_hash": s.attrs.get("config_hash"),
              "extensions": json.loads(str(s.attrs.get("extensions", "[]")))} for s in (a, b)]
     return {"runs": side, "config": rows(ca, cb), "provenance": rows(a.provenance(), b.provenance())}

@@ -20,16 +20,18 @@ def _summary(store: Any) -> dict[str, Any]:
     finite = cost[np.isfinite(cost)]
     best = int(np.nanargmin(cost)) if finite.size else None
     a = store.attrs
+    status = store.status()
+    resume = {"resume": store.resume_command()} if status == "interrupted" else {}
     return {
         "run": str(store.dir), "name": a.get("name"), "task": a.get("task"), "algorithm": a.get("algorithm"),
-        "status": a.get("status"), "created": a.get("created"), "seed": int(a.get("seed", 0)),
+        "status": status, "created": a.get("created"), "seed": int(a.get("seed", 0)),
         "n_trials": store.n_trials, "failed": int(np.sum(t["failed"])), "diverged": int(np.sum(t["diverged"])),
         # a failed episode has a cost (the robot fell); a failed call has none (the function raised)
         "failed_episodes": int(np.sum(np.asarray(t["failed"], dtype=bool) & np.isfinite(cost))),
         "errors": int(np.sum(np.asarray(t["failed"], dtype=bool) & ~np.isfinite(cost))),
         "best_trial": best, "best_cost": float(cost[best]) if best is not None else None,
         "best_theta": dict(zip(store.theta_names, map(float, t["theta"][best]), strict=True)) if best is not None else None,
-        "selections": store.selection_ids(), "evaluations": store.evaluation_ids(),
+        "selections": store.selection_ids(), "evaluations": store.evaluation_ids(), **resume,
     }
 
 
@@ -68,6 +70,9 @@ def ls(
     c.print("failed episodes: the episode ran and failed (e.g. the robot fell; the cost is stored); errors: no cost "
             "(a user function raised or returned NaN, a command failed or gave no answer; `varisk show RUN --trial N` "
             "shows the error text)", markup=False)
+    for r in rows:
+        if r["status"] == "interrupted":
+            c.print(f"interrupted: {r['run']} (no process is writing it); continue with: {r['resume']}", markup=False)
     for b in broken:
         c.print(f"unreadable: {b['run']}: {b['error']}", markup=False)
 

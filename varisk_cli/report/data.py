@@ -31,7 +31,7 @@ def trial_summary(store: RunStore) -> dict[str, Any]:
     a = store.attrs
     return {
         "name": a.get("name"), "run": str(store.dir), "task": a.get("task"), "algorithm": a.get("algorithm"),
-        "status": a.get("status"), "n_trials": len(cost), "failed": int(np.sum(t["failed"])),
+        "status": store.status(), "n_trials": len(cost), "failed": int(np.sum(t["failed"])),
         "diverged": int(np.sum(t["diverged"])), "theta_names": store.theta_names, "weights": store.weights,
         "best": None if best is None else {"trial": best, "cost": float(cost[best]),
                                            "theta": dict(zip(store.theta_names, map(float, t["theta"][best]), strict=True))},

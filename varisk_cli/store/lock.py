@@ -14,6 +14,11 @@ leaves a run locked:
   a selection while a run appends shards. It is never removed.
 
 A second writer waits up to ``wait`` seconds for the lock, then stops with a message (exit 2).
+
+Readers ask `run_lock_held` whether a live process holds a run's lock (what tells a run that is
+``running`` from one that was interrupted); it probes with a shared ``flock`` for an instant and
+never writes the file, and a writer refused during that instant retries (the file then names a
+dead holder, see `_dead_holder`).
 """
 
 from __future__ import annotations
@@ -88,6 +93,40 @@ def _legacy_holder(info: dict[str, Any] | None) -> bool:
     return start is None or start <= since + 1.0
 
 
+def _dead_holder(info: dict[str, Any] | None) -> bool:
+    """The file names a process on this host that is gone: whoever blocked the flock is a reader's
+    `run_lock_held` probe (or a holder between its flock and writing its info), not that process."""
+    if not info or info.get("host") != socket.gethostname():
+        return False
+    try:
+        return not _alive(int(info.get("pid", 0)))
+    except (TypeError, ValueError):
+        return False
+
+
+def run_lock_held(path: Path) -> bool:
+    """Whether a live process holds the run lock ``path`` (``<run>/.lock``), without taking it.
+
+    A shared ``flock`` probe (released at once; a missing file is never created), plus the one
+    holder `RunLock` respects without a ``flock``: a live local writer that predates ``flock``.
+    """
+    try:
+        fd = os.open(str(path), os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        except OSError:
+            return False
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return _legacy_holder(_read_info(fd))
+    finally:
+        os.close(fd)
+
+
 def _describe(info: dict[str, Any] | None) -> str:
     if not info or info.get("unreadable"):
         return "another process"
@@ -159,7 +198,7 @@ class RunLock:
             if info and info.get("retry"):
                 continue
             now = time.monotonic()
-            named = info is not None and not info.get("unreadable")
+            named = info is not None and not info.get("unreadable") and not _dead_holder(info)
             if now >= deadline and (named or now >= deadline + INFO_SETTLE_S):
                 waited = f" (waited {self.wait:g} s)" if self.wait else ""
                 raise UserError(

@@ -19,12 +19,13 @@ import numpy as np
 from varisk_cli.algorithms.base import History
 from varisk_cli.errors import UserError
 from varisk_cli.store import hdf5
-from varisk_cli.store.lock import IndexLock
+from varisk_cli.store.lock import IndexLock, run_lock_held
 from varisk_cli.store.schema import (
     END_STEPS,
     EVALUATIONS,
     INDEX,
     INDEX_LOCK,
+    LOCK,
     MODELS,
     QUARANTINE,
     SCHEMA_NAME,
@@ -142,6 +143,43 @@ class RunStore:
         if self._attrs_only is not None:
             return dict(self._attrs_only)
         return dict(self.index()["attrs"])
+
+    def status(self) -> str:
+        """The run's status as every reader shows it: the stored one, except that a stored
+        ``running`` with no live process holding the run lock reads ``interrupted`` (its writer
+        was stopped: Ctrl-C, kill -9, a crash). Other stored states (``complete``, ``failed``,
+        ``waiting`` between the asks of an external run) are shown as stored."""
+        stored = str(self.attrs.get("status", ""))
+        if stored != "running":
+            return stored
+        if run_lock_held(self.dir / LOCK):
+            return "running"
+        # A writer sets its final status before it lets the lock go: read it again, so a run
+        # that finished between the two reads is not called interrupted.
+        if self._attrs_only is None:
+            self._index = None
+        again = str(self.attrs.get("status", ""))
+        return "interrupted" if again == "running" else again
+
+    def resume_command(self) -> str:
+        """The command that continues this run: the last `varisk run` that wrote it (an
+        extension's, else the first one's), with ``--resume``; else one built from the stored
+        config file and overrides."""
+        import shlex
+
+        ext = json.loads(str(self.attrs.get("extensions", "[]")))
+        prov = self.provenance()
+        for command in ([e.get("command", "") for e in reversed(ext)] + [prov.get("command", "")]):
+            try:
+                argv = shlex.split(str(command))
+            except ValueError:
+                continue
+            if len(argv) >= 3 and Path(argv[0]).name == "varisk" and argv[1] == "run":
+                argv = ["varisk", *[a for a in argv[1:] if a not in ("--force", "--resume")], "--resume"]
+                return shlex.join(argv)
+        overrides = json.loads(prov.get("overrides", "[]")) if prov.get("overrides") else []
+        return shlex.join(["varisk", "run", prov.get("config_file", "CONFIG"), *map(str, overrides),
+                           "--out", str(self.dir), "--resume"])
 
     def end_steps(self) -> dict[str, Any]:
         """The end-of-run steps done so far: step name -> id of what it stored, or "skipped"."""
