@@ -139,10 +139,10 @@ def resolve(ref: Reference | Any, field: str, base_dir: str | Path | None = None
     kappas = np.atleast_1d(np.asarray(sel.get("kappa", [math.nan] * len(thetas)), dtype=float))
     criteria = _criteria(sel.get("criterion", ""), len(thetas))
     row = _pick_row(ref, kappas, field)
-    cfg = yaml.safe_load(store.config_yaml)
-    from varisk_cli.config import parse
-
-    resolved = parse(cfg).to_dict()
+    # The stored config is the resolved one (every default filled in, validated when the run
+    # started), so its task and policy are read as they are; validating them again here would
+    # make this module, which config.py calls, call config.py back.
+    resolved = yaml.safe_load(store.config_yaml) or {}
     return StoredPolicy(run=str(path.resolve()), selection=ref.selection, row=row, kappa=float(kappas[row]),
                         criterion=criteria[row], label=str(sel.get("label", "")), theta=thetas[row].copy(),
                         task=str(resolved["task"]["name"]), policy=dict(resolved["policy"]),

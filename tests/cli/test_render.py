@@ -85,6 +85,9 @@ def test_render_refuses_runs_that_are_not_mujoco_tasks(tmp_path: Path) -> None:
     assert _run("run", str(cfg), "-q")[0] == 0
     code, out = _run("render", str(tmp_path / "results" / "t"), "--trial", "0")
     assert code == 2 and "not a MuJoCo task" in out
+    text = " ".join(out.split())  # every task that renders is named, the lift's too
+    for task in ("ubot_impact", "ubot_variable_risk", "ubot_brace", "ubot_switch", "ubot_lift"):
+        assert task in text
 
 
 def test_render_rejects_a_trial_that_does_not_exist(ubot_run: Path) -> None:

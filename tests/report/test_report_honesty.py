@@ -93,8 +93,8 @@ def test_axis_labels_carry_the_policys_units() -> None:
 def test_a_pick_where_only_the_models_ignorance_is_large_is_flagged() -> None:
     """Trials only in x < 0.3 of a smooth, low-noise cost; at x = 1 the predicted variance is the
     latent c*² (the model does not know the mean there), at a trial it is the noise."""
-    from varisk_cli.algorithms._modelling import fit_model
     from varisk_cli.factory import make_policy
+    from varisk_cli.modelling import fit_model
     from varisk_cli.scaling import UnitBox
 
     policy = make_policy({"kind": "scalar", "bounds": {"x": [0.0, 1.0]}, "settings": {}})

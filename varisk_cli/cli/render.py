@@ -30,7 +30,7 @@ def command(
     """
     gl = os.environ.setdefault("MUJOCO_GL", "egl")
     try:
-        from varisk_cli.report.filmstrip import render_trial
+        from varisk_cli.report.render import render_trial
     except RuntimeError as err:  # mujoco refuses to import with an unknown MUJOCO_GL
         raise UserError("MUJOCO_GL", str(err), "set MUJOCO_GL=egl (or osmesa for software rendering)", gl) from None
 
