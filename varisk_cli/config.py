@@ -15,6 +15,7 @@ Every failure becomes a `ConfigError` (a `UserError`): field path, message, valu
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import hashlib
 import json
 import math
@@ -27,7 +28,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
 
-from varisk_cli.errors import UserError
+from varisk_cli.errors import UserError, did_you_mean
 
 NAME_RE = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
 #: Longest run name: a folder name (most file systems allow 255 bytes) with room for suffixes.
@@ -222,21 +223,63 @@ class ExperimentConfig(_Strict):
 # Loading
 
 
+def _model_at(path: Sequence[Any], model: Any = None) -> Any:
+    """The pydantic model class whose fields a config location ``path`` holds (or None)."""
+    import types
+    import typing
+
+    model = model or ExperimentConfig
+    for part in path:
+        if not (isinstance(model, type) and issubclass(model, BaseModel)):
+            return None
+        if isinstance(part, int):
+            continue
+        field = model.model_fields.get(str(part))
+        if field is None:
+            return None
+        model = field.annotation
+        while typing.get_origin(model) in (list, typing.Union, types.UnionType):  # list[X], X | None
+            model = next((a for a in typing.get_args(model) if a is not type(None)), None)
+    return model if isinstance(model, type) and issubclass(model, BaseModel) else None
+
+
 def _problems_from(err: ValidationError, prefix: str = "") -> list[UserError]:
-    out = []
-    for e in err.errors():
-        loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-after"))
+    errors = err.errors()
+    # A misspelt required key shows as "missing" (and, in a strict section, as an extra key too):
+    # it is said once, as the typo with the key it stands for.
+    typos: dict[tuple[Any, ...], str] = {}  # location of the misspelt key -> the key it stands for
+    for e in errors:
+        if e["type"] == "missing" and isinstance(e.get("input"), dict):
+            model = _model_at(e["loc"][:-1])
+            for key in e["input"]:
+                if (model is None or key not in model.model_fields) and did_you_mean(str(key), [str(e["loc"][-1])]):
+                    typos[(*e["loc"][:-1], key)] = str(e["loc"][-1])
+    covered = {(*t[:-1], v) for t, v in typos.items()}
+    out: list[UserError] = []
+    said: set[str] = set()
+    for e in errors:
+        loc_t = tuple(p for p in e["loc"] if not str(p).startswith("function-after"))
+        if e["type"] == "missing" and loc_t in covered:
+            continue
+        loc = ".".join(str(p) for p in loc_t)
         field = f"{prefix}{loc}" if loc else prefix.rstrip(".") or "config"
-        msg = e["msg"]
-        fix = "remove it or check its spelling" if e["type"] == "extra_forbidden" else "correct the value"
+        msg, fix = e["msg"], "add it" if e["type"] == "missing" else "correct the value"
         if e["type"] == "extra_forbidden":
-            msg = "unknown key"
-        if e["type"] == "missing":
-            fix = "add it"
+            model = _model_at(loc_t[:-1])
+            known = sorted(model.model_fields) if model else []
+            meant = typos.get(loc_t) or next(iter(difflib.get_close_matches(str(loc_t[-1]), known, n=1, cutoff=0.7)), None)
+            msg = f"unknown key {str(loc_t[-1])!r}" + (f" — did you mean {meant!r}?" if meant else "")
+            fix = (f"rename it to {meant}" if meant else
+                   f"remove it; the keys here: {', '.join(known)}" if known else "remove it or check its spelling")
         value = e.get("input") if e["type"] not in ("missing", "extra_forbidden") else None
-        if isinstance(value, dict):
-            value = None
-        out.append(UserError(field, msg, fix, value))
+        if field not in said:
+            said.add(field)
+            out.append(UserError(field, msg, fix, None if isinstance(value, dict) else value))
+    for loc_t, meant in typos.items():  # a section that allows other keys (a phase) raised no extra-key error
+        field = prefix + ".".join(str(p) for p in loc_t)
+        if field not in said:
+            said.add(field)
+            out.append(UserError(field, f"unknown key {str(loc_t[-1])!r} — did you mean {meant!r}?", f"rename it to {meant}"))
     return out
 
 
@@ -296,6 +339,11 @@ def _load_yaml_text(text: str) -> Any:
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """Parse a YAML config file into a dict (errors name the file and line)."""
     p = Path(path)
+    if p.is_dir():
+        inside = sorted(x.name for x in p.glob("*.y*ml"))[:5]
+        raise UserError("CONFIG", f"{p} is a folder, not a config file",
+                        "give the path of a YAML config" + (f", e.g. {p / inside[0]} (it holds {', '.join(inside)})" if inside
+                                                            else " (see configs/)"))
     if not p.is_file():
         raise UserError("CONFIG", f"no such config file: {p}", "give the path of a YAML config (see configs/)")
     try:
@@ -369,7 +417,8 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
                                                    "task.params.damage"}
                 if part not in node and not (last and open_map):
                     known = ", ".join(sorted(node)) or "none"
-                    raise UserError(key, f"the config has no key {where!r}", f"known keys here: {known}")
+                    raise UserError(key, f"the config has no key {where!r}{did_you_mean(part, node)}",
+                                    f"known keys here: {known}")
                 if last:
                     node[part] = value
                 else:
@@ -410,7 +459,7 @@ def _check_settings(field: str, given: Mapping[str, Any], doc: Mapping[str, tupl
     for key, value in given.items():
         if key not in doc:
             known = ", ".join(sorted(doc)) or "none"
-            problems.append(UserError(f"{field}.{key}", "unknown key", f"known keys: {known}"))
+            problems.append(UserError(f"{field}.{key}", f"unknown key {key!r}{did_you_mean(key, doc)}", f"known keys: {known}"))
             continue
         default = doc[key][0]
         checked, why = _check_like(value, default)
@@ -461,7 +510,8 @@ def _task_params(cfg: ExperimentConfig, task_cls: Any, problems: list[UserError]
     for key, value in cfg.task.params.items():
         if key not in fields:
             known = ", ".join(sorted(fields)) or "none"
-            problems.append(UserError(f"task.params.{key}", f"unknown parameter of task {cfg.task.name!r}", f"known parameters: {known}"))
+            problems.append(UserError(f"task.params.{key}", f"unknown parameter {key!r} of task {cfg.task.name!r}{did_you_mean(key, fields)}",
+                                      f"known parameters: {known}"))
             continue
         try:
             checked = TypeAdapter(hints.get(key, Any)).validate_python(value, strict=isinstance(value, str) and hints.get(key) in (float, int))

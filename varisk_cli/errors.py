@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 
 class UserError(Exception):
     """An input the user can fix: a config field, a CLI argument, a run folder.
@@ -29,10 +31,18 @@ class UserError(Exception):
         if self.value is not None:
             text += f" (got {self.value!r})"
         if self.fix:
-            text += f". {self.fix[0].upper()}{self.fix[1:]}"
+            text += f"{' ' if text.endswith('?') else '. '}{self.fix[0].upper()}{self.fix[1:]}"
             if not text.endswith((".", "!", "?", ")")):
                 text += "."
         return text
+
+
+def did_you_mean(given: str, known: Iterable[str]) -> str:
+    """`` — did you mean 'x'?`` for the known name closest to a misspelt ``given`` (difflib), else ""."""
+    import difflib
+
+    close = difflib.get_close_matches(str(given), [str(k) for k in known], n=1, cutoff=0.7)
+    return f" — did you mean {close[0]!r}?" if close else ""
 
 
 class InfeasibleTheta(UserError):

@@ -16,7 +16,7 @@ import numpy as np
 from scipy import optimize as sopt
 
 from varisk_cli import criteria
-from varisk_cli.errors import ModelError, UserError
+from varisk_cli.errors import ModelError, UserError, did_you_mean
 from varisk_cli.models.base import Moments
 from varisk_cli.policies.base import Policy
 from varisk_cli.scaling import UnitBox
@@ -136,11 +136,19 @@ def build_model(settings: Mapping[str, Any], rng: np.random.Generator | None = N
     Raises:
         UserError: an unknown kind or a setting the model does not take.
     """
-    from varisk_cli.models import make_model
+    from varisk_cli.models import make_model, model_kinds, model_settings
 
     opts = {k: tuple(v) if k.endswith("_prior") and isinstance(v, list) else v
             for k, v in settings.items() if k != "kind"}
     kind = str(settings.get("kind", "vhgp"))
+    if kind not in model_kinds():
+        raise UserError("algorithm.model.kind", f"unknown model kind {kind!r}{did_you_mean(kind, model_kinds())}",
+                        f"known kinds: {', '.join(model_kinds())}")
+    known = model_settings(kind)
+    for key in opts:
+        if key not in known:
+            raise UserError(f"algorithm.model.{key}", f"the {kind} model has no setting {key!r}{did_you_mean(key, known)}",
+                            f"its settings: kind, {', '.join(known)}")
     try:
         return make_model(kind, **opts, random_state=rng)
     except (ModelError, TypeError, ValueError) as err:

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from varisk_cli.cli.app import app
 
-from helpers import write_config
+from helpers import REPO, write_config
 
 runner = CliRunner()
 
@@ -62,3 +62,55 @@ def test_ls_counts_failed_episodes_and_errors_apart(tmp_path: Path) -> None:
 def test_shell_completion_is_offered() -> None:
     res = runner.invoke(app, ["--help"])
     assert "--install-completion" in res.output
+
+
+def _varisk(*args: str, cwd: Path | None = None) -> tuple[int, str]:
+    """The real command line (click's own usage errors happen before CliRunner's app is called)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "varisk_cli", *args], capture_output=True, text=True, timeout=120,
+                          cwd=cwd or REPO)
+    return proc.returncode, proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize("changes,expect", [
+    # a misspelt required key: the typo and the key it stands for, once (not "criterion: Field required")
+    ({"algorithm": {"name": "random", "phases": [{"critrion": "random", "trials": 2}]}},
+     "algorithm.phases.0.critrion: unknown key 'critrion' — did you mean 'criterion'? Rename it to criterion."),
+    ({"evaluation": {"critrion": "cb"}}, "evaluation.critrion: unknown key 'critrion' — did you mean 'criterion'?"),
+    ({"task": {"nme": "synthetic_two_minima"}}, "task.nme: unknown key 'nme' — did you mean 'name'?"),
+    ({"executr": {"workers": 2}}, "executr: unknown key 'executr' — did you mean 'executor'?"),
+    ({"zzz": 1}, "zzz: unknown key 'zzz'. Remove it; the keys here: algorithm, cost, evaluation,"),
+    ({"task": {"name": "synthetic_two_minima", "params": {"noise_scal": 1.0}}},
+     "task.params.noise_scal: unknown parameter 'noise_scal' of task 'synthetic_two_minima' — did you mean 'noise_scale'?"),
+    ({"algorithm": {"name": "vbo", "model": {"kind": "vhgp", "restart": 3},
+                    "phases": [{"criterion": "random", "trials": 2}, {"criterion": "ei", "trials": 1}]}},
+     "algorithm.model.restart: the vhgp model has no setting 'restart' — did you mean 'restarts'? Its settings: kind, restarts,"),
+    ({"algorithm": {"name": "vbo", "model": {"kind": "vhpg"}, "phases": [{"criterion": "random", "trials": 2}]}},
+     "algorithm.model.kind: unknown model kind 'vhpg' — did you mean 'vhgp'?"),
+])
+def test_a_typo_is_named_with_what_it_stands_for(tmp_path: Path, changes: dict, expect: str) -> None:
+    res = runner.invoke(app, ["validate", str(write_config(tmp_path, **changes))])
+    text = " ".join(res.output.split())
+    assert res.exit_code == 2 and expect in text and "Field required" not in text and "__init__" not in text
+    assert text.count("error:") == 1 and "problem(s)" not in text
+
+
+def test_a_folder_given_as_the_config_says_so(tmp_path: Path) -> None:
+    write_config(tmp_path)
+    res = runner.invoke(app, ["validate", str(tmp_path)])
+    text = " ".join(res.output.split())
+    assert res.exit_code == 2 and f"{tmp_path} is a folder, not a config file" in text and "t.yaml" in text
+
+
+@pytest.mark.parametrize("args,expect", [
+    (["reselect", "results/x", "--kappa"], "error: Option '--kappa' requires an argument."),
+    (["run", "configs/quickstart.yaml", "--workers", "abc"], "error: Invalid value for '--workers':"),
+    (["nosuch"], "error: No such command 'nosuch'."),
+    (["run"], "error: Missing argument 'config'."),
+])
+def test_command_line_usage_errors_are_one_line(args: list[str], expect: str) -> None:
+    code, out = _varisk(*args)
+    assert code == 2 and out.startswith(expect) and out.count("\n") == 1, out
+    assert "╭" not in out and "Traceback" not in out

@@ -42,4 +42,22 @@ app.command("algorithms")(inspect.algorithms)
 
 
 def main() -> None:
-    app()
+    """Run the app; a usage error of the command line (a missing option value, `--workers abc`,
+    an unknown command) is one line on standard error with exit 2, like every other varisk
+    error, instead of click's framed box."""
+    import sys
+
+    try:
+        code = app(standalone_mode=False)
+    except typer.Abort:
+        print("Aborted!", file=sys.stderr)
+        sys.exit(1)
+    except typer.TyperException as exc:  # click's errors (typer vendors click)
+        if type(exc).__name__ == "NoArgsIsHelpError":  # `varisk` alone: the help, as before
+            exc.show()  # type: ignore[attr-defined]
+        else:
+            ctx = getattr(exc, "ctx", None)
+            where = f" (see `{ctx.command_path} --help`)" if ctx is not None else ""
+            print(f"error: {' '.join(exc.format_message().split())}{where}", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    sys.exit(code if isinstance(code, int) else 0)

@@ -13,7 +13,7 @@ from varisk_cli.models.vhgp import VHGP
 Model = GP | VHGP
 _KINDS: dict[str, type[GP] | type[VHGP]] = {"gp": GP, "vhgp": VHGP}
 
-__all__ = ["GP", "VHGP", "Model", "Moments", "make_model", "model_from_state"]
+__all__ = ["GP", "VHGP", "Model", "Moments", "make_model", "model_from_state", "model_kinds", "model_settings"]
 
 
 def make_model(kind: str, **settings: Any) -> Model:
@@ -21,6 +21,19 @@ def make_model(kind: str, **settings: Any) -> Model:
     if kind not in _KINDS:
         raise ModelError(f"unknown model kind {kind!r}; choose one of {sorted(_KINDS)}")
     return _KINDS[kind](**settings)
+
+
+def model_kinds() -> list[str]:
+    """The model kinds `make_model` builds."""
+    return sorted(_KINDS)
+
+
+def model_settings(kind: str) -> list[str]:
+    """The settings (constructor keywords) a model of ``kind`` takes, besides ``random_state``."""
+    import inspect
+
+    params = inspect.signature(_KINDS[kind].__init__).parameters
+    return [n for n, p in params.items() if p.kind is p.KEYWORD_ONLY and n != "random_state"]
 
 
 def model_from_state(state: Mapping[str, Any]) -> Model:
