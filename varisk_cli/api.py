@@ -83,35 +83,30 @@ def _as_table(cols: dict[str, Array]) -> Any:
 
 def selection_records(store: RunStore) -> list[dict[str, Any]]:
     """One record per (stored selection, κ): ``selection`` id, ``label``, ``criterion``,
-    ``kappa``, ``theta`` {name: value}, ``pred_mean``, ``pred_sd``, ``weights``, ``local``."""
-    rows = []
-    for sid in store.selection_ids():
-        sel = store.selection(sid)
-        theta = np.atleast_2d(np.asarray(sel.get("theta", np.zeros((0, len(store.theta_names)))), dtype=float))
-        kappa = np.atleast_1d(np.asarray(sel.get("kappa", np.full(len(theta), np.nan)), dtype=float))
-        crit = sel.get("criterion", "")
-        crits = json.loads(crit) if isinstance(crit, str) and crit.startswith("[") else [crit] * len(theta)
-        w = sel.get("weights")
-        weights = json.loads(w) if isinstance(w, str) and w else dict(store.weights)
-        for i in range(len(theta)):
-            rows.append({"selection": sid, "label": str(sel.get("label", "")), "criterion": str(crits[i]),
-                         "kappa": float(kappa[i]), "theta": dict(zip(store.theta_names, map(float, theta[i]), strict=True)),
-                         "pred_mean": float(np.atleast_1d(sel.get("pred_mean", [np.nan]))[i]),
-                         "pred_sd": float(np.atleast_1d(sel.get("pred_sd", [np.nan]))[i]),
-                         "weights": weights, "local": bool(sel.get("local", False))})
-    return rows
+    ``kappa``, ``theta`` {name: value}, ``pred_mean``, ``pred_sd``, ``value`` (the criterion at
+    θ*), ``what`` (criterion with κ, α, spread), ``fitted_on`` (trials), ``weights`` (the full
+    weights its costs were under), ``changed_weights`` (those that differ from the run's),
+    ``stale`` (the run has more trials than when it was made), ``extrapolates``, ``local``,
+    ``text`` (all in one line)."""
+    from varisk_cli.report.data import selection_rows
+
+    return [{**{k: v for k, v in r.items() if k not in ("weights", "weights_used")},
+             "weights": r["weights_used"], "changed_weights": r["weights"]} for r in selection_rows(store)]
 
 
 def reselect_record(store: RunStore, sid: int, *, criterion: str, local: bool,
                     weights: Mapping[str, float] | None = None) -> dict[str, Any]:
     """What `varisk reselect --json` prints for the stored selection ``sid``."""
+    from varisk_cli.selection import describe
+
     sel = store.selection(sid)
-    theta = np.atleast_2d(np.asarray(sel["theta"], dtype=float))
-    rows = [{"kappa": float(k), "theta": dict(zip(store.theta_names, map(float, theta[i]), strict=True)),
-             "pred_mean": float(np.atleast_1d(sel["pred_mean"])[i]), "pred_sd": float(np.atleast_1d(sel["pred_sd"])[i])}
-            for i, k in enumerate(np.atleast_1d(sel["kappa"]))]
+    usable = int(np.isfinite(np.asarray(store.trials()["cost"], dtype=float)).sum())
+    keep = ("kappa", "theta", "pred_mean", "pred_sd", "value", "what", "fitted_on", "extrapolates")
+    rows = [{k: r[k] for k in keep} for r in describe(sel, store.theta_names, run_trials=store.n_trials,
+                                                      usable_now=usable, run_weights=store.weights)]
     out: dict[str, Any] = {"selection": sid, "run": str(store.dir), "criterion": criterion, "local": local,
-                           "weights": store.weights | dict(weights or {}), "rows": rows}
+                           "weights": store.weights | dict(weights or {}), "n_trials": store.n_trials,
+                           "fitted_on": int(sel.get("n_data", 0)), "rows": rows}
     if local:  # the neighbourhood Alg. 4 used (``--widen`` may have enlarged it)
         out["radius"] = float(sel.get("radius", math.nan))
         out["n_data"] = int(sel.get("n_data", 0))

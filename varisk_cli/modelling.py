@@ -329,3 +329,44 @@ def to_feasible_theta(policy: Policy, u: Array) -> Array:
     if policy.violation(theta):
         theta = project_feasible(policy, theta)
     return theta
+
+
+#: A pick is flagged as extrapolated when it lies farther than this many length-scales (ℓ_f,
+#: unit-scaled) from every trial the model saw, or when more than this share of its predicted
+#: variance V_q is the latent c*² — the model's uncertainty about the mean, not cost noise. At a
+#: trial c*² stays below the noise variance, so the share is below 1/2 there; a CB pick with κ < 0
+#: in an untried corner (pendulum, 23 trials: 0.96 ℓ from the nearest trial) has 0.98.
+EXTRAPOLATION_LENGTHSCALES = 1.0
+LATENT_SHARE = 0.5
+
+
+def extrapolation(model: Any, X_fit: Array, x_unit: Array) -> list[dict[str, Any]]:
+    """Whether the model extrapolates at each x_unit (M, D) given its data X_fit (N, D), unit space.
+
+    Per point: ``distance`` (‖(x* − x_i)/ℓ_f‖ to the nearest data point), ``latent_share``
+    (c*²/V_q, eq. 4.10), ``prior_share`` (c*² over the latent variance far from all data),
+    ``flag`` and ``why`` (text; thresholds `EXTRAPOLATION_LENGTHSCALES`, `LATENT_SHARE`).
+    """
+    x = np.atleast_2d(np.asarray(x_unit, dtype=float))
+    X = np.atleast_2d(np.asarray(X_fit, dtype=float))
+    if x.shape[0] == 0:
+        return []
+    dim = x.shape[1]
+    ls = np.asarray(getattr(model, "lengthscales_", np.ones(dim)), dtype=float).reshape(-1)
+    d = (np.sqrt((((x[:, None, :] - X[None, :, :]) / ls) ** 2).sum(axis=2)).min(axis=1) if X.shape[0]
+         else np.full(len(x), np.inf))
+    prior_c2 = float(model.moments(np.full((1, dim), 1e3)).c2[0])
+    m = model.moments(x)
+    c2 = np.maximum(np.asarray(m.c2, dtype=float), 0.0)
+    latent = c2 / np.maximum(np.asarray(m.var, dtype=float), 1e-300)
+    share = c2 / prior_c2 if prior_c2 > 0 else np.zeros(len(x))
+    out = []
+    for i in range(len(x)):
+        why = []
+        if d[i] > EXTRAPOLATION_LENGTHSCALES:
+            why.append(f"{d[i]:.2g} length-scales from the nearest trial")
+        if latent[i] > LATENT_SHARE:
+            why.append(f"{100 * latent[i]:.0f} % of its predicted variance is the model's uncertainty about the mean (c*²)")
+        out.append({"distance": float(d[i]), "latent_share": float(latent[i]), "prior_share": float(share[i]),
+                    "flag": bool(why), "why": "; ".join(why)})
+    return out

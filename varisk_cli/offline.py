@@ -101,6 +101,10 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
                           radius=radius, starts=starts, rng=rng, alpha=alpha, spread=spread, widen=widen)
     record = {
         "label": label,
+        "n_trials": len(history),  # the run's size when selected: later trials make it stale
+        "row_labels": json.dumps([s.label for s in selections]),
+        "value": np.array([s.value for s in selections], dtype=float),
+        "extrapolates": json.dumps([s.extrapolates for s in selections]),
         "criterion": json.dumps([s.criterion for s in selections]),
         "kappa": np.array([s.kappa for s in selections], dtype=float),
         "theta": np.array([np.asarray(s.theta, dtype=float) for s in selections]),

@@ -449,7 +449,7 @@ def _finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Ex
     if "final" not in steps:
         final = algorithm.finalize(history, proposal_rng(cfg.seed, len(history) + 1))
         if final:
-            store.add_selection(_selection_record("final", final, store.weights), step="final")
+            store.add_selection(_selection_record("final", final, store.weights) | {"n_trials": len(history)}, step="final")
         else:
             store.mark_step("final", "skipped")
         _STOP.check()

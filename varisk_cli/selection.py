@@ -32,6 +32,7 @@ from varisk_cli.modelling import (
     check_criterion,
     criterion_params,
     criterion_values,
+    extrapolation,
     fit_model,
     optimize_criterion,
     predictive,
@@ -64,6 +65,8 @@ class Selection:
         mean_share: the fitted model's mean share of the costs' spread (`varisk_cli.models.check`):
             below `FLAT_MEAN` the model calls the costs' differences noise and the pick follows the
             predicted spread alone.
+        value: the criterion at θ* (e.g. the CVaR_α or CB value, cost units; NaN where unknown).
+        extrapolates: why the model extrapolates at θ* (`modelling.extrapolation`), "" where it does not.
     """
 
     label: str
@@ -78,6 +81,8 @@ class Selection:
     n_data: int
     weights: dict[str, float] = field(default_factory=dict)
     mean_share: float = math.nan
+    value: float = math.nan
+    extrapolates: str = ""
 
 
 def reweighted_cost(history: History, weights: Mapping[str, float]) -> Array:
@@ -223,6 +228,8 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
                                   center=ctr_u, radius=rad)
         th = to_feasible_theta(policy, u)
         mean, sd = predictive(model, box.to_unit(th)[None])
+        value = float(criterion_values(criterion, model, params, box.to_unit(th)[None])[0])
+        ext = extrapolation(model, X, box.to_unit(th)[None])[0]
         label = criterion if math.isnan(k) else f"{criterion} κ={k:g}"
         if "alpha" in params:
             label += f" α={params['alpha']:g}"
@@ -230,5 +237,83 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
             label += f" spread={params['spread']}"
         out.append(Selection(label + (" local" if local else ""), criterion, k, th, float(mean[0]),
                              float(sd[0]), local, None if ctr is None else ctr.copy(), rad, int(X.shape[0]),
-                             dict(weights or {}), share))
+                             dict(weights or {}), share, value, ext["why"]))
     return out
+
+
+def _json_list(raw: Any, n: int, fill: Any) -> list[Any]:
+    import json
+
+    try:
+        out = list(json.loads(raw)) if isinstance(raw, str) and raw.startswith("[") else [raw] * n
+    except ValueError:
+        out = [raw] * n
+    return (out + [fill] * n)[:n]
+
+
+def describe(record: Mapping[str, Any], names: list[str], *, run_trials: int, usable_now: int,
+             run_weights: Mapping[str, float]) -> list[dict[str, Any]]:
+    """What a stored selection is, row by row (one row per κ), so that no two picks read alike.
+
+    Args:
+        record: a stored selection (`RunStore.selection`). names: the run's θ names (D,).
+        run_trials: trials the run holds now; usable_now: those with a finite cost (older records,
+            which lack ``n_trials``, are compared on the model's data instead).
+        run_weights: the run's cost weights.
+
+    Returns:
+        per row: ``kappa``, ``criterion``, ``theta`` {name: value}, ``pred_mean``, ``pred_sd``,
+        ``value`` (criterion at θ*), ``what`` (criterion with its parameters: ``cb κ=1.5``,
+        ``cvar α=0.9 = 0.31``, ``spread=supported``, ``local``), ``fitted_on`` (trials the model was
+        fitted on), ``trials_then`` (the run's trials when selected, None if not recorded),
+        ``weights`` (the terms whose weight differs from the run's), ``stale`` (the run has more
+        trials now), ``extrapolates`` (why, or ""), and ``text``: all of it in one line.
+    """
+    import json
+
+    theta = np.atleast_2d(np.asarray(record.get("theta", np.zeros((0, len(names)))), dtype=float))
+    n = len(theta)
+    kappa = np.atleast_1d(np.asarray(record.get("kappa", np.full(n, np.nan)), dtype=float))
+    crits = [str(c) for c in _json_list(record.get("criterion", ""), n, "")]
+    labels = [str(c) for c in _json_list(record.get("row_labels", ""), n, "")] if "row_labels" in record else [""] * n
+    values = np.atleast_1d(np.asarray(record.get("value", np.full(n, np.nan)), dtype=float))
+    values = np.resize(values, n) if values.size else np.full(n, np.nan)
+    ext = [str(e) for e in _json_list(record.get("extrapolates", ""), n, "")] if "extrapolates" in record else [""] * n
+    opts = json.loads(record.get("criterion_options") or "{}") if isinstance(record.get("criterion_options"), str) else {}
+    raw_w = record.get("weights")
+    used = json.loads(raw_w) if isinstance(raw_w, str) and raw_w else dict(run_weights)
+    changed = {k: float(v) for k, v in used.items() if not math.isclose(float(v), float(run_weights.get(k, 0.0)))}
+    local = bool(record.get("local", False))
+    fitted_on = int(record.get("n_data", 0) or 0)
+    then = int(record["n_trials"]) if "n_trials" in record else None
+    stale = then < run_trials if then is not None else (not local and 0 < fitted_on < usable_now)
+    pm = np.resize(np.atleast_1d(np.asarray(record.get("pred_mean", [np.nan]), dtype=float)), n)
+    ps = np.resize(np.atleast_1d(np.asarray(record.get("pred_sd", [np.nan]), dtype=float)), n)
+    rows = []
+    for i in range(n):
+        what = labels[i]
+        if not what:  # records from before per-row labels: rebuilt from what was stored
+            what = crits[i] if math.isnan(kappa[i]) else f"{crits[i]} κ={kappa[i]:g}"
+            if "alpha" in opts:
+                what += f" α={opts['alpha']:g}"
+            if opts.get("spread", "total") != "total":
+                what += f" spread={opts['spread']}"
+            what += " local" if local else ""
+        if crits[i] in ("var", "cvar") and "α=" not in what:
+            what += " α=0.9"  # the criteria's default level
+        if math.isfinite(values[i]) and crits[i] in ("var", "cvar"):
+            what += f" = {values[i]:.4g}"
+        parts = [what]
+        if fitted_on:
+            parts.append(f"fitted on {fitted_on} trials")
+        elif then is not None:
+            parts.append(f"after {then} trials")
+        if changed:
+            parts.append("weights " + ", ".join(f"{k}={v:g}" for k, v in changed.items()))
+        if stale:
+            parts.append(f"stale: the run has {run_trials} trials now")
+        rows.append({"kappa": float(kappa[i]), "criterion": crits[i], "theta": dict(zip(names, map(float, theta[i]), strict=True)),
+                     "pred_mean": float(pm[i]), "pred_sd": float(ps[i]), "value": float(values[i]), "what": what,
+                     "fitted_on": fitted_on, "trials_then": then, "weights": changed, "stale": bool(stale),
+                     "extrapolates": ext[i], "text": ", ".join(parts)})
+    return rows

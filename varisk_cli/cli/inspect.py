@@ -116,6 +116,8 @@ def show(
     summary = _summary(store)
     summary["provenance"] = store.provenance()
     summary["weights"] = store.weights
+    # each `--resume` that added trials: budget before and after, trials, selections then, time, command
+    summary["extensions"] = json.loads(str(store.attrs.get("extensions", "[]")))
     if as_json:
         print_json(summary)
         return

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from varisk_cli.cli.common import console, guarded, print_json
+from varisk_cli.cli.common import console, escape, guarded, print_json
 
 
 @guarded
@@ -69,10 +69,17 @@ def command(
         elif "coverage_2sd" in chk:
             c.print(f"model check ({chk['n']} held-out points): {chk['coverage_2sd']:.0%} within ± 2 sd, "
                     f"NLPD {chk['nlpd']:.3g} nats/point")
+        # a pick flagged on the run's model (the report's check) or by its own model when it was made
+        flagged = {(e["selection"], e["kappa"]): e["why"] for e in (s.get("model") or {}).get("extrapolation", []) if e["flag"]}
         for r in s.get("selections", []):
             theta = ", ".join(f"{k}={v:.4g}" for k, v in r["theta"].items())
-            c.print(f"selection {r['selection']} ({r['label']}, {r['criterion']}, κ={r['kappa']:g}): {theta} "
-                    f"→ predicted {r['pred_mean']:.4g} ± {r['pred_sd']:.3g}")
+            c.print(f"selection {r['selection']} ({r['label']}: {r['text']}): {theta} "
+                    f"→ predicted {r['pred_mean']:.4g} ± {r['pred_sd']:.3g}", markup=False)
+            why = r["extrapolates"] or flagged.get((r["selection"], r["kappa"]), "")
+            if why:
+                c.print(f"[bold yellow]  ! extrapolated:[/] {escape(why)}; the predicted mean and sd there are the "
+                        f"model's guess, not evidence — evaluate it (varisk evaluate {s['run']} --selection "
+                        f"{r['selection']} --repeats 10)")
     for g in next((s.get("across_seeds", []) for s in result["runs"] if "across_seeds" in s), []):
         t = Table(title=f"across seeds: {g['label']} ({len(g['seeds'])} seeds: {', '.join(map(str, g['seeds']))})")
         for col in ("κ", *[f"θ* {n}" for n in stores[0].theta_names], "predicted mean", "evaluated mean", "evaluated sd", "failed"):

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from varisk_cli.cli.common import console, guarded, print_json
+from varisk_cli.cli.common import console, escape, guarded, print_json
 from varisk_cli.errors import UserError
 from varisk_cli.models.check import flat_mean_warning
 
@@ -150,17 +150,29 @@ def command(
         return
     from rich.table import Table
 
-    where = f", local: {record['n_data']} trials within unit radius {record['radius']:.4g}" if local else ""
-    t = Table(title=f"selection {sid} of {store.dir} ({criterion}{where})")
+    where = (f", local: {record['n_data']} trials within unit radius {record['radius']:.4g}" if local
+             else f", fitted on {record['fitted_on']} of {record['n_trials']} trials")
+    if weights:
+        where += ", weights " + ", ".join(f"{k}={v:g}" for k, v in weights.items())
+    t = Table(title=f"selection {sid} of {store.dir} ({rows[0]['what'] if len(rows) == 1 else criterion}{where})")
     t.add_column("κ")
     for n in store.theta_names:
         t.add_column(n)
     t.add_column("predicted mean")
     t.add_column("predicted sd")
+    value = criterion in ("var", "cvar")  # a VaR/CVaR pick shows its value: κ is not its parameter
+    if value:
+        t.add_column(f"{criterion.upper() if criterion == 'var' else 'CVaR'} (α={alpha if alpha is not None else 0.9:g})")
     for r in rows:
-        t.add_row(f"{r['kappa']:g}", *[f"{v:.4g}" for v in r["theta"].values()], f"{r['pred_mean']:.4g}", f"{r['pred_sd']:.4g}")
+        t.add_row("—" if math.isnan(r["kappa"]) else f"{r['kappa']:g}", *[f"{v:.4g}" for v in r["theta"].values()], f"{r['pred_mean']:.4g}", f"{r['pred_sd']:.4g}",
+                  *([f"{r['value']:.4g}"] if value else []))
     out = console()
     out.print(t)
+    for r in rows:
+        if r["extrapolates"]:
+            at = "" if math.isnan(r["kappa"]) else f" at κ={r['kappa']:g}"
+            out.print(f"[bold yellow]! extrapolated{at}:[/] {escape(r['extrapolates'])}; the predicted mean and sd there "
+                      "are the model's guess, not evidence — evaluate the pick before trusting it.")
     flat = flat_mean_warning(record.get("mean_share"))
     if flat:
         out.print(f"[bold yellow]warning:[/] {flat}.")

@@ -39,6 +39,27 @@ def trial_summary(store: RunStore) -> dict[str, Any]:
     }
 
 
+def selection_rows(store: RunStore) -> list[dict[str, Any]]:
+    """One row per (stored selection, κ): ``selection`` id, ``label``, ``local``, ``weights_used``
+    (the full weights its costs were under), and `selection.describe`'s facts (what it is, trials
+    fitted on, weights that differ from the run's, stale, extrapolation, ``text``)."""
+    import json
+
+    from varisk_cli.selection import describe
+
+    t = store.trials()
+    usable = int(np.isfinite(np.asarray(t["cost"], dtype=float)).sum())
+    rows = []
+    for sid in store.selection_ids():
+        sel = store.selection(sid)
+        w = sel.get("weights")
+        used = json.loads(w) if isinstance(w, str) and w else dict(store.weights)
+        for r in describe(sel, store.theta_names, run_trials=store.n_trials, usable_now=usable, run_weights=store.weights):
+            rows.append({"selection": sid, "label": str(sel.get("label", "")), "local": bool(sel.get("local", False)),
+                         "weights_used": used, **r})
+    return rows
+
+
 def running_median(cost: np.ndarray, window: int | None = None, points: int = 1000) -> np.ndarray:
     """Median of the finite costs among the last ``window`` trials (default max(5, N // 10)),
     shape (N,): what the search is sampling now, robust to single noisy draws (NaN while none).

@@ -11,26 +11,22 @@ from typing import Any
 import numpy as np
 
 from varisk_cli.report import model_check, model_data, model_plots, plots
+from varisk_cli.report.data import selection_rows
 from varisk_cli.report.files import save_figure
 from varisk_cli.report.html import figure, table
 from varisk_cli.store.run import RunStore
 
 
-def selection_rows(store: RunStore) -> list[dict[str, Any]]:
-    """One row per (selection, κ): id, label, criterion, κ, θ*, predicted mean and sd."""
-    rows = []
-    for sid in store.selection_ids():
-        sel = store.selection(sid)
-        theta = np.atleast_2d(np.asarray(sel.get("theta", np.zeros((0, len(store.theta_names))))))
-        kappa = np.atleast_1d(np.asarray(sel.get("kappa", np.full(len(theta), np.nan)), dtype=float))
-        crit = sel.get("criterion", "")
-        crits = json.loads(crit) if isinstance(crit, str) and crit.startswith("[") else [crit] * len(theta)
-        for i in range(len(theta)):
-            rows.append({"selection": sid, "label": str(sel.get("label", "")), "criterion": str(crits[i]),
-                         "kappa": float(kappa[i]), "theta": dict(zip(store.theta_names, map(float, theta[i]), strict=True)),
-                         "pred_mean": float(np.atleast_1d(sel.get("pred_mean", [np.nan]))[i]),
-                         "pred_sd": float(np.atleast_1d(sel.get("pred_sd", [np.nan]))[i])})
-    return rows
+def _note(r: dict[str, Any]) -> str:
+    """The selection row's caveats: other weights, stale, extrapolated."""
+    notes = []
+    if r["weights"]:
+        notes.append("weights " + ", ".join(f"{k}={v:g}" for k, v in r["weights"].items()))
+    if r["stale"]:
+        notes.append(f"stale ({r['trials_then']} trials then)" if r["trials_then"] is not None else "stale")
+    if r["extrapolates"]:
+        notes.append("! extrapolates: " + r["extrapolates"])
+    return "; ".join(notes) or "—"
 
 
 def evaluation_rows(store: RunStore) -> list[dict[str, Any]]:
@@ -53,9 +49,13 @@ def sections(store: RunStore, out: Path, name: str) -> tuple[list[tuple[str, str
     if sel:
         summary["selections"] = sel
         secs.append((f"{name}: selected policies", table(
-            ["selection", "label", "criterion", "κ", "θ*", "predicted mean", "predicted sd"],
-            [(r["selection"], r["label"], r["criterion"], r["kappa"], ", ".join(f"{k}={v:.4g}" for k, v in r["theta"].items()),
-              r["pred_mean"], r["pred_sd"]) for r in sel], left=3)))
+            ["selection", "label", "criterion (κ, α, spread)", "fitted on", "θ*", "predicted mean", "predicted sd", "note"],
+            [(r["selection"], r["label"], r["what"], f"{r['fitted_on']} trials" if r["fitted_on"] else "—",
+              ", ".join(f"{k}={v:.4g}" for k, v in r["theta"].items()), r["pred_mean"], r["pred_sd"], _note(r))
+             for r in sel], left=5)
+            + "<p>Each selection is a fit of the model on the trials the run had then: a <b>stale</b> one was "
+              "made before the run had its present trials (an extension adds new end-of-run selections and keeps "
+              "the old ones); weights are listed where they differ from the run's.</p>"))
     secs += model_sections(store, out, name, sel, summary)
     secs += sweep_sections(store, out, name, sel, summary)
     ev = evaluation_rows(store)
@@ -93,8 +93,12 @@ def model_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, An
     flags = model_data.extrapolation(rm, points)
     path = model_plots.model_figure(rm, points, out / f"{name}_model.png", f"{name}: cost model over θ", flags)
     files["model"] = str(path)
-    sel_txt = (f" Stars: θ* of the stored selections ({len(points)} picks), coloured by κ and labelled with it "
-               "(picks at the same θ share one label)." if points else "")
+    several = len({p["selection"] for p in points}) > 1
+    sel_txt = (f" Stars: θ* of the stored selections ({len(points)} picks), coloured by κ and labelled with it"
+               + (" and the selection's id (#N: the row of the table above that says what it was fitted on)" if several else "")
+               + " (picks at the same θ share one label)."
+               + (" Hollow stars: stale picks, made before the run had its present trials."
+                  if any(p.get("stale") for p in points) else "") if points else "")
     if len(points) < len(sel):
         sel_txt += f" {len(sel) - len(points)} pick(s) made under other cost weights are not shown."
     flagged = [(p, f) for p, f in zip(points, flags, strict=True) if f["flag"]]

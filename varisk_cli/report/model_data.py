@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from varisk_cli import criteria
+from varisk_cli import criteria, modelling
 from varisk_cli.errors import ModelError
+from varisk_cli.modelling import EXTRAPOLATION_LENGTHSCALES, LATENT_SHARE  # noqa: F401  (used as model_data.X by extras and tests)
 from varisk_cli.policies.base import Policy
 from varisk_cli.scaling import UnitBox
 from varisk_cli.store.run import RunStore
@@ -200,41 +201,12 @@ def sd_label(kind: str) -> str:
     return "predicted sd √(c*² + σ_n²) (plain GP: one constant noise, cost spread not modelled)"
 
 
-#: A selection is flagged as extrapolated when it lies farther than this many length-scales (ℓ_f,
-#: unit-scaled) from every trial the model saw, or when more than this share of its predicted
-#: variance V_q is the latent c*² — the model's uncertainty about the mean, not cost noise. At a
-#: trial c*² stays below the noise variance, so the share is below 1/2 there; a CB pick with κ < 0
-#: in an untried corner (pendulum, 23 trials: 0.96 ℓ from the nearest trial) has 0.98.
-EXTRAPOLATION_LENGTHSCALES = 1.0
-LATENT_SHARE = 0.5
-
-
 def extrapolation(rm: RunModel, points: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per selected θ* (rows of `selection_points`): ``distance`` (length-scale-weighted distance
-    ‖(x* − x_i)/ℓ_f‖ to the nearest model data point, unit space), ``latent_share`` (c*²/V_q at
-    θ*, eq. 4.10), ``prior_share`` (c*² over the prior latent variance, the c*² far from all
-    data), ``flag`` and ``why`` (text). Thresholds: `EXTRAPOLATION_LENGTHSCALES`, `LATENT_SHARE`."""
+    """`modelling.extrapolation` of the run model at each selected θ* (rows of `selection_points`)."""
     if not points:
         return []
-    ls = np.asarray(getattr(rm.model, "lengthscales_", np.ones(rm.dim)), dtype=float).reshape(-1)
     theta = np.array([[p["theta"][n] for n in rm.names] for p in points], dtype=float)
-    x = rm.box.to_unit(theta)
-    d = np.sqrt((((x[:, None, :] - rm.X_fit[None, :, :]) / ls) ** 2).sum(axis=2)).min(axis=1)
-    prior_c2 = float(rm.model.moments(np.full((1, rm.dim), 1e3)).c2[0])
-    m = rm.model.moments(x)
-    c2 = np.maximum(np.asarray(m.c2, dtype=float), 0.0)
-    latent = c2 / np.maximum(np.asarray(m.var, dtype=float), 1e-300)
-    share = c2 / prior_c2 if prior_c2 > 0 else np.zeros(len(points))
-    out = []
-    for i in range(len(points)):
-        why = []
-        if d[i] > EXTRAPOLATION_LENGTHSCALES:
-            why.append(f"{d[i]:.2g} length-scales from the nearest trial")
-        if latent[i] > LATENT_SHARE:
-            why.append(f"{100 * latent[i]:.0f} % of its predicted variance is the model's uncertainty about the mean (c*²)")
-        out.append({"distance": float(d[i]), "latent_share": float(latent[i]), "prior_share": float(share[i]),
-                    "flag": bool(why), "why": "; ".join(why)})
-    return out
+    return modelling.extrapolation(rm.model, rm.X_fit, rm.box.to_unit(theta))
 
 
 def slice_dims(rm: RunModel) -> tuple[int, int]:

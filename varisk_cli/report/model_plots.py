@@ -6,6 +6,7 @@ its path. Costs are in the run's cost units (the weighted sum of its cost terms)
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -70,12 +71,22 @@ def _data_points(ax: Any, rm: RunModel, xi: int, yi: int | None, y: Array | None
     ax.plot(rm.theta[fail, xi], yv[fail], "x", ms=6, mew=1.5, color=RED, label=label)
 
 
+def _kappa_text(k: np.ndarray, points: list[dict[str, Any]], idx: list[int]) -> str:
+    """``κ=-1.5,0`` for picks with a κ, the criterion's name (``cvar``) for those without."""
+    ks = sorted({float(k[j]) for j in idx if math.isfinite(k[j])})
+    names = sorted({str(points[j].get("criterion", "")) for j in idx if not math.isfinite(k[j])})
+    return ", ".join(([("κ=" + ",".join(f"{v:g}" for v in ks))] if ks else []) + names)
+
+
 def _selections(ax: Any, points: list[dict[str, Any]], name_x: str, name_y: str | None,
                 mean_at: Any = None, flags: list[dict[str, Any]] | None = None) -> Any:
     """θ* of the selections, coloured by κ (coolwarm: blue risk-seeking, red risk-averse).
 
-    Picks at the same place are drawn once and annotated with all their κ; a pick flagged by
-    `model_data.extrapolation` gets a "!" and an orange ring; stars are not clipped at the frame."""
+    Picks at the same place are drawn once and annotated with all their κ — with the selection's id
+    (``#2 κ=1.5``) when the plot holds picks of several selections, so two κ = 1.5 stars say which
+    fit they come from; a stale pick (`selection.describe`: fitted on fewer trials than the run
+    has) is a hollow star; a pick flagged by `model_data.extrapolation` gets a "!" and an orange
+    ring; stars are not clipped at the frame."""
     if not points:
         return None
     k = np.array([p["kappa"] for p in points], dtype=float)
@@ -83,8 +94,19 @@ def _selections(ax: Any, points: list[dict[str, Any]], name_x: str, name_y: str 
     lim = max(float(np.abs(kk).max()), 1e-9)
     x = np.array([p["theta"][name_x] for p in points])
     y = np.array([p["theta"][name_y] for p in points]) if name_y is not None else mean_at(x)
-    sc = ax.scatter(x, y, c=kk, cmap="coolwarm", vmin=-lim, vmax=lim, marker="*", s=150, edgecolors=DARK,
-                    linewidths=0.7, zorder=5, clip_on=False, label="selected θ*(κ)")
+    stale = np.array([bool(p.get("stale", False)) for p in points])
+    sc = ax.scatter(x[~stale], y[~stale], c=kk[~stale], cmap="coolwarm", vmin=-lim, vmax=lim, marker="*", s=150,
+                    edgecolors=DARK, linewidths=0.7, zorder=5, clip_on=False,
+                    label="selected θ*(κ)" if (~stale).any() else None)
+    if stale.any():
+        import matplotlib
+
+        colours = matplotlib.colormaps["coolwarm"]((kk[stale] + lim) / (2 * lim))
+        ax.scatter(x[stale], y[stale], marker="*", s=150, facecolors="none", edgecolors=colours, linewidths=1.2,
+                   zorder=5, clip_on=False, label="stale θ* (fitted before the run's last trials)")
+    several = len({p.get("selection") for p in points}) > 1
+    from matplotlib import patheffects
+
     # coinciding picks (closer than 1.5 % of the axis span): one label listing their κ
     xr = float(np.ptp(ax.get_xlim())) or 1.0
     yr = float(np.ptp(np.concatenate([y, ax.get_ylim()]))) or 1.0
@@ -95,16 +117,24 @@ def _selections(ax: Any, points: list[dict[str, Any]], name_x: str, name_y: str 
             continue
         same = [j for j in range(len(points)) if abs(x[j] - x[i]) < 0.015 * xr and abs(y[j] - y[i]) < 0.015 * yr]
         done.update(same)
-        ks = sorted({float(kk[j]) for j in same})
-        text = "κ=" + ",".join(f"{v:g}" for v in ks)
+        # κ where the criterion has one, else its name (a CVaR pick: "cvar", not "κ=0")
+        if several:  # "#0 κ=1.5" over "#2 κ=1.5": which selection each pick belongs to
+            by_sel: dict[Any, list[int]] = {}
+            for j in same:
+                by_sel.setdefault(points[j].get("selection"), []).append(j)
+            text = "\n".join(f"#{sid} " + _kappa_text(k, points, js) for sid, js in by_sel.items())
+        else:
+            text = _kappa_text(k, points, same)
         flagged = flags is not None and any(flags[j]["flag"] for j in same)
         if flagged:
             ax.scatter([x[i]], [y[i]], s=420, facecolors="none", edgecolors=ORANGE, linewidths=1.6, zorder=4, clip_on=False,
                        label=ring_label)
             ring_label = None
             text = "! " + text
-        ax.annotate(text, (x[i], y[i]), xytext=(7, 7), textcoords="offset points", fontsize=7,
-                    color=ORANGE if flagged else DARK, zorder=6, annotation_clip=False)
+        # a white halo keeps the label legible on the dark end of a heatmap's colormap (2-D maps)
+        ax.annotate(text, (x[i], y[i]), xytext=(7, 7), textcoords="offset points", fontsize=8.5,
+                    color=ORANGE if flagged else DARK, zorder=6, annotation_clip=False,
+                    path_effects=[patheffects.withStroke(linewidth=2.5, foreground="white")])
     return sc
 
 
