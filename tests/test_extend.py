@@ -73,3 +73,23 @@ def test_other_changes_are_still_refused(cfg: Path, tmp_path: Path, change: str)
     res = runner.invoke(app, ["run", str(cfg), change, "--resume", "--out", str(run)])
     assert res.exit_code == 2 and "differs from the one stored" in res.output and "Traceback" not in res.output
     assert (run / "run.h5").read_bytes() == before
+
+
+def test_the_starting_command_resumes_an_extended_run_as_stored(cfg: Path, tmp_path: Path) -> None:
+    """After an extension, `--resume` with the config the run was started with continues the run
+    as it is stored (issue 27: the README's plain `--resume` used to exit 2, "stored 6, given 3")."""
+    run = tmp_path / "ext"
+    _run("run", str(cfg), "-q", "--out", str(run))
+    _run("run", str(cfg), "algorithm.phases.1.trials=6", "-q", "--resume", "--out", str(run))
+    before = RunStore.open(run).trials()
+    res = runner.invoke(app, ["run", str(cfg), "--resume", "--out", str(run)])
+    assert res.exit_code == 0, res.output
+    text = " ".join(res.output.split())
+    assert "extended to 10 trials since it was started with this config's 7: resuming it as stored" in text
+    assert "already complete (10 trials)" in text
+    after = RunStore.open(run)
+    assert after.n_trials == 10 and json.loads(json.dumps(after.attrs["config"])).count("trials: 6") == 1
+    np.testing.assert_array_equal(after.trials()["theta"], before["theta"])
+    # a smaller budget that is not the one the run was extended from is still refused
+    res = runner.invoke(app, ["run", str(cfg), "algorithm.phases.0.trials=3", "--resume", "--out", str(run)])
+    assert res.exit_code == 2 and "differs from the one stored" in " ".join(res.output.split())

@@ -178,7 +178,31 @@ def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: boo
 def check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> int | None:
     """Raise the UserError `execute` would raise for this target, before anything runs (a sweep
     checks all its members first); the stored budget when ``--resume`` would extend the run."""
-    return _check_target(cfg, run_dir, resume, force)
+    return _check_target(extended_config(cfg, run_dir, resume) or cfg, run_dir, resume, force)
+
+
+def extended_config(cfg: ExperimentConfig, run_dir: Path, resume: bool) -> ExperimentConfig | None:
+    """With ``--resume``: the stored config when it is ``cfg`` with more trials in the last phase
+    and the run's ``extensions`` record an extension from ``cfg``'s budget — the run was extended
+    since it was started (or last extended) with ``cfg`` — so that command continues it as it is
+    stored (with ``cfg``'s executor); else None. A smaller budget the run never had is refused
+    as before (`_check_target`)."""
+    if not resume or not is_run(run_dir):
+        return None
+    import yaml
+
+    from varisk_cli.config import resolve
+
+    try:
+        store = RunStore.open(run_dir, repair=True)
+        stored = parse(yaml.safe_load(store.config_yaml))
+        budgets = {int(e.get("from_budget", -1)) for e in json.loads(str(store.attrs.get("extensions", "[]")))}
+    except (UserError, ValueError, TypeError, AttributeError):
+        return None  # `_check_target` says what is wrong with it
+    given = _extension(cfg.comparable(), stored.comparable())  # cfg's budget, if stored = cfg + trials
+    if given is None or given not in budgets:
+        return None
+    return resolve(parse({**stored.to_dict(), "executor": cfg.to_dict()["executor"]}))
 
 
 def _extension(old: dict[str, Any], new: dict[str, Any]) -> int | None:
@@ -279,6 +303,12 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
     overrides), stored with the rest of the provenance when the run is created.
     """
     started = time.time()
+    grown = extended_config(cfg, run_dir, resume)
+    if grown is not None:
+        (note or (lambda msg: None))(
+            f"{run_dir} was extended to {sum(p.trials for p in phase_specs(grown))} trials since it was started with "
+            f"this config's {sum(p.trials for p in phase_specs(cfg))}: resuming it as stored")
+        cfg = grown
     _check_target(cfg, run_dir, resume, force)  # checked again under the run lock (`_execute`)
     # Everything that can still reject the input is built before anything touches the disk.
     spec = task_spec(cfg)

@@ -14,7 +14,7 @@ from varisk_cli.cli.common import console, escape, guarded, print_json
 @guarded
 def command(
     runs: Annotated[list[Path], typer.Argument(help="One or more run folders, or a sweep folder (varisk run -m).")],
-    out: Annotated[Path | None, typer.Option("--out", help="Output folder (default: RUN/report, SWEEP/report, or report/ for several runs).")] = None,
+    out: Annotated[Path | None, typer.Option("--out", help="Output folder (default: RUN/report, SWEEP/report, or for several runs report-<run>-<run>... next to the first run, e.g. results/report-a-b).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Summarise RUNS in the terminal and write figures + index.html; runs that differ only in seed
@@ -38,7 +38,8 @@ def command(
         raise UserError("RUN", f"the sweep {runs[0]} has no finished member yet", f"run it first: {' '.join(sweep.read_record(runs[0])['command'])}")
     stores = [RunStore.open(r) for r in paths]
     single_sweep = len(runs) == 1 and sweep.is_sweep(runs[0])
-    target = out or (runs[0] / "report" if single_sweep else stores[0].dir / "report" if len(stores) == 1 else Path("report"))
+    target = out or (runs[0] / "report" if single_sweep else stores[0].dir / "report" if len(stores) == 1
+                     else _comparison_folder([s.dir for s in stores]))
     result = build_report(stores, target)
     if missing:
         result["missing_members"] = [str(m) for m in missing]
@@ -96,6 +97,16 @@ def command(
     for m in result.get("missing_members", []):
         c.print(f"not run yet (left out): {m}", markup=False)
     c.print(f"report: {result['html']}", markup=False)
+
+
+def _comparison_folder(dirs: list[Path]) -> Path:
+    """Where a report of several runs goes by default: next to the first run (under results/,
+    not the working directory), named after the runs: ``results/report-a-b``."""
+    names = [d.name or d.resolve().name for d in dirs]
+    name = "report-" + "-".join(names)
+    if len(name) > 100:
+        name = f"report-{names[0]}-and-{len(names) - 1}-more"
+    return (dirs[0] if dirs[0].name else dirs[0].resolve()).parent / name
 
 
 def _pm(d: dict[str, float]) -> str:
