@@ -276,13 +276,56 @@ def flatten(d: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix: json.dumps(d, sort_keys=True)}
 
 
+def _as_list(v: Any) -> list[Any] | None:
+    if isinstance(v, list):
+        return v
+    if isinstance(v, str) and v.startswith("["):
+        try:
+            out = json.loads(v)
+        except ValueError:
+            return None
+        return out if isinstance(out, list) else None
+    return None
+
+
+def list_items(a: Any, b: Any) -> list[dict[str, Any]] | None:
+    """Item-by-item differences of two lists (or JSON-encoded lists such as the provenance's
+    ``overrides``), aligned by `difflib` so an inserted item is one row, not a shifted tail:
+    ``[{"a_index", "b_index", "a", "b"}]`` (an index and value are None on the side that lacks
+    the item); None unless both values are lists."""
+    import difflib
+
+    la, lb = _as_list(a), _as_list(b)
+    if la is None or lb is None:
+        return None
+    ka, kb = [json.dumps(v, sort_keys=True) for v in la], [json.dumps(v, sort_keys=True) for v in lb]
+    out: list[dict[str, Any]] = []
+    for op, i1, i2, j1, j2 in difflib.SequenceMatcher(a=ka, b=kb, autojunk=False).get_opcodes():
+        if op == "equal":
+            continue
+        for n in range(max(i2 - i1, j2 - j1)):
+            i, j = i1 + n, j1 + n
+            out.append({"a_index": i if i < i2 else None, "b_index": j if j < j2 else None,
+                        "a": la[i] if i < i2 else None, "b": lb[j] if j < j2 else None})
+    return out
+
+
 def diff_runs(a: RunStore, b: RunStore) -> dict[str, Any]:
     """What differs between two runs: ``config`` and ``provenance`` as lists of {key, a, b} (a
-    value missing on one side is None), and ``runs`` (path, name, status, trials, created)."""
+    value missing on one side is None; two lists also get ``items``, see `list_items`), and
+    ``runs`` (path, name, status, trials, created)."""
     import yaml
 
     def rows(x: dict[str, Any], y: dict[str, Any]) -> list[dict[str, Any]]:
-        return [{"key": k, "a": x.get(k), "b": y.get(k)} for k in sorted(set(x) | set(y)) if x.get(k) != y.get(k)]
+        out = []
+        for k in sorted(set(x) | set(y)):
+            if x.get(k) != y.get(k):
+                row = {"key": k, "a": x.get(k), "b": y.get(k)}
+                items = list_items(x.get(k), y.get(k))
+                if items is not None:
+                    row["items"] = items
+                out.append(row)
+        return out
 
     ca = {k: json.loads(v) for k, v in flatten(yaml.safe_load(a.config_yaml) or {}).items()}
     cb = {k: json.loads(v) for k, v in flatten(yaml.safe_load(b.config_yaml) or {}).items()}

@@ -71,3 +71,26 @@ def test_diff_shows_config_and_provenance_differences(user_runs: tuple[Path, Pat
     assert res.exit_code == 0 and "config: identical" in res.output and "provenance: identical" in res.output
     res = runner.invoke(app, ["diff", str(a), str(a.parent / "nosuch")])
     assert res.exit_code == 2 and "does not exist" in res.output
+
+
+def test_diff_shows_lists_item_by_item_and_never_cuts_a_value(tmp_path: Path) -> None:
+    """Two runs whose overrides differ in one long item among others (issue 27, point 4): that
+    item is its own row, shown in full on both sides; the shared ones are not rows."""
+    from helpers import write_config
+
+    long_a = "task.params.noise_scale=" + "1" * 90
+    cfg = write_config(tmp_path, task={"name": "synthetic_two_minima", "params": {"noise_scale": 1.0}})
+    common = ["seed=0", "algorithm.phases.0.trials=3"]
+    for name, extra in (("a", [long_a]), ("b", ["task.params.noise_scale=2", "seed=1"])):
+        res = runner.invoke(app, ["run", str(cfg), *common, *extra, "-q", "--out", str(tmp_path / name)])
+        assert res.exit_code == 0, res.output
+    d = json.loads(runner.invoke(app, ["diff", str(tmp_path / "a"), str(tmp_path / "b"), "--json"]).output)
+    items = next(r for r in d["provenance"] if r["key"] == "overrides")["items"]
+    assert items == [{"a_index": 2, "b_index": 2, "a": long_a, "b": "task.params.noise_scale=2"},
+                     {"a_index": None, "b_index": 3, "a": None, "b": "seed=1"}]
+    res = runner.invoke(app, ["diff", str(tmp_path / "a"), str(tmp_path / "b")])
+    assert res.exit_code == 0 and "…" not in res.output
+    cells = [line.split("│") for line in res.output.splitlines() if line.count("│") == 4]
+    keys, col_a = "".join(c[1].strip() for c in cells), "".join(c[2].strip() for c in cells)
+    assert long_a in col_a  # folded over lines, never cut
+    assert "overrides[2]" in keys and "overrides[3](onlyinB)" in keys.replace(" ", "")

@@ -11,9 +11,9 @@ import typer
 from varisk_cli.cli.common import console, guarded, print_json
 
 
-def _short(v: Any, width: int = 70) -> str:
-    text = "—" if v is None else v if isinstance(v, str) else json.dumps(v)
-    return text if len(text) <= width else text[: width - 1] + "…"
+def _text(v: Any) -> str:
+    """A value in full: a differing value is never cut (the table folds long ones)."""
+    return "—" if v is None else v if isinstance(v, str) else json.dumps(v)
 
 
 @guarded
@@ -46,5 +46,12 @@ def command(
         for col in ("key", "A", "B"):
             t.add_column(col, overflow="fold")
         for row in d[what]:
-            t.add_row(row["key"], _short(row["a"]), _short(row["b"]))
+            if "items" in row:  # two lists: the items that differ, each in full
+                for it in row["items"]:
+                    ia, ib = it["a_index"], it["b_index"]
+                    where = (f"[{ib}] (only in B)" if ia is None else f"[{ia}] (only in A)" if ib is None
+                             else f"[{ia}]" if ia == ib else f"[{ia}→{ib}]")
+                    t.add_row(f"{row['key']}{where}", _text(it["a"]), _text(it["b"]))
+            else:
+                t.add_row(row["key"], _text(row["a"]), _text(row["b"]))
         c.print(t, markup=False)
