@@ -46,3 +46,8 @@ def hangs(theta: dict, rng: np.random.Generator) -> float:
 
 def always_fails(theta: dict, rng: np.random.Generator) -> float:
     raise ValueError("sensor unplugged")
+
+
+def named_like_columns(theta: dict, rng: np.random.Generator) -> dict:
+    """Terms named like the trials table's own columns (`cost`, `diverged`), as a uBot run has."""
+    return {"cost": theta["x"] + 0.1 * rng.standard_normal(), "diverged": 0.5 * theta["x"]}

@@ -122,6 +122,8 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
     return store.add_selection(record, step=step)
 
 
+#: What an evaluation's progress counts (its messages start with it): rollouts, not trials.
+EVAL_UNIT = "evaluation rollouts"
 #: Rollouts per batch of an evaluation: the unit after which Ctrl-C stops and progress moves.
 EVAL_BATCH = 16
 
@@ -157,7 +159,7 @@ def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, r
     for start in range(0, len(seeds), size):
         rollouts += executor.map(spec, batch[start:start + size], seeds[start:start + size])
         if progress:
-            progress(len(rollouts), len(seeds), f"evaluating {len(thetas)} policies")
+            progress(len(rollouts), len(seeds), f"{EVAL_UNIT} ({len(thetas)} policies)")
         if check:
             check()
     weights = dict(weights) if weights else store.weights

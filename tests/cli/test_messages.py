@@ -114,3 +114,45 @@ def test_command_line_usage_errors_are_one_line(args: list[str], expect: str) ->
     code, out = _varisk(*args)
     assert code == 2 and out.startswith(expect) and out.count("\n") == 1, out
     assert "╭" not in out and "Traceback" not in out
+
+
+def test_trials_columns_are_not_duplicated(tmp_path: Path) -> None:
+    one = write_config(tmp_path, name="one")  # one term `cost` with weight 1: the total is that term
+    assert runner.invoke(app, ["run", str(one), "-q"]).exit_code == 0
+    res = runner.invoke(app, ["trials", str(tmp_path / "results" / "one")])
+    head = next(line for line in res.output.splitlines() if "trial" in line and "┃" in line)
+    cols = [c.strip() for c in head.split("┃") if c.strip()]
+    assert cols.count("cost") == 1 and "cost = term cost" in " ".join(res.output.split())
+    two = write_config(tmp_path, name="two", task={"name": "python", "params": {
+        "function": "userfuncs:named_like_columns", "terms": ["cost", "diverged"]}},
+        cost={"weights": {"cost": 1.0, "diverged": 2.0}})
+    assert runner.invoke(app, ["run", str(two), "-q"]).exit_code == 0
+    res = runner.invoke(app, ["trials", str(tmp_path / "results" / "two")])
+    head = next(line for line in res.output.splitlines() if "trial" in line and "┃" in line)
+    cols = [c.strip() for c in head.split("┃") if c.strip()]
+    assert len(cols) == len(set(cols)) and {"cost", "term cost", "term diverged", "diverged"} <= set(cols)
+
+
+def test_evaluation_progress_counts_rollouts(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path, evaluation={"kappas": [1.0], "repeats": 3},
+                       algorithm={"name": "bo", "model": {"kind": "gp", "restarts": 1},
+                                  "phases": [{"criterion": "random", "trials": 5}]})
+    res = runner.invoke(app, ["run", str(cfg)])
+    assert res.exit_code == 0, res.output
+    import re
+
+    lines = [line for line in res.output.splitlines() if re.search(r": \d+/\d+ ", line)]  # the progress lines
+    assert any("5/5 trials" in line for line in lines)
+    assert any("3/3 evaluation rollouts (1 policies)" in line for line in lines), lines
+    assert not any("trials" in line and "evaluat" in line for line in lines)
+
+
+def test_ls_lists_the_members_of_sweep_folders(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path)
+    assert runner.invoke(app, ["run", str(cfg), "-q", "-m", "seed=0:2"]).exit_code == 0
+    assert runner.invoke(app, ["run", str(cfg), "-q"]).exit_code == 0
+    listed = json.loads(runner.invoke(app, ["ls", str(tmp_path / "results"), "--json"]).output)["runs"]
+    names = sorted((r.get("sweep", "").rsplit("/", 1)[-1], Path(r["run"]).name) for r in listed)
+    assert names == [("", "t"), ("t-sweep", "t-seed0"), ("t-sweep", "t-seed1")]
+    res = runner.invoke(app, ["ls", str(tmp_path / "results" / "t-sweep")])
+    assert res.exit_code == 0 and "t-sweep/t-seed0" in res.output and "t-sweep/t-seed1" in res.output

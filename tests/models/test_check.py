@@ -50,6 +50,13 @@ def test_overconfident_model_is_flagged():
     assert chk.folds == chk.n == 15
     assert chk.coverage < chk.threshold and chk.warning and "over-confident" in chk.warning
     assert len(chk.outside) == round((1 - chk.coverage) * 15)
+    # the numbers it quotes agree with it: the share inside, with a decimal, below the threshold
+    import re
+
+    found = re.search(r"only (\d+) of 15 held-out costs \(([\d.]+) %\).*below ([\d.]+) %", chk.warning)
+    assert found is not None, chk.warning
+    inside, share, below = found.groups()
+    assert int(inside) == 15 - len(chk.outside) and float(share) < float(below)
 
 
 def test_threshold_and_small_data():

@@ -122,6 +122,8 @@ def progress_reporter(label: str, quiet: bool = False) -> Iterator[Callable[[int
         now = time.time()
         if now - last[0] >= 1.0 or done >= total:
             last[0] = now
-            print(f"{label}: {done}/{total} trials  {msg}", flush=True)
+            # an evaluation counts rollouts and says so in its message (offline.EVAL_UNIT); the rest, trials
+            what = msg if msg.startswith("evaluation rollouts") else f"trials  {msg}"
+            print(f"{label}: {done}/{total} {what}", flush=True)
 
     yield plain

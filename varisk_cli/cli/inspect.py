@@ -40,21 +40,34 @@ def ls(
     folder: Annotated[Path, typer.Argument(help="Folder holding run folders.")] = Path("results"),
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
 ) -> None:
-    """List the runs under FOLDER (default results/)."""
+    """List the runs under FOLDER (default results/), the members of sweep folders (varisk run -m)
+    among them; FOLDER may be a sweep folder itself."""
+    from varisk_cli import sweep
     from varisk_cli.errors import UserError
     from varisk_cli.store.run import RunStore, is_run
 
     if not folder.is_dir():
         raise UserError("FOLDER", f"{folder} is not a folder", "give the folder that holds your runs (default results/)")
-    rows, broken = [], []
-    for p in sorted(x for x in folder.iterdir() if x.is_dir()):
-        if is_run(p):
+    rows, broken, pending = [], [], []
+    places = [folder] if sweep.is_sweep(folder) and not is_run(folder) else sorted(x for x in folder.iterdir() if x.is_dir())
+    for p in places:
+        if sweep.is_sweep(p) and not is_run(p):
             try:
-                rows.append(_summary(RunStore.open(p)))
+                members = sweep.member_dirs(p)
             except UserError as exc:
                 broken.append({"run": str(p), "error": exc.message})
+                continue
+            found = [m for m in members if is_run(m)]
+            pending += [str(m) for m in members if not is_run(m)]
+        else:
+            found = [p] if is_run(p) else []
+        for m in found:
+            try:
+                rows.append(_summary(RunStore.open(m)) | ({"sweep": str(p)} if m != p else {}))
+            except UserError as exc:
+                broken.append({"run": str(m), "error": exc.message})
     if as_json:
-        print_json({"runs": rows, "unreadable": broken})
+        print_json({"runs": rows, "unreadable": broken, "not_run_yet": pending})
         return
     from rich.table import Table
 
@@ -63,7 +76,8 @@ def ls(
         table.add_column(col)
     for r in rows:
         best = "—" if r["best_cost"] is None else f"{r['best_cost']:.4g}"
-        table.add_row(str(r["name"]), str(r["task"]), str(r["algorithm"]), str(r["n_trials"]), str(r["failed_episodes"]),
+        name = f"{Path(r['sweep']).name}/{Path(r['run']).name}" if "sweep" in r else str(r["name"])
+        table.add_row(name, str(r["task"]), str(r["algorithm"]), str(r["n_trials"]), str(r["failed_episodes"]),
                       str(r["errors"]), best, str(r["status"]), str(r["created"]))
     c = console()
     c.print(table, markup=False)
@@ -75,6 +89,8 @@ def ls(
             c.print(f"interrupted: {r['run']} (no process is writing it); continue with: {r['resume']}", markup=False)
     for b in broken:
         c.print(f"unreadable: {b['run']}: {b['error']}", markup=False)
+    if pending:
+        c.print(f"sweep members not run yet: {', '.join(pending)}", markup=False)
 
 
 @guarded

@@ -73,13 +73,23 @@ def command(
         write_csv(csv, cols)
         console().print(f"{store.n_trials} trials, {len(cols)} columns → {csv}", markup=False)
         return
+    import numpy as np
     from rich.table import Table
 
-    shown = ["trial", *[k for k in cols if k.startswith("theta_")], "cost", *[k for k in cols if k.startswith("term_")],
-             "failed", "diverged", "phase", "criterion", "kappa"]
-    t = Table(title=f"trials of {store.dir} ({store.n_trials}; --csv FILE or --json for every column)")
+    fixed = ["cost", "failed", "diverged", "phase", "criterion", "kappa"]
+    # a term equal to the total (one term, weight 1) is the cost column already; a term named like a
+    # fixed column (a uBot's `diverged` term, quickstart's `cost`) is headed "term <name>"
+    same = [k for k in cols if k.startswith("term_") and np.array_equal(cols[k], cols["cost"], equal_nan=True)]
+    terms = [k for k in cols if k.startswith("term_") and k not in same]
+    shown = ["trial", *[k for k in cols if k.startswith("theta_")], "cost", *terms, *fixed[1:]]
+    note = f"; cost = term {same[0].removeprefix('term_')}" if len(same) == 1 and len(store.term_names) == 1 else ""
+    t = Table(title=f"trials of {store.dir} ({store.n_trials}; --csv FILE or --json for every column{note})")
+    names = [k.removeprefix("theta_") for k in cols if k.startswith("theta_")]
     for k in shown:
-        t.add_column(k.removeprefix("theta_").removeprefix("term_") if k.startswith(("theta_", "term_")) else k)
+        head = k.removeprefix("theta_").removeprefix("term_") if k.startswith(("theta_", "term_")) else k
+        if k.startswith("term_") and (head in fixed or head in names or head == "trial"):
+            head = f"term {head}"
+        t.add_column(head)
     for i in range(store.n_trials):
         t.add_row(*[f"{cols[k][i]:.4g}" if isinstance(cols[k][i], float) else str(cols[k][i]) for k in shown])
     console().print(t, markup=False)

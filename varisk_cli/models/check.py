@@ -131,8 +131,10 @@ def kfold_check(model: Any, *, folds: int = 5, seed: int = 0) -> ModelCheck:
     thr = coverage_threshold(N)
     warning = None
     if cov < thr:
-        warning = (f"the model is over-confident: only {cov:.0%} of held-out costs fall within its ± 2 sd "
-                   f"(a calibrated model: about 95 %; warning below {thr:.0%}); its risk estimates "
+        # counts and one decimal: a rounded 85 % "below" an 85 % threshold read as a contradiction
+        warning = (f"the model is over-confident: only {int(inside.sum())} of {N} held-out costs "
+                   f"({100 * cov:.1f} %) fall within its ± 2 sd (a calibrated model: about 95 %; this warning "
+                   f"below {100 * thr:.1f} % for {N} points); its risk estimates "
                    "(sd, CB, VaR/CVaR) understate the spread there. Look at the points outside — often "
                    "rare failures — and evaluate more where they lie")
     share = mean_share(model)
