@@ -145,3 +145,23 @@ def test_selections_carry_the_models_mean_share(two_terms):
     flat_gp = {"kind": "gp", "restarts": 0, "log_sf_prior": [float(np.log(1e-3)), 0.01]}
     (flat,) = reselect(hist, policy, model_settings=flat_gp, snapshot=None, kappas=[0.0], starts=4, rng=rng)
     assert flat.mean_share < FLAT_MEAN
+
+
+def test_a_pick_at_a_box_corner_reads_as_the_bound() -> None:
+    """Issue 27 point 9: a corner optimum came back from the unit box as 5.2e-18, not 0."""
+    from varisk_cli.factory import make_policy
+    from varisk_cli.modelling import snap_to_bounds
+
+    policy = make_policy({"kind": "bang_bang", "bounds": {"t1": [0.0, 1.5], "t2": [0.0, 1.5]}, "settings": {}})
+    np.testing.assert_array_equal(snap_to_bounds(policy, np.array([5.2e-18, 1.5 - 1e-13])), [0.0, 1.5])
+    np.testing.assert_array_equal(snap_to_bounds(policy, np.array([1e-6, 0.7])), [1e-6, 0.7])
+
+
+def test_filmstrip_titles_name_theta_with_units() -> None:
+    from pathlib import Path
+
+    from varisk_cli.config import load_config
+    from varisk_cli.report.render import theta_text
+
+    cfg = load_config(Path(__file__).parent.parent / "configs" / "pendulum_vbo.yaml")
+    assert theta_text(cfg, np.array([0.3, 0.95])) == "t1 = 0.3 s, t2 = 0.95 s"

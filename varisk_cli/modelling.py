@@ -33,10 +33,12 @@ __all__ = [
     "criterion_objective",
     "criterion_params",
     "criterion_values",
+    "extrapolation",
     "fit_model",
     "optimize_criterion",
     "predictive",
     "project_feasible",
+    "snap_to_bounds",
     "state_matches",
     "to_feasible_theta",
     "unit_box",
@@ -329,6 +331,16 @@ def to_feasible_theta(policy: Policy, u: Array) -> Array:
     if policy.violation(theta):
         theta = project_feasible(policy, theta)
     return theta
+
+
+def snap_to_bounds(policy: Policy, theta: Array, rel: float = 1e-9) -> Array:
+    """θ (D,) with values within ``rel`` of a box side's span from a bound set to that bound: a
+    criterion optimum at a corner comes back from the unit box as 5.2e-18, not 0. Kept out of the
+    proposals (their θ are stored and replayed as they were); selections use it."""
+    theta = np.asarray(theta, dtype=float).copy()
+    tol = rel * (policy.upper - policy.lower)
+    theta = np.where(np.abs(theta - policy.lower) <= tol, policy.lower, theta)
+    return np.where(np.abs(theta - policy.upper) <= tol, policy.upper, theta)
 
 
 #: A pick is flagged as extrapolated when it lies farther than this many length-scales (ℓ_f,

@@ -36,6 +36,7 @@ from varisk_cli.modelling import (
     fit_model,
     optimize_criterion,
     predictive,
+    snap_to_bounds,
     state_matches,
     to_feasible_theta,
     unit_box,
@@ -226,7 +227,9 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
                             "choose another criterion (cb works with every model) or a smaller |κ|")
         u, _ = optimize_criterion(criterion, model, params, policy, starts=starts, rng=r_opt, candidates=X,
                                   center=ctr_u, radius=rad)
-        th = to_feasible_theta(policy, u)
+        th = snap_to_bounds(policy, to_feasible_theta(policy, u))
+        if policy.violation(th):  # snapping a constrained policy onto a side may break a constraint
+            th = to_feasible_theta(policy, u)
         mean, sd = predictive(model, box.to_unit(th)[None])
         value = float(criterion_values(criterion, model, params, box.to_unit(th)[None])[0])
         ext = extrapolation(model, X, box.to_unit(th)[None])[0]

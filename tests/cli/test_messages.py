@@ -156,3 +156,15 @@ def test_ls_lists_the_members_of_sweep_folders(tmp_path: Path) -> None:
     assert names == [("", "t"), ("t-sweep", "t-seed0"), ("t-sweep", "t-seed1")]
     res = runner.invoke(app, ["ls", str(tmp_path / "results" / "t-sweep")])
     assert res.exit_code == 0 and "t-sweep/t-seed0" in res.output and "t-sweep/t-seed1" in res.output
+
+
+def test_the_two_range_syntaxes_say_how_they_differ() -> None:
+    import re
+
+    def flat(text: str) -> str:  # the help's box drawn around wrapped lines, and spaces, removed
+        return re.sub(r"[\s│]", "", text)
+
+    run_help = flat(runner.invoke(app, ["run", "--help"]).output)
+    sel_help = flat(runner.invoke(app, ["reselect", "--help"]).output)
+    assert flat("start:stop (the integers start..stop-1, as Python's range; not reselect's start:stop:count)") in run_help
+    assert flat("-2:2:9 = 9 values from -2 to 2, both included") in sel_help and "excludesstop" in sel_help

@@ -73,7 +73,7 @@ def parse_theta(raw: str, names: list[str]) -> list[float]:
 @guarded
 def command(
     run: Annotated[Path, typer.Argument(help="Run folder.")],
-    kappa: Annotated[list[str] | None, typer.Option("--kappa", help="Risk factor(s): 2 | -2,0,2 | -2:2:9 (start:stop:count); cb and gamma_approx need it.")] = None,
+    kappa: Annotated[list[str] | None, typer.Option("--kappa", help="Risk factor(s): 2 | -2,0,2 | -2:2:9 = 9 values from -2 to 2, both included (start:stop:count; not `run -m`'s integer start:stop, which excludes stop); cb and gamma_approx need it.")] = None,
     criterion: Annotated[str, typer.Option("--criterion", help="cb | cvar | var | gamma_approx | pi | sharpe | mean.")] = "cb",
     alpha: Annotated[float | None, typer.Option("--alpha", help="VaR/CVaR level α in (0, 1), default 0.9: cvar averages the worst 1 − α of outcomes.")] = None,
     spread: Annotated[str | None, typer.Option("--spread", help="What cb/var/cvar price: total (thesis, default), noise (outcomes only, not the model's uncertainty) or supported (outcomes, with the log noise at its one-sided bound: a risk-seeker counts only spread the data support).")] = None,

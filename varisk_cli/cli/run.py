@@ -15,8 +15,8 @@ from varisk_cli.cli.common import EXIT_INTERRUPTED, console, err_console, guarde
 @guarded
 def command(
     config: Annotated[Path, typer.Argument(help="YAML experiment config (see configs/).")],
-    overrides: Annotated[list[str] | None, typer.Argument(help="Overrides key.path=value, e.g. seed=3 algorithm.phases.1.trials=30; with -m, key=a,b,c or key=start:stop sweep.")] = None,
-    multirun: Annotated[bool, typer.Option("--multirun", "-m", help="Sweep: run the product of every override with several values (a,b,c or start:stop).")] = False,
+    overrides: Annotated[list[str] | None, typer.Argument(help="Overrides key.path=value, e.g. seed=3 algorithm.phases.1.trials=30; with -m, key=a,b,c or key=start:stop (the integers start..stop-1, as Python's range; not reselect's start:stop:count).")] = None,
+    multirun: Annotated[bool, typer.Option("--multirun", "-m", help="Sweep: run the product of every override with several values (a,b,c or the integer range start:stop, stop excluded).")] = False,
     name_template: Annotated[str | None, typer.Option("--name-template", help="With -m: member names, e.g. '{name}-seed{seed}' (default: {name} plus -<key><value> per swept key).")] = None,
     sweep_name: Annotated[str | None, typer.Option("--sweep-name", help="With -m: the sweep folder under output.dir (default: <name>-sweep).")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue a run (or, with -m, every member of a sweep) that was interrupted.")] = False,

@@ -111,6 +111,7 @@ def _selections(ax: Any, points: list[dict[str, Any]], name_x: str, name_y: str 
     xr = float(np.ptp(ax.get_xlim())) or 1.0
     yr = float(np.ptp(np.concatenate([y, ax.get_ylim()]))) or 1.0
     done: set[int] = set()
+    placed: list[tuple[float, float, int]] = []  # anchors of the labels so far, and their lines
     ring_label: str | None = "! θ* where the model extrapolates"
     for i in range(len(points)):
         if i in done:
@@ -131,10 +132,16 @@ def _selections(ax: Any, points: list[dict[str, Any]], name_x: str, name_y: str 
                        label=ring_label)
             ring_label = None
             text = "! " + text
+        # labels of nearby picks (within 15 % of the axes) are stacked upwards instead of overprinted
+        lift = sum(n for px, py, n in placed if abs(px - x[i]) < 0.15 * xr and abs(py - y[i]) < 0.15 * yr)
+        placed.append((float(x[i]), float(y[i]), text.count("\n") + 1))
         # a white halo keeps the label legible on the dark end of a heatmap's colormap (2-D maps)
-        ax.annotate(text, (x[i], y[i]), xytext=(7, 7), textcoords="offset points", fontsize=8.5,
-                    color=ORANGE if flagged else DARK, zorder=6, annotation_clip=False,
-                    path_effects=[patheffects.withStroke(linewidth=2.5, foreground="white")])
+        colour = ORANGE if flagged else DARK
+        ax.annotate(text, (x[i], y[i]), xytext=(7 + 14 * bool(lift), 7 + 11 * lift), textcoords="offset points",
+                    fontsize=8.5, color=colour, zorder=6, annotation_clip=False, va="bottom",
+                    path_effects=[patheffects.withStroke(linewidth=2.5, foreground="white")],
+                    # a lifted label keeps a leader line to its star
+                    arrowprops=dict(arrowstyle="-", color=colour, lw=0.7, shrinkA=0, shrinkB=4) if lift else None)
     return sc
 
 

@@ -18,6 +18,15 @@ from varisk_cli.tasks._ubot import UbotTask
 from varisk_cli.tasks.ubot_lift import UbotLift
 
 
+def theta_text(cfg: Any, theta: np.ndarray) -> str:
+    """θ by name with units for a title: ``λ_left = 15 1/s, ...`` (``t1 = 0.3 s``)."""
+    from varisk_cli.factory import make_policy
+
+    policy = make_policy(cfg.to_dict()["policy"])
+    return ", ".join(f"{n} = {v:.3g}" + (f" {policy.units[n]}" if policy.units.get(n) else "")
+                     for n, v in zip(policy.names, theta, strict=True))
+
+
 def renderable_tasks() -> list[str]:
     """The registered tasks `render_trial` can draw (the MuJoCo ones)."""
     from varisk_cli.tasks.registry import get_task_class, task_names
@@ -48,7 +57,7 @@ def render_trial(run_dir: str | Path, trial: int, *, out: Path | None = None, fr
         target = out or store.dir / "render" / f"trial_{trial:06d}.png"
         res = render_lift_trial(task, theta, int(rows["seed"][trial]), float(rows["cost"][trial]), store.weights,
                                 Path(target), frames=frames, gif=gif,
-                                title=f"{cfg.name} trial {trial}: θ = [{', '.join(f'{v:.3g}' for v in theta)}]")
+                                title=f"{cfg.name} trial {trial}: {theta_text(cfg, theta)}")
         res.update(trial=trial, theta=theta.tolist(),
                    mjcf_matches=store.provenance().get("mjcf_sha256") == task.provenance()["mjcf_sha256"])
         return res
@@ -77,8 +86,7 @@ def render_trial(run_dir: str | Path, trial: int, *, out: Path | None = None, fr
         outcome += ", braced late"
     if r.diverged:
         outcome = "diverged"
-    theta_txt = ", ".join(f"{v:.3g}" for v in theta)
-    title = (f"{cfg.name} trial {trial}: θ = [{theta_txt}], {r.info['momentum']:.2f} Ns, {outcome}, "
+    title = (f"{cfg.name} trial {trial}: {theta_text(cfg, theta)}; {r.info['momentum']:.2f} Ns, {outcome}, "
              f"cost {cost:.4g}" + ("" if matches else f" (stored {stored:.4g}: the simulator changed)"))
     write_strip(Path(target), images, times, r, title)
     result: dict[str, Any] = {
