@@ -85,10 +85,18 @@ def command(
         t = Table(title=f"across seeds: {g['label']} ({len(g['seeds'])} seeds: {', '.join(map(str, g['seeds']))})")
         for col in ("κ", *[f"θ* {n}" for n in stores[0].theta_names], "predicted mean", "evaluated mean", "evaluated sd", "failed"):
             t.add_column(col)
+        from varisk_cli.report.aggregate_plots import theta_cell
+
         for r in g["picks"]:
-            t.add_row(f"{r['kappa']:g}", *[_pm(v) for v in r["theta"].values()], _pm(r["pred_mean"]), _pm(r["eval_mean"]),
+            t.add_row(f"{r['kappa']:g}", *[theta_cell(r, n) for n in r["theta"]], _pm(r["pred_mean"]), _pm(r["eval_mean"]),
                       _pm(r["eval_sd"]), f"{r['failed']}/{r['rollouts']}")
         c.print(t)
+        for r in g["picks"]:  # every seed's pick where they split: the mean ± sd would be no seed's θ*
+            if r["multimodal"]:
+                each = "; ".join(f"seed {p['seed']}: " + ", ".join(f"{k}={v:.3g}" for k, v in p["theta"].items())
+                                 for p in r["per_seed"])
+                c.print(f"κ={r['kappa']:g}: the seeds' θ* fall into {len(r['clusters'])} clusters (θ* cells: each "
+                        f"cluster's mean and its number of seeds) — {each}", markup=False)
         fb = g["final_curve"]
         if fb["median"] is not None and math.isfinite(fb["median"]):
             what = "predicted mean at the incumbent" if g["curve_kind"] == "incumbent" else "running median of the costs"

@@ -85,11 +85,53 @@ def _mean_sd(values: list[float]) -> tuple[float, float, int]:
     return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else math.nan, int(v.size)
 
 
+#: Per-seed picks farther apart than this (unit-scaled θ: the policy box is [0, 1]^D) are in
+#: different clusters: a mean ± sd over two basins (x = 0.25 and 0.75 on the two-minima problem)
+#: describes a θ* no seed picked.
+CLUSTER_GAP = 0.15
+
+
+def _bounds(store: RunStore) -> tuple[np.ndarray, np.ndarray]:
+    import yaml
+
+    b = ((yaml.safe_load(store.config_yaml) or {}).get("policy") or {}).get("bounds") or {}
+    lo = np.array([float(b[n][0]) if n in b else 0.0 for n in store.theta_names])
+    hi = np.array([float(b[n][1]) if n in b else 1.0 for n in store.theta_names])
+    return lo, np.where(hi > lo, hi, lo + 1.0)
+
+
+def clusters(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray, gap: float = CLUSTER_GAP) -> list[list[int]]:
+    """Single-linkage clusters of picks θ (S, D) in the unit-scaled box: two picks closer than
+    ``gap`` (Euclidean, unit scale) share a cluster. Returns index lists, largest cluster first."""
+    u = (np.asarray(theta, dtype=float) - lower) / (upper - lower)
+    n = len(u)
+    label = list(range(n))
+
+    def root(i: int) -> int:
+        while label[i] != i:
+            label[i] = label[label[i]]
+            i = label[i]
+        return i
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            if np.linalg.norm(u[i] - u[j]) < gap:
+                label[root(i)] = root(j)
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(root(i), []).append(i)
+    return sorted(groups.values(), key=lambda g: (-len(g), g[0]))
+
+
 def seed_table(stores: list[RunStore]) -> list[dict[str, Any]]:
     """Per κ present in every run's end-of-run selection: the number of seeds, θ* per parameter,
     predicted mean and sd, evaluated mean and sd — each {"mean", "sd"} over the seeds — and the
-    failed evaluation rollouts summed over seeds (with the total count of rollouts)."""
+    failed evaluation rollouts summed over seeds (with the total count of rollouts); ``per_seed``
+    (each seed's θ*), ``clusters`` of those picks (`clusters`: each with its mean θ* and seeds)
+    and ``multimodal`` (more than one cluster: then the mean ± sd of θ* is no pick's θ*)."""
     names = stores[0].theta_names
+    lower, upper = _bounds(stores[0])
+    seeds = [int(s.attrs.get("seed", 0)) for s in stores]
     picks = [end_of_run_picks(s)[1] for s in stores]
     common = sorted(set.intersection(*(set(p) for p in picks))) if picks and all(picks) else []
     rows = []
@@ -104,6 +146,11 @@ def seed_table(stores: list[RunStore]) -> list[dict[str, Any]]:
             row[key] = {"mean": m, "sd": sd, "seeds": cnt}
         row["failed"] = int(sum(r["n_failed"] for r in per))
         row["rollouts"] = int(sum(r["n"] for r in per))
+        th = np.array([np.asarray(r["theta"], dtype=float) for r in per])
+        row["per_seed"] = [{"seed": sd, "theta": dict(zip(names, map(float, t), strict=True))} for sd, t in zip(seeds, th, strict=True)]
+        row["clusters"] = [{"theta": dict(zip(names, map(float, th[idx].mean(axis=0)), strict=True)),
+                            "seeds": [seeds[i] for i in idx]} for idx in clusters(th, lower, upper)]
+        row["multimodal"] = len(row["clusters"]) > 1
         rows.append(row)
     return rows
 

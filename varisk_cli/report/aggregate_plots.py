@@ -46,6 +46,48 @@ def curves_figure(groups: list[dict[str, Any]], path: Path, title: str) -> Path:
     return path
 
 
+def theta_cell(row: dict[str, Any], name: str) -> str:
+    """θ* of one parameter over the seeds: mean ± sd when the picks form one cluster, else each
+    cluster's mean and its number of seeds (``0.25 (3) | 0.75 (2)``): a mean over two basins is no
+    seed's pick."""
+    if not row.get("multimodal"):
+        return _pm(row["theta"][name])
+    return " | ".join(f"{c['theta'][name]:.3g} ({len(c['seeds'])})" for c in row["clusters"])
+
+
+def strip_figure(groups: list[dict[str, Any]], tables: list[list[dict[str, Any]]], names: list[str],
+                 path: Path, title: str) -> Path:
+    """Every seed's θ* per κ (one dot per seed, one panel per parameter, groups side by side): the
+    picks themselves, so two basins show as two clumps rather than a mean between them."""
+    plt = _plt()
+    d = len(names)
+    fig, axes = plt.subplots(1, d, figsize=(max(4.5, 3.6 * d), 0.5 * max(len(t) for t in tables) + 2.2), dpi=110,
+                             squeeze=False)
+    kappas = sorted({r["kappa"] for t in tables for r in t})
+    for n, name in enumerate(names):
+        ax = axes[0][n]
+        for gi, (g, tab) in enumerate(zip(groups, tables, strict=True)):
+            col = _COLOURS[gi % len(_COLOURS)]
+            off = (gi - (len(groups) - 1) / 2) * 0.18
+            for r in tab:
+                y = kappas.index(r["kappa"]) + off
+                xs = [p["theta"][name] for p in r["per_seed"]]
+                ax.plot(xs, [y] * len(xs), "o", ms=5, color=col, alpha=0.75, mec="white", mew=0.5,
+                        label=g["label"] if r is tab[0] and n == 0 else None)
+                for c in r["clusters"] if r["multimodal"] else []:
+                    ax.plot([c["theta"][name]], [y], "|", ms=14, mew=1.5, color=col)
+        ax.set_yticks(range(len(kappas)), [f"κ={k:g}" for k in kappas])
+        ax.set_xlabel(f"θ* {name}")
+        ax.grid(axis="x", alpha=0.3)
+    if len(groups) > 1:
+        axes[0][0].legend(fontsize=7, loc="best")
+    fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
+    return path
+
+
 def picks_figure(groups: list[dict[str, Any]], tables: list[list[dict[str, Any]]], path: Path, title: str) -> Path:
     """Per κ: predicted mean (hollow) and evaluated mean (filled), each mean ± sd over seeds."""
     plt = _plt()
@@ -91,24 +133,30 @@ def sections(stores: list[RunStore], out: Path) -> tuple[list[tuple[str, str]], 
     rows = []
     for g, tab in zip(groups, tables, strict=True):
         for r in tab:
-            rows.append((g["label"], f"{r['kappa']:g}", r["seeds"], *[_pm(r["theta"][n]) for n in names],
+            rows.append((g["label"], f"{r['kappa']:g}", r["seeds"], *[theta_cell(r, n) for n in names],
                          _pm(r["pred_mean"]), _pm(r["pred_sd"]), _pm(r["eval_mean"]), _pm(r["eval_sd"]),
                          f"{r['failed']}/{r['rollouts']}" if r["rollouts"] else "—"))
     if rows:
         picks = picks_figure(groups, tables, out / "seeds_picks.png", "end-of-run picks over seeds")
         html += figure(picks, "Per κ of the runs' end-of-run selection: the model's predicted mean cost at θ* (hollow) and "
                               "the sample mean of the new evaluation rollouts at θ* (filled); bars: ± 1 sd over the seeds.")
+        strip = strip_figure(groups, tables, names, out / "seeds_theta.png", "θ* of every seed")
+        html += figure(strip, "Each seed's θ* per κ (one dot per seed); where the picks fall into clusters (farther apart "
+                              f"than {aggregate.CLUSTER_GAP:g} of the box), a bar marks each cluster's mean.")
         html += table(["group", "κ", "seeds", *[f"θ* {n}" for n in names], "predicted mean", "predicted sd",
                        "evaluated mean", "evaluated sd", "failed rollouts"], rows, left=2)
-        html += ("<p>Each cell: mean ± sd over the seeds (sd with ddof = 1). Predicted: the model of each run at its own "
-                 "θ*; evaluated: the sample mean and sd of that run's evaluation rollouts at θ*.</p>")
+        html += ("<p>Each cell: mean ± sd over the seeds (sd with ddof = 1) — except θ* where the seeds' picks fall into "
+                 "clusters: then each cluster's mean θ* and (its number of seeds), since a mean between two basins is "
+                 "no seed's pick. Predicted: the model of each run at its own θ*; evaluated: the sample mean and sd of "
+                 "that run's evaluation rollouts at θ*.</p>")
     else:
         html += "<p>No κ is common to the end-of-run selections of all runs of a group: no per-κ table.</p>"
     members = "".join("<li>" + _html.escape(f"{g['label']}: " + ", ".join(f"{s.attrs.get('name')} (seed {s.attrs.get('seed')})"
                                                                           for s in g["stores"])) + "</li>" for g in groups)
     html += f"<p>Groups (runs whose configs differ only in seed, name, output and executor):</p><ul>{members}</ul>"
     summary = aggregate.summary(stores)
-    summary_files = {"curves": str(curves)} | ({"picks": str(out / 'seeds_picks.png')} if rows else {})
+    summary_files = {"curves": str(curves)} | ({"picks": str(out / 'seeds_picks.png'), "theta": str(out / 'seeds_theta.png')}
+                                               if rows else {})
     for s in summary:
         s["figure_files"] = summary_files
     return [("across seeds", html)], summary

@@ -245,7 +245,9 @@ def kappa_sweep_figure(sweep: dict[str, Any], names: list[str], lower: Array, up
                              layout="constrained", sharex=True)
     for n in range(d):
         ax = axes[n]
-        ax.plot(k, sweep["theta"][:, n], "o-", color=BLUE, ms=4)
+        # θ*(κ) jumps between basins: steps between the κ evaluated, not lines through θ never picked
+        ax.step(k, sweep["theta"][:, n], where="mid", color=BLUE, lw=1.2)
+        ax.plot(k, sweep["theta"][:, n], "o", color=BLUE, ms=4)
         ax.set_ylim(lower[n] - 0.03 * (upper[n] - lower[n]), upper[n] + 0.03 * (upper[n] - lower[n]))
         ax.set_ylabel(f"θ*: {names[n]}")
     axes[d].plot(k, sweep["pred_mean"], "o-", color=DARK, ms=4)
