@@ -67,6 +67,9 @@ def test_killed_run_reads_interrupted_with_its_resume_command(tmp_path: Path) ->
     assert _json("ls", str(tmp_path / "results"))["runs"][0]["status"] == "interrupted"
     assert open_run(run).status == "interrupted"
     assert trial_summary(RunStore.open(run))["status"] == "interrupted"
+    rep = runner.invoke(app, ["report", str(run), "--out", str(tmp_path / "rep")])
+    assert rep.exit_code == 0 and "interrupted (no process is writing it): continue with varisk run" in rep.output
+    assert "continue with" in (tmp_path / "rep" / "index.html").read_text()
     assert _json("diff", str(run), str(run))["runs"][0]["status"] == "interrupted"
     res = runner.invoke(app, ["ls", str(tmp_path / "results")])
     assert res.exit_code == 0 and "interrupted" in res.output and "continue with: varisk run" in res.output

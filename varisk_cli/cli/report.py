@@ -59,6 +59,8 @@ def command(
             t.add_row(str(p["phase"]), p["criterion"], str(p["trials"]), str(p["failed"]),
                       "—" if p["mean_cost"] is None else f"{p['mean_cost']:.4g}", "—" if p["min_cost"] is None else f"{p['min_cost']:.4g}")
         c.print(t, markup=False)
+        if s.get("resume"):
+            c.print(f"interrupted (no process is writing it): continue with {s['resume']}", markup=False)
         if s["best"]:
             theta = ", ".join(f"{k}={v:.4g}" for k, v in s["best"]["theta"].items())
             c.print(f"best trial {s['best']['trial']}: cost {s['best']['cost']:.4g} at {theta}")

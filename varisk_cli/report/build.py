@@ -58,6 +58,7 @@ def run_sections(store: RunStore, out: Path, tag: str | None = None) -> tuple[li
 
     overview = table(["field", "value"], [
         ("task", summary["task"]), ("algorithm", summary["algorithm"]), ("status", summary["status"]),
+        *([("continue with", summary["resume"])] if summary.get("resume") else []),
         ("trials", summary["n_trials"]), ("failed", summary["failed"]), ("diverged", summary["diverged"]),
         ("weights", ", ".join(f"{k}={v:g}" for k, v in summary["weights"].items())),
         ("best trial", None if summary["best"] is None else summary["best"]["trial"]),

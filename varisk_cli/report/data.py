@@ -36,6 +36,7 @@ def trial_summary(store: RunStore) -> dict[str, Any]:
         "best": None if best is None else {"trial": best, "cost": float(cost[best]),
                                            "theta": dict(zip(store.theta_names, map(float, t["theta"][best]), strict=True))},
         "phases": phases,
+        **({"resume": store.resume_command()} if store.status() == "interrupted" else {}),
     }
 
 
