@@ -91,7 +91,8 @@ def _mean_sd(values: list[float]) -> tuple[float, float, int]:
 CLUSTER_GAP = 0.15
 
 
-def _bounds(store: RunStore) -> tuple[np.ndarray, np.ndarray]:
+def policy_bounds(store: RunStore) -> tuple[np.ndarray, np.ndarray]:
+    """The run's policy bounds (lower (D,), upper (D,)) from its stored config."""
     import yaml
 
     b = ((yaml.safe_load(store.config_yaml) or {}).get("policy") or {}).get("bounds") or {}
@@ -130,7 +131,7 @@ def seed_table(stores: list[RunStore]) -> list[dict[str, Any]]:
     (each seed's θ*), ``clusters`` of those picks (`clusters`: each with its mean θ* and seeds)
     and ``multimodal`` (more than one cluster: then the mean ± sd of θ* is no pick's θ*)."""
     names = stores[0].theta_names
-    lower, upper = _bounds(stores[0])
+    lower, upper = policy_bounds(stores[0])
     seeds = [int(s.attrs.get("seed", 0)) for s in stores]
     picks = [end_of_run_picks(s)[1] for s in stores]
     common = sorted(set.intersection(*(set(p) for p in picks))) if picks and all(picks) else []

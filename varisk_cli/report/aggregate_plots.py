@@ -56,9 +56,10 @@ def theta_cell(row: dict[str, Any], name: str) -> str:
 
 
 def strip_figure(groups: list[dict[str, Any]], tables: list[list[dict[str, Any]]], names: list[str],
-                 path: Path, title: str) -> Path:
+                 path: Path, title: str, bounds: tuple[np.ndarray, np.ndarray] | None = None) -> Path:
     """Every seed's θ* per κ (one dot per seed, one panel per parameter, groups side by side): the
-    picks themselves, so two basins show as two clumps rather than a mean between them."""
+    picks themselves, so two basins show as two clumps rather than a mean between them; the x axis
+    spans the policy's bounds (lower, upper) when given."""
     plt = _plt()
     d = len(names)
     fig, axes = plt.subplots(1, d, figsize=(max(4.5, 3.6 * d), 0.5 * max(len(t) for t in tables) + 2.2), dpi=110,
@@ -76,6 +77,9 @@ def strip_figure(groups: list[dict[str, Any]], tables: list[list[dict[str, Any]]
                         label=g["label"] if r is tab[0] and n == 0 else None)
                 for c in r["clusters"] if r["multimodal"] else []:
                     ax.plot([c["theta"][name]], [y], "|", ms=14, mew=1.5, color=col)
+        if bounds is not None:
+            lo, hi = float(bounds[0][n]), float(bounds[1][n])
+            ax.set_xlim(lo - 0.03 * (hi - lo), hi + 0.03 * (hi - lo))
         ax.set_yticks(range(len(kappas)), [f"κ={k:g}" for k in kappas])
         ax.set_xlabel(f"θ* {name}")
         ax.grid(axis="x", alpha=0.3)
@@ -140,7 +144,8 @@ def sections(stores: list[RunStore], out: Path) -> tuple[list[tuple[str, str]], 
         picks = picks_figure(groups, tables, out / "seeds_picks.png", "end-of-run picks over seeds")
         html += figure(picks, "Per κ of the runs' end-of-run selection: the model's predicted mean cost at θ* (hollow) and "
                               "the sample mean of the new evaluation rollouts at θ* (filled); bars: ± 1 sd over the seeds.")
-        strip = strip_figure(groups, tables, names, out / "seeds_theta.png", "θ* of every seed")
+        strip = strip_figure(groups, tables, names, out / "seeds_theta.png", "θ* of every seed",
+                             aggregate.policy_bounds(stores[0]))
         html += figure(strip, "Each seed's θ* per κ (one dot per seed); where the picks fall into clusters (farther apart "
                               f"than {aggregate.CLUSTER_GAP:g} of the box), a bar marks each cluster's mean.")
         html += table(["group", "κ", "seeds", *[f"θ* {n}" for n in names], "predicted mean", "predicted sd",
