@@ -18,7 +18,7 @@ from varisk_cli.executors import Executor
 from varisk_cli.factory import TaskSpec, make_policy, task_spec
 from varisk_cli.seeding import evaluation_seed, selection_rng
 from varisk_cli.store.run import RunStore
-from varisk_cli.tasks.base import total_cost
+from varisk_cli.tasks.base import Rollout, total_cost
 
 DEFAULT_MODEL = {"kind": "vhgp", "restarts": 10}
 #: A GP/VHGP fit costs O(N³) time and O(N²) memory: 2000 trials take about a minute and 32 MB per
@@ -142,26 +142,45 @@ def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, r
     worker); after each batch ``progress(done, total, msg)`` is called and then ``check()``, which
     may raise KeyboardInterrupt to stop — nothing is stored then, and a rerun gives the same result.
     """
-    from varisk_cli.evaluation import compare
-
     cfg = stored_config(store)
     spec = spec or task_spec(cfg)
-    policy = make_policy(cfg.to_dict()["policy"])
-    for th in thetas:
-        policy.check(th)
+    check_thetas(store, thetas)
     root = cfg.seed if seed is None else seed
     store.index(refresh=True)  # the run lock is held now: what another writer stored before counts
     eid = store.next_evaluation_id()
-    seeds = [evaluation_seed(root, eid, p, j) for p in range(len(thetas)) for j in range(repeats)]
+    seeds = evaluation_seeds(root, eid, len(thetas), repeats)
     batch = np.repeat(np.asarray(thetas, dtype=float), repeats, axis=0)
     size = max(EVAL_BATCH, int(getattr(executor, "workers", 1)))
-    rollouts = []
+    rollouts: list[Rollout] = []
     for start in range(0, len(seeds), size):
         rollouts += executor.map(spec, batch[start:start + size], seeds[start:start + size])
         if progress:
             progress(len(rollouts), len(seeds), f"{EVAL_UNIT} ({len(thetas)} policies)")
         if check:
             check()
+    record, series = evaluation_record(store, thetas, labels, repeats, rollouts, seeds, selection, weights)
+    return store.add_evaluation(record, series if cfg.output.series else {}, step=step)
+
+
+def check_thetas(store: RunStore, thetas: np.ndarray) -> None:
+    """Raise UserError for a θ (row of (P, D)) outside the run's policy space."""
+    policy = make_policy(stored_config(store).to_dict()["policy"])
+    for th in thetas:
+        policy.check(th)
+
+
+def evaluation_seeds(root: int, eid: int, n_policies: int, repeats: int) -> list[int]:
+    """Rollout seeds of evaluation ``eid``, policy-major: policy p, repeat j at p·repeats + j."""
+    return [evaluation_seed(root, eid, p, j) for p in range(n_policies) for j in range(repeats)]
+
+
+def evaluation_record(store: RunStore, thetas: np.ndarray, labels: list[str], repeats: int, rollouts: Sequence[Rollout],
+                      seeds: Sequence[int], selection: int | None, weights: Mapping[str, float] | None
+                      ) -> tuple[dict[str, Any], dict[str, dict[str, np.ndarray]]]:
+    """The stored record of an evaluation (per-policy costs, terms, stats, Welch and F tests) and its
+    rollouts' series keyed ``p/j``, from the rollouts in `evaluation_seeds` order."""
+    from varisk_cli.evaluation import compare
+
     weights = dict(weights) if weights else store.weights
     costs = np.array([total_cost(r.terms, weights) for r in rollouts]).reshape(len(thetas), repeats)
     failed = np.array([r.failed for r in rollouts], dtype=bool).reshape(len(thetas), repeats)
@@ -178,16 +197,13 @@ def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, r
                               "f_p": c.f.p_value} for c in pairs]),
     }
     series = {f"{p}/{j}": rollouts[p * repeats + j].series for p in range(len(thetas)) for j in range(repeats)}
-    return store.add_evaluation(record, series if cfg.output.series else {}, step=step)
+    return record, series
 
 
-def evaluate_selection(store: RunStore, sid: int, *, repeats: int, executor: Executor,
-                       spec: TaskSpec | None = None, seed: int | None = None, step: str | None = None,
-                       progress: Callable[[int, int, str], None] | None = None,
-                       check: Callable[[], None] | None = None, weights: Mapping[str, float] | None = None) -> int:
-    """`evaluate_thetas` of a stored selection's policies, labelled by κ. The costs are those the
-    selection was made under (its stored weights: a ``reselect --weight`` pick is evaluated on the
-    reweighted cost it optimised) unless ``weights`` (a full weight vector) is given."""
+def selection_policies(store: RunStore, sid: int, weights: Mapping[str, float] | None = None
+                       ) -> tuple[np.ndarray, list[str], Mapping[str, float] | None]:
+    """(θ (P, D), labels by κ, weights) of a stored selection's policies: the costs are those the
+    selection was made under (its stored weights) unless ``weights`` is given."""
     sel = store.selection(sid)
     if weights is None:
         stored = sel.get("weights")
@@ -198,5 +214,16 @@ def evaluate_selection(store: RunStore, sid: int, *, repeats: int, executor: Exe
     labels = [f"κ={k:g}" if math.isfinite(k) else f"policy {i}" for i, k in enumerate(kappas)]
     if len(set(labels)) < len(labels):
         labels = [f"{lab} #{i}" for i, lab in enumerate(labels)]
+    return thetas, labels, weights
+
+
+def evaluate_selection(store: RunStore, sid: int, *, repeats: int, executor: Executor,
+                       spec: TaskSpec | None = None, seed: int | None = None, step: str | None = None,
+                       progress: Callable[[int, int, str], None] | None = None,
+                       check: Callable[[], None] | None = None, weights: Mapping[str, float] | None = None) -> int:
+    """`evaluate_thetas` of a stored selection's policies, labelled by κ. The costs are those the
+    selection was made under (its stored weights: a ``reselect --weight`` pick is evaluated on the
+    reweighted cost it optimised) unless ``weights`` (a full weight vector) is given."""
+    thetas, labels, weights = selection_policies(store, sid, weights)
     return evaluate_thetas(store, thetas, labels, repeats=repeats, executor=executor, spec=spec, seed=seed,
                            selection=sid, step=step, progress=progress, check=check, weights=weights)

@@ -303,6 +303,10 @@ def execute(cfg: ExperimentConfig, run_dir: Path, *, resume: bool = False, force
     overrides), stored with the rest of the provenance when the run is created.
     """
     started = time.time()
+    if cfg.task.name == "external":
+        raise UserError("task.name", "an `external` task's trials are run outside varisk, so `varisk run` cannot "
+                        "execute them", "use `varisk ask CONFIG` to get the next trial and `varisk tell RUN TRIAL "
+                        "--term NAME=VALUE ...` to record it (README: Running trials on a robot)")
     grown = extended_config(cfg, run_dir, resume)
     if grown is not None:
         (note or (lambda msg: None))(
@@ -356,12 +360,7 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
                 if extends is not None:
                     _record_extension(cfg, store, extends, invocation)
             else:
-                store = RunStore.create(
-                    run_dir, name=cfg.name, config_yaml=cfg.to_yaml(), config_hash=cfg.digest(), seed=cfg.seed,
-                    task=cfg.task.name, algorithm=cfg.algorithm.name, theta_names=list(policy.names),
-                    term_names=term_names, weights=weights, provenance=provenance(task.provenance() | invocation
-                                                      | start_provenance(cfg.to_dict()["algorithm"].get("start"))),
-                )
+                store = create_store(cfg, run_dir, task, policy, invocation)
                 resumed_from = 0
         except UserError:
             # Refused under our lock before anything was written: leave no folder behind.
@@ -370,17 +369,29 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
             raise
         _loop(cfg, store, algorithm, spec, policy, ex, weights, term_names, progress)
         _check_not_all_failed(store)
-        selections = _finish(cfg, store, algorithm, ex, spec, progress)
+        selections = finish(cfg, store, algorithm, ex, spec, progress)
         if store.attrs.get("status") != "complete":
             store.set_status("complete")
     return RunResult(run_dir, store.n_trials, resumed_from, selections, time.time() - started, extends)
+
+
+def create_store(cfg: ExperimentConfig, run_dir: Path, task: Any, policy: Any, invocation: dict[str, str],
+                 status: str = "running") -> RunStore:
+    """The new run's store: resolved config, provenance (the task's, the command's, a start policy's)."""
+    weights = dict(cfg.cost.weights or {})
+    return RunStore.create(
+        run_dir, name=cfg.name, config_yaml=cfg.to_yaml(), config_hash=cfg.digest(), seed=cfg.seed,
+        task=cfg.task.name, algorithm=cfg.algorithm.name, theta_names=list(policy.names),
+        term_names=list(weights), weights=weights, status=status,
+        provenance=provenance(task.provenance() | invocation | start_provenance(cfg.to_dict()["algorithm"].get("start"))),
+    )
 
 
 def _record_extension(cfg: ExperimentConfig, store: RunStore, budget: int, invocation: dict[str, str]) -> None:
     """Store the larger config and append to the ``extensions`` attribute (JSON list: budget before
     and after, trials, selections and end-of-run steps at that moment, time, command), and clear
     the end-of-run step markers, in one index swap: the end-of-run steps (model, selections,
-    evaluation) are then all done again on the larger data (`_finish`), each once, so a kill
+    evaluation) are then all done again on the larger data (`finish`), each once, so a kill
     during them is resumed like any other run's."""
     from varisk_cli.store.run import now_iso
 
@@ -416,25 +427,14 @@ def _loop(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, spec: An
         if d + bs > done:
             pending = (d, bs)
     decision = pending[0] if pending else done
-    snap = store.latest_snapshot(before=decision)
-    if snap is not None:
-        algorithm.restore(snap[1])
+    restore_algorithm(algorithm, store, decision)
     if progress:
         progress(done, total, "resumed" if done else "started")
     while done < total:
         decision = pending[0] if pending else done
-        where = _phase_at(phases, decision)
-        assert where is not None
-        phase, left = where
-        history: History = store.history(upto=decision)
-        proposals = algorithm.propose(history, phase, left, proposal_rng(cfg.seed, decision))
-        if not 1 <= len(proposals) <= left:
-            raise RuntimeError(f"{algorithm.name} proposed {len(proposals)} points with {left} left in phase {phase.index}")
-        for p in proposals:
-            why = policy.violation(p.theta)
-            if why:
-                raise RuntimeError(f"{algorithm.name} proposed an infeasible θ: {why}")
-        snapshot = algorithm.snapshot()
+        made = propose_decision(cfg, store, algorithm, policy, decision, decision)
+        assert made is not None
+        phase, proposals, snapshot = made
         batch = len(proposals)
         first_new = done - decision
         pending = None
@@ -447,25 +447,80 @@ def _loop(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, spec: An
             rollouts = ex.map(spec, np.array([p.theta for p in chunk]), seeds, trials)
             secs = time.time() - t0
             models = {decision: snapshot} if (start == 0 and snapshot is not None) else {}
-            store.append_shard(
-                _rows(trials, chunk, rollouts, seeds, phase.index, decision, batch, weights, term_names, secs),
-                {i: _series(r, cfg.output.series) for i, r in zip(trials, rollouts, strict=True)}, models,
-            )
+            record_trials(cfg, store, weights, term_names, trials, chunk, rollouts, seeds, phase.index, decision, batch,
+                          secs, models)
             done = decision + stop
             if progress:
                 progress(done, total, f"phase {phase.index} ({phase.criterion})")
             _STOP.check()
 
 
-def _finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Executor, spec: Any,
-            progress: Progress | None) -> list[int]:
+def restore_algorithm(algorithm: Algorithm, store: RunStore, decision: int) -> None:
+    """Give the algorithm the state it had when it made decision ``decision``: the last model
+    snapshot stored by a decision before it (`--resume`, and every `varisk ask`)."""
+    snap = store.latest_snapshot(before=decision)
+    if snap is not None:
+        algorithm.restore(snap[1])
+
+
+def propose_decision(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, policy: Any, decision: int,
+                     counted: int, pending: np.ndarray | None = None,
+                     batch: int | None = None) -> tuple[PhaseSpec, list[Proposal], dict[str, Any] | None] | None:
+    """The proposals of decision ``decision`` (the trial index of its first member) and the model
+    snapshot they were made with; None once the budget is proposed.
+
+    ``counted``: the trials that count against the budget before it (``decision`` for `varisk run`;
+    an external run does not count abandoned trials). The proposal depends on the history before
+    ``decision``, the run seed and ``decision`` alone (plus, for an external run, ``pending`` (k, D):
+    outstanding trials entered as fantasies, and ``batch``: a larger q that `ask -n Q` asks for).
+    """
+    where = _phase_at(phase_specs(cfg), counted)
+    if where is None:
+        return None
+    phase, left = where
+    history: History = store.history(upto=decision)
+    extra: dict[str, Any] = {"pending": pending} if pending is not None and len(pending) else {}
+    q_cfg = getattr(algorithm, "batch", None)
+    if batch is not None and isinstance(q_cfg, int) and batch > q_cfg:
+        algorithm.batch = batch  # type: ignore[attr-defined]  # the one batch rule, asked for more
+    try:
+        proposals = algorithm.propose(history, phase, left, proposal_rng(cfg.seed, decision), **extra)
+    finally:
+        if isinstance(q_cfg, int):
+            algorithm.batch = q_cfg  # type: ignore[attr-defined]
+    if not 1 <= len(proposals) <= left:
+        raise RuntimeError(f"{algorithm.name} proposed {len(proposals)} points with {left} left in phase {phase.index}")
+    for p in proposals:
+        why = policy.violation(p.theta)
+        if why:
+            raise RuntimeError(f"{algorithm.name} proposed an infeasible θ: {why}")
+    return phase, proposals, algorithm.snapshot()
+
+
+def record_trials(cfg: ExperimentConfig, store: RunStore, weights: dict[str, float], term_names: list[str],
+                  trials: list[int], proposals: list[Proposal],
+                  rollouts: list[Rollout], seeds: list[int], phase: int, decision: int, batch_size: int,
+                  seconds: float, models: dict[int, Any], status: str = "running", answered: list[int] | None = None) -> None:
+    """Store trials of one decision as one shard (Alg. 1/2/3 step d: append to the data);
+    ``answered``: the pending records of an external run they answer, unlinked in the same swap."""
+    store.append_shard(
+        _rows(trials, proposals, rollouts, seeds, phase, decision, batch_size, weights, term_names, seconds),
+        {i: _series(r, cfg.output.series) for i, r in zip(trials, rollouts, strict=True)}, models,
+        status=status, answered=answered or [],
+    )
+
+
+def finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Executor | None, spec: Any,
+           progress: Progress | None, evaluate: Callable[[int], None] | None = None) -> list[int]:
     """The end of a run as steps, each done once: ``model`` (the fit on all N trials), ``final``
     (the algorithm's own pick, e.g. BO's greedy PI), ``selection`` (CB per κ of `evaluation`) and
     ``evaluation`` (new rollouts of those picks).
 
     Each step stores its result and its completion marker (root attribute ``end_steps``) in one
     swap of the index, so after a kill at any instant `--resume` runs exactly the missing steps —
-    with the same inputs, hence the same results as an uninterrupted run.
+    with the same inputs, hence the same results as an uninterrupted run. ``evaluate(selection)``
+    replaces the rollouts of the ``evaluation`` step (an external run hands them out as pending
+    trials; the step is marked done when they are all told).
     """
     from varisk_cli.offline import evaluate_selection, reselect_run
 
@@ -490,6 +545,10 @@ def _finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Ex
             _STOP.check()
         sid = int(store.end_steps()["selection"])
         if cfg.evaluation.repeats > 0 and "evaluation" not in steps:
+            if evaluate is not None:
+                evaluate(sid)
+                return []
+            assert ex is not None
             evaluate_selection(store, sid, repeats=cfg.evaluation.repeats, executor=ex, spec=spec, seed=cfg.seed,
                                step="evaluation", progress=progress, check=_STOP.check)
     done = store.end_steps()

@@ -136,6 +136,9 @@ class Algorithm(ABC):
     #: Why ``algorithm.batch`` does not apply to an algorithm that has no ``batch`` setting
     #: (the config validator says it, naming the field).
     no_batch: ClassVar[str] = "it has no batch rule"
+    #: Whether ``propose`` takes ``pending=`` (k, D): trials proposed earlier whose costs are not
+    #: known yet (an external run's outstanding trials), entered as the batch machinery's fantasies.
+    takes_pending: ClassVar[bool] = False
 
     def __init__(self, policy: Policy, settings: Mapping[str, Any], phases: list[PhaseSpec]) -> None:
         self.policy = policy

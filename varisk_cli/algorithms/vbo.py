@@ -62,6 +62,7 @@ class ModelBased(Algorithm):
 
     default_model: ClassVar[dict[str, Any]] = {"kind": "vhgp", "restarts": 10}
     default_starts: ClassVar[int] = 25
+    takes_pending: ClassVar[bool] = True
 
     def __init__(self, policy: Policy, settings: Mapping[str, Any], phases: list[PhaseSpec]) -> None:
         super().__init__(policy, settings, phases)
@@ -106,13 +107,15 @@ class ModelBased(Algorithm):
         return model, X
 
     def propose(self, history: History, phase: PhaseSpec, n_max: int,
-                rng: np.random.Generator) -> list[Proposal]:
+                rng: np.random.Generator, pending: np.ndarray | None = None) -> list[Proposal]:
         """``min(batch, n_max)`` model-based proposals (``random`` phases: ``n_max`` uniform ones).
 
         Member 0 is the proposal of ``batch: 1``, from the same rng children. Members j >= 1 take
         their ε, κ, optimiser and uniform draws from children of a second spawn of the decision's
         rng, and optimise the criterion on the one fit of the decision conditioned on members
-        0..j−1 (`Fantasised`, lie ``batch_lie``).
+        0..j−1 (`Fantasised`, lie ``batch_lie``). ``pending`` (k, D), physical units: trials of
+        earlier decisions still without a cost (an external run); every member is conditioned on
+        them too, as on the batch's own earlier members.
         """
         r_eps, r_kappa, r_fit, r_opt, r_rand = rng.spawn(5)
         if phase.criterion == "random":
@@ -129,9 +132,11 @@ class ModelBased(Algorithm):
             return fitted[0]
 
         props: list[Proposal] = []
+        outside = [] if pending is None else [np.asarray(t, dtype=float) for t in np.atleast_2d(pending)]
         for j, (re_, rk, ro, rr) in enumerate(streams):
-            pending = np.array([p.theta for p in props]) if props else None
-            prop = self._member(history, phase, settings, re_, rk, ro, rr, fit_once, pending)
+            so_far = outside + [p.theta for p in props]
+            prop = self._member(history, phase, settings, re_, rk, ro, rr, fit_once,
+                                np.array(so_far) if so_far else None)
             if n > 1:
                 prop.info.update({"batch_member": j, "batch_lie": self.batch_lie})
             props.append(prop)

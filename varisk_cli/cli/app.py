@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from varisk_cli import __version__
-from varisk_cli.cli import diff, evaluate, inspect, render, report, reselect, run, trials, validate
+from varisk_cli.cli import ask, diff, evaluate, inspect, render, report, reselect, run, tell, trials, validate
 
 app = typer.Typer(
     name="varisk",
@@ -28,6 +28,8 @@ def _root(version: bool = typer.Option(False, "--version", callback=_version, is
 
 
 app.command("run")(run.command)
+app.command("ask")(ask.command)
+app.command("tell")(tell.command)
 app.command("validate")(validate.command)
 app.command("reselect")(reselect.command)
 app.command("evaluate")(evaluate.command)

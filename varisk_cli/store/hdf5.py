@@ -22,6 +22,8 @@ import numpy as np
 from varisk_cli.store.schema import TMP_SUFFIX, TRIAL_COLUMNS
 
 STR = h5py.string_dtype()
+#: Groups of external links an index holds (``pending``: the trials an external run waits for).
+LINK_GROUPS = ("rollouts", "models", "selections", "evaluations", "pending")
 
 
 class CorruptStore(Exception):
@@ -190,7 +192,7 @@ def write_index(path: Path, attrs: Mapping[str, Any], theta_names: list[str], te
         g["theta"].attrs["names"] = theta_names
         g["terms"].attrs["names"] = term_names
         g["terms"].attrs["weights"] = np.array([weights[t] for t in term_names], dtype=float)
-        for name in ("rollouts", "models", "selections", "evaluations"):
+        for name in LINK_GROUPS:
             f.create_group(name)
         if rows is not None:
             for trial, shard in zip(rows["trial"], rows["shard"], strict=True):
@@ -207,8 +209,9 @@ def create_index(path: Path, attrs: Mapping[str, Any], theta_names: list[str], t
 
 
 def append_index(path: Path, rows: Mapping[str, np.ndarray], shard_rel: str, model_trials: list[int],
-                 attrs: Mapping[str, Any]) -> None:
-    """Copy the index, append trial rows + links to one shard, update attrs, swap it in."""
+                 attrs: Mapping[str, Any], remove: Sequence[tuple[str, str]] = ()) -> None:
+    """Copy the index, append trial rows + links to one shard, update attrs, drop the ``remove``
+    links ``(group, key)`` (the pending records the rows answer), swap it in."""
     tmp = path.with_name(path.name + TMP_SUFFIX)
     shutil.copyfile(path, tmp)
     with h5py.File(tmp, "r+") as f:
@@ -228,7 +231,32 @@ def append_index(path: Path, rows: Mapping[str, np.ndarray], shard_rel: str, mod
             if str(trial) in f["models"]:  # an extended run's end-of-run model (the file stays in models/)
                 del f["models"][str(trial)]
             f["models"][str(trial)] = h5py.ExternalLink(shard_rel, f"/models/{trial}")
+        _drop_links(f, remove)
         for k, v in attrs.items():
+            f.attrs[k] = v
+    _commit(tmp, path)
+
+
+def _drop_links(f: h5py.File, remove: Sequence[tuple[str, str]]) -> None:
+    for group, key in remove:
+        if group in f and key in f[group]:
+            del f[group][key]
+
+
+def update_links(path: Path, add: Sequence[Link] = (), remove: Sequence[tuple[str, str]] = (),
+                 attrs: Mapping[str, Any] | None = None) -> None:
+    """Drop links ``(group, key)``, then add (or replace) external links ``(group, key, file, object)``
+    and set root attributes, all in one copy-change-swap of the index."""
+    tmp = path.with_name(path.name + TMP_SUFFIX)
+    shutil.copyfile(path, tmp)
+    with h5py.File(tmp, "r+") as f:
+        _drop_links(f, remove)
+        for group, key, rel, obj in add:
+            g = f.require_group(group)
+            if key in g:
+                del g[key]
+            g[key] = h5py.ExternalLink(rel, obj)
+        for k, v in (attrs or {}).items():
             f.attrs[k] = v
     _commit(tmp, path)
 
@@ -268,7 +296,7 @@ def read_links(path: Path) -> dict[str, list[str]] | None:
     """The link names per group of an index, or None if the index cannot be read."""
     try:
         with h5py.File(path, "r") as f:
-            return {g: sorted(f[g], key=_natural) for g in ("rollouts", "models", "selections", "evaluations") if g in f}
+            return {g: sorted(f[g], key=_natural) for g in LINK_GROUPS if g in f}
     except (OSError, KeyError, ValueError):
         return None
 
@@ -283,6 +311,21 @@ def link_target(path: Path, obj: str) -> tuple[str, str] | None:
     except (OSError, KeyError, ValueError):
         pass
     return None
+
+
+def link_targets(path: Path, group: str) -> dict[str, str]:
+    """``key -> file`` of the external links in one group of an index ({} if it does not read)."""
+    out: dict[str, str] = {}
+    try:
+        with h5py.File(path, "r") as f:
+            if group in f:
+                for key in f[group]:
+                    link = f[group].get(key, getlink=True)
+                    if isinstance(link, h5py.ExternalLink):
+                        out[str(key)] = str(link.filename)
+    except (OSError, KeyError, ValueError):
+        return {}
+    return out
 
 
 def record_ok(path: Path, root: str) -> bool:
@@ -305,7 +348,7 @@ def read_index(path: Path) -> dict[str, Any]:
                 "term_names": [str(x) for x in f["trials/terms"].attrs["names"]],
                 "weights": np.asarray(f["trials/terms"].attrs["weights"], dtype=float),
             }
-            links = {g: sorted((k for k in f[g]), key=_natural) for g in ("rollouts", "models", "selections", "evaluations") if g in f}
+            links = {g: sorted((k for k in f[g]), key=_natural) for g in LINK_GROUPS if g in f}
     except (OSError, KeyError, ValueError, TypeError) as exc:
         raise CorruptStore(f"{path}: {exc}") from None
     if cols["theta"].shape[1] != len(meta["theta_names"]) or cols["terms"].shape[1] != len(meta["term_names"]) \

@@ -10,7 +10,7 @@ import datetime as _dt
 import json
 import os
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +27,7 @@ from varisk_cli.store.schema import (
     INDEX_LOCK,
     LOCK,
     MODELS,
+    PENDING,
     QUARANTINE,
     SCHEMA_NAME,
     SCHEMA_VERSION,
@@ -74,7 +75,7 @@ class RunStore:
     @classmethod
     def create(cls, run_dir: Path, *, name: str, config_yaml: str, config_hash: str, seed: int,
                task: str, algorithm: str, theta_names: list[str], term_names: list[str],
-               weights: Mapping[str, float], provenance: Mapping[str, str]) -> RunStore:
+               weights: Mapping[str, float], provenance: Mapping[str, str], status: str = "running") -> RunStore:
         import varisk_cli
 
         store = cls(run_dir)
@@ -82,7 +83,7 @@ class RunStore:
         attrs: dict[str, Any] = {
             "schema": SCHEMA_NAME, "schema_version": SCHEMA_VERSION, "varisk_version": varisk_cli.__version__,
             "created": now_iso(), "name": name, "config": config_yaml, "config_hash": config_hash,
-            "seed": seed, "task": task, "algorithm": algorithm, "status": "running", "n_trials": 0,
+            "seed": seed, "task": task, "algorithm": algorithm, "status": status, "n_trials": 0,
             "provenance": json.dumps(dict(provenance)),
         }
         for k, v in provenance.items():
@@ -206,8 +207,10 @@ class RunStore:
         return out
 
     def append_shard(self, rows: Mapping[str, np.ndarray], rollouts: Mapping[int, Mapping[str, np.ndarray]],
-                     models: Mapping[int, Mapping[str, Any]], status: str = "running") -> None:
-        """Write the next shard, then extend the index with its rows and links."""
+                     models: Mapping[int, Mapping[str, Any]], status: str = "running",
+                     answered: Sequence[int] = ()) -> None:
+        """Write the next shard, then extend the index with its rows and links; ``answered``: the
+        pending records (trial ids) the rows answer, unlinked in the same swap."""
         if self._next_shard is None or self._n is None:
             shards = self.shard_paths()
             self._next_shard = shards[-1][0] + 1 if shards else 0
@@ -219,7 +222,8 @@ class RunStore:
         hdf5.write_shard(self.dir / rel, rows, rollouts, models)
         n = self._n + len(rows["trial"])
         with self.lock:
-            hdf5.append_index(self.index_path, rows, rel, sorted(models), {"n_trials": n, "status": status})
+            hdf5.append_index(self.index_path, rows, rel, sorted(models), {"n_trials": n, "status": status},
+                              remove=[(PENDING, str(int(t))) for t in answered])
         # Only this process writes the run (lock), so counters kept here stay true and the index
         # need not be read back after every shard (that made long runs quadratic).
         self._next_shard, self._n = k + 1, n
@@ -302,6 +306,7 @@ class RunStore:
                 n += m
             rows_all = {c: np.concatenate([p[c] for p in parts]) for c in parts[0]} if parts else None
             steps = self._rebuild_records(old_links, links, notes, to_move)
+            links += self._rebuild_pending(n, notes, to_move)
             lost_step = set(self.end_steps()) - set(steps)
             attrs.update({"n_trials": n, END_STEPS: json.dumps(steps)})
             if to_move or lost_step:
@@ -341,6 +346,21 @@ class RunStore:
         group_of = {"model": "models", "final": "selections", "selection": "selections", "evaluation": "evaluations"}
         return {step: v for step, v in steps.items()
                 if v == "skipped" or str(v) in kept.get(group_of.get(step, ""), set())}
+
+    def _rebuild_pending(self, n: int, notes: list[str], to_move: list[Path]) -> list[hdf5.Link]:
+        """Links of the pending records to keep: those the old index linked that still read, but for
+        the trials the shards hold now (their answers reached a shard before a crash)."""
+        out: list[hdf5.Link] = []
+        for key, rel in sorted(hdf5.link_targets(self.index_path, PENDING).items()):
+            path = self.dir / rel
+            if int(key) < n:
+                continue
+            if not hdf5.record_ok(path, "/pending"):
+                to_move.append(path)
+                notes.append(f"{rel} (pending trial {key}) does not read; moved it to {self.dir / QUARANTINE}")
+                continue
+            out.append((PENDING, key, rel, "/pending"))
+        return out
 
     def _quarantine(self, path: Path) -> Path:
         (self.dir / QUARANTINE).mkdir(exist_ok=True)
@@ -443,6 +463,79 @@ class RunStore:
         steps[step] = value
         return {END_STEPS: json.dumps(steps)}
 
+    # -- pending trials (an external run: `varisk ask` / `varisk tell`) ---------------------------
+    def pending_ids(self) -> list[int]:
+        """Trial ids of the pending records (asked, or told but not yet in a shard), ascending."""
+        return sorted(int(k) for k in self.index()["links"].get(PENDING, []))
+
+    def pending(self, trial: int) -> dict[str, Any]:
+        """One pending record: attrs (trial, kind, seed, ...) and ``theta`` (D,) (+ ``terms`` once told)."""
+        return hdf5.read_group(self.index_path, f"{PENDING}/{trial}")
+
+    def pending_series(self, trial: int) -> dict[str, np.ndarray]:
+        """The time series a `tell --series` attached to a pending record."""
+        group = hdf5.read_group(self.index_path, f"{PENDING}/{trial}/rollouts/series")
+        return {k: v for k, v in group.items() if isinstance(v, np.ndarray)}
+
+    def add_pending(self, records: Sequence[Mapping[str, Any]], models: Mapping[int, Mapping[str, Any]],
+                    attrs: Mapping[str, Any]) -> None:
+        """Store proposals as pending records, the model snapshot of their decision (``models/<d>``,
+        what a later decision restores) and root ``attrs``, linked in one index swap."""
+        with self.lock:
+            self._clean_pending()
+            self._clean_orphans(MODELS, "models")
+            add: list[hdf5.Link] = []
+            for rec in records:
+                rel = f"{PENDING}/trial_{int(rec['trial']):06d}.h5"
+                hdf5.write_record(self.dir / rel, "pending", rec, {"series": {}})
+                add.append((PENDING, str(int(rec["trial"])), rel, "/pending"))
+            for d, snap in models.items():
+                rel = f"{MODELS}/model_{d:06d}.h5"
+                hdf5.write_record(self.dir / rel, "model", snap)
+                add.append(("models", str(d), rel, "/model"))
+            hdf5.update_links(self.index_path, add, (), {**attrs, "updated": now_iso()})
+        self._index = None
+
+    def answer_pending(self, record: Mapping[str, Any], series: Mapping[str, np.ndarray],
+                       attrs: Mapping[str, Any]) -> None:
+        """Replace a pending record by its told version (same trial id), in one index swap."""
+        trial = int(record["trial"])
+        rel = f"{PENDING}/told_{trial:06d}.h5"
+        with self.lock:
+            self._clean_pending()
+            hdf5.write_record(self.dir / rel, "pending", record, {"series": series})
+            hdf5.update_links(self.index_path, [(PENDING, str(trial), rel, "/pending")], (),
+                              {**attrs, "updated": now_iso()})
+        self._index = None
+
+    def _clean_pending(self) -> None:
+        """Under the index lock: delete temporary files of ``pending/`` and the files no link points to
+        (written by an ask or tell killed before its index swap, or answered and flushed)."""
+        folder = self.dir / PENDING
+        folder.mkdir(exist_ok=True)
+        for p in folder.glob(f"*{TMP_SUFFIX}"):
+            p.unlink(missing_ok=True)
+        if hdf5.read_links(self.index_path) is None:
+            return
+        linked = {Path(f).name for f in hdf5.link_targets(self.index_path, PENDING).values()}
+        for p in folder.glob("*.h5"):
+            if p.name not in linked:
+                p.unlink(missing_ok=True)
+
+    def settle(self) -> None:
+        """What an external run's writer does first, under the run lock: drop the files a killed ask
+        or tell left (shards the index does not link: their answers are still in pending records)."""
+        with self.lock:
+            self._clean_pending()
+            linked = set(int(k) for k in np.asarray(self.index(refresh=True)["trials"]["shard"]).tolist())
+            top = max(linked, default=-1)
+            for k, path in self.shard_paths():
+                if k > top:
+                    path.unlink(missing_ok=True)
+            for tmp in (self.dir / SHARDS).glob(f"*{TMP_SUFFIX}"):
+                tmp.unlink(missing_ok=True)
+        self._next_shard, self._n, self._index = None, None, None
+
     # -- selections and evaluations -------------------------------------------------------------
     def _next_id(self, group: str) -> int:
         """One past the highest id the index links in ``group`` (read fresh, under the lock)."""
@@ -477,13 +570,19 @@ class RunStore:
         return max(ids) + 1 if ids else 0
 
     def add_evaluation(self, record: Mapping[str, Any], rollouts: Mapping[str, Mapping[str, np.ndarray]],
-                       step: str | None = None) -> int:
+                       step: str | None = None, eid: int | None = None, answered: Sequence[int] = (),
+                       attrs: Mapping[str, Any] | None = None) -> int:
+        """Store an evaluation under the next free id, or under ``eid`` (an external run reserves its
+        id when it hands out the rollouts, whose seeds derive from it); ``answered``: the pending
+        records it completes, unlinked in the same swap, with root ``attrs`` set."""
         with self.lock:
             self._clean_orphans(EVALUATIONS, "evaluations")
-            eid = self._next_id("evaluations")
+            if eid is None:
+                eid = self._next_id("evaluations")
             rel = f"{EVALUATIONS}/eval_{eid:06d}.h5"
             hdf5.write_record(self.dir / rel, "evaluation", {"id": eid, "created": now_iso(), **record}, rollouts)
-            hdf5.add_link(self.index_path, "evaluations", str(eid), rel, "/evaluation", self._step_attrs(step, eid))
+            hdf5.update_links(self.index_path, [("evaluations", str(eid), rel, "/evaluation")],
+                              [(PENDING, str(int(t))) for t in answered], {**self._step_attrs(step, eid), **(attrs or {})})
         self._index = None
         return eid
 

@@ -12,10 +12,14 @@
                                       propose the batch that starts at that trial)
         selections/<id>               external link → selections/sel_<id>.h5:/selection
         evaluations/<id>              external link → evaluations/eval_<id>.h5:/evaluation
+        pending/<trial>               external link → pending/trial_<trial>.h5:/pending (an external
+                                      run's proposal waiting for `varisk tell`) or, once told but
+                                      not yet in a shard, pending/told_<trial>.h5:/pending
     <run>/shards/shard_<k>.h5         trials/<column> for its rows, rollouts/<trial>, models/<trial>
     <run>/models/model_<N>.h5         /model: the end-of-run fit on all N trials (linked as models/<N>)
     <run>/selections/sel_<id>.h5      /selection: attrs + rows (kappa, theta, pred_mean, pred_sd)
     <run>/evaluations/eval_<id>.h5    /evaluation: per-policy costs, terms, stats, rollouts/<p>/<j>
+    <run>/pending/*.h5                /pending: θ, seed, phase, criterion, ... (+ the answer once told)
     <run>/.lock                       run lock (flock): pid, host, time, command of the one writer
     <run>/.index.lock                 index lock (flock), held around each change of run.h5
     <run>/quarantine/                 damaged shards and record files moved aside by `--resume`
@@ -30,6 +34,7 @@ SHARDS = "shards"
 SELECTIONS = "selections"
 EVALUATIONS = "evaluations"
 MODELS = "models"
+PENDING = "pending"
 LOCK = ".lock"
 INDEX_LOCK = ".index.lock"
 QUARANTINE = "quarantine"
