@@ -12,6 +12,16 @@ model.predict([[0.25], [0.75]])      # {"mean": (M,), "sd": (M,), "latent_sd": (
 run.reselect(kappa=[-1.5, 1.5])      # what `varisk reselect RUN --kappa -1.5,1.5 --json` prints
 ```
 
+An external run (task ``external``: trials run on a robot, README "Running trials on a robot"):
+
+```python
+from varisk_cli.api import external_run
+
+run = external_run("configs/my_robot.yaml")      # created on first use, then continued
+for t in run.ask(n=1):                           # what `varisk ask RUN --json` prints, one dict per trial
+    run.tell(t["trial"], terms={"energy": 12.5, "failure": 0.0}, note="battery 80 %")
+```
+
 The CLI's `varisk trials` and `varisk reselect --json` are built on `trials_columns` and
 `reselect_record`, so the API and the CLI return the same numbers.
 """
@@ -258,6 +268,42 @@ class Run:
         sid = reselect_run(self.store, kappas=kappas, criterion=criterion, weights=weights or None, local=local,
                            center=c, radius=radius)
         return reselect_record(self.store, sid, criterion=criterion, local=local, weights=weights)
+
+
+    def ask(self, n: int = 1, *, wait: float | None = None) -> list[dict[str, Any]]:
+        """Up to ``n`` trials of an external run to perform, as `varisk ask RUN --json` prints them
+        (``trial``, ``theta`` by name, ``seed``, ``kind``, ``phase``, ``criterion``, ``label``,
+        ``status``); asking again returns the same pending trials; [] once the run is complete."""
+        from varisk_cli.asktell import LOCK_WAIT_S, ask
+
+        trials, run = ask(self.path, n, wait=LOCK_WAIT_S if wait is None else wait)
+        self.store = run.store
+        return [t.to_json(self.store.theta_names) for t in trials]
+
+    def tell(self, trial: int, *, terms: Mapping[str, float] | None = None, cost: float | None = None,
+             failed: bool = False, note: str = "", abandon: bool = False,
+             series: Mapping[str, Any] | None = None, wait: float | None = None) -> dict[str, Any]:
+        """Record the answer to pending trial ``trial`` as `varisk tell` does (the same records and
+        checks: UserError naming the term for an unknown, missing, NaN or inf value, nothing
+        written); ``series``: name -> array (T,), like ``--series``. Returns what was recorded."""
+        from varisk_cli.asktell import LOCK_WAIT_S, tell
+
+        arrays = {k: np.asarray(v) for k, v in (series or {}).items()}
+        out, store = tell(self.path, int(trial), terms=terms, cost=cost, failed=failed, abandon=abandon,
+                          note_text=note, series=arrays or None, wait=LOCK_WAIT_S if wait is None else wait)
+        self.store = RunStore.open(store.dir)
+        return out
+
+
+def external_run(config: str | Path, overrides: Sequence[str] = (), out: str | Path | None = None) -> Run:
+    """The external run of ``config`` (task ``external``): created on first use under the folder
+    `varisk ask CONFIG` would use (``output.dir``/name, or ``out``), opened when it exists."""
+    from varisk_cli.asktell import LOCK_WAIT_S, ask_open
+    from varisk_cli.config import load_config
+    from varisk_cli.runner import run_dir_for
+
+    cfg = load_config(config, list(overrides))
+    return Run(ask_open(run_dir_for(cfg, out), cfg, wait=LOCK_WAIT_S))
 
 
 def flatten(d: Any, prefix: str = "") -> dict[str, Any]:

@@ -133,7 +133,7 @@ def format_age(seconds: float | None) -> str:
     return f"{seconds:.0f} s"
 
 
-class _Run:
+class ExternalRun:
     """An external run opened by a writer that holds its run lock: the store and what the config builds."""
 
     def __init__(self, store: Any) -> None:
@@ -180,7 +180,7 @@ def ask(run_dir: Path, n: int = 1, *, cfg: Any = None, wait: float = LOCK_WAIT_S
         with RunLock(run_dir / LOCK, wait=wait, command="varisk ask", note=note):
             run = _open(run_dir, cfg, invocation or {})
             made = False
-            problem = _advance(run)
+            problem = advance(run)
             if problem:
                 raise UserError("task", f"no trial can be learned from: {problem}",
                                 "check what the trials report, then start a new run under another name")
@@ -188,6 +188,22 @@ def ask(run_dir: Path, n: int = 1, *, cfg: Any = None, wait: float = LOCK_WAIT_S
             if not out and run.store.attrs.get("status") != COMPLETE and not run.why_none:
                 run.why_none = "no trial is left to propose"
             return out, run
+    finally:
+        if made:
+            _remove_if_empty(run_dir)
+
+
+def ask_open(run_dir: Path, cfg: Any, *, wait: float = LOCK_WAIT_S, invocation: dict[str, str] | None = None) -> Any:
+    """The store of the external run of ``cfg`` at ``run_dir``, created (status ``waiting``) when new."""
+    from varisk_cli.store.lock import RunLock
+    from varisk_cli.store.schema import LOCK
+
+    made = _make_folder(run_dir, cfg)
+    try:
+        with RunLock(run_dir / LOCK, wait=wait, command="varisk ask", note=None):
+            run = _open(run_dir, cfg, invocation or {})
+            made = False
+            return run.store
     finally:
         if made:
             _remove_if_empty(run_dir)
@@ -225,7 +241,7 @@ def _remove_if_empty(run_dir: Path) -> None:
         shutil.rmtree(run_dir, ignore_errors=True)
 
 
-def _open(run_dir: Path, cfg: Any, invocation: dict[str, str]) -> _Run:
+def _open(run_dir: Path, cfg: Any, invocation: dict[str, str]) -> ExternalRun:
     """Under the run lock: open the run, or create it from ``cfg`` on first use."""
     import yaml
 
@@ -242,7 +258,7 @@ def _open(run_dir: Path, cfg: Any, invocation: dict[str, str]) -> _Run:
                             "change `name`/output.dir (or --out)")
         policy = make_policy(cfg.to_dict()["policy"])
         store = create_store(cfg, run_dir, build_task(task_spec(cfg)), policy, invocation, status=WAITING)
-        return _Run(store)
+        return ExternalRun(store)
     store = RunStore.open(run_dir)
     if not is_external(store):
         raise UserError("RUN", f"{run_dir} is a run of task {store.attrs.get('task')!r}, which varisk runs itself; "
@@ -253,10 +269,10 @@ def _open(run_dir: Path, cfg: Any, invocation: dict[str, str]) -> _Run:
             raise UserError("CONFIG", f"the config differs from the one stored in {run_dir} (first difference: "
                             f"{_first_difference(old, cfg.comparable())})",
                             "ask with the run folder (varisk ask RUN), or start a new run under another name")
-    return _Run(store)
+    return ExternalRun(store)
 
 
-def _hand_out(run: _Run, n: int) -> list[Pending]:
+def _hand_out(run: ExternalRun, n: int) -> list[Pending]:
     asked = _asked(run.store)
     while True:
         records = run.records()
@@ -277,7 +293,7 @@ def _hand_out(run: _Run, n: int) -> list[Pending]:
     return chosen
 
 
-def _propose(run: _Run, need: int, records: Mapping[int, Mapping[str, Any]]) -> bool:
+def _propose(run: ExternalRun, need: int, records: Mapping[int, Mapping[str, Any]]) -> bool:
     """Make the next learning decision (pending records + its snapshot, one swap); False when none
     can be made now (budget proposed, learning over, or the algorithm waits for answers)."""
     from varisk_cli.runner import _phase_at, propose_decision, restore_algorithm
@@ -343,7 +359,7 @@ def tell(run_dir: Path, trial: int, *, terms: Mapping[str, float] | None = None,
         raise UserError("--abandon", "an abandoned trial produced no cost, so it takes no --term, --cost, --failed "
                         "or --series", "give only --abandon [--note TEXT]")
     with RunLock(store.dir / LOCK, wait=wait, command="varisk tell", note=note):
-        run = _Run(RunStore.open(run_dir))
+        run = ExternalRun(RunStore.open(run_dir))
         run.store.settle()
         rec = _told_target(run, trial)
         values = {} if abandon else _check_terms(run, terms, cost)
@@ -357,7 +373,7 @@ def tell(run_dir: Path, trial: int, *, terms: Mapping[str, float] | None = None,
                 "terms": np.array([values.get(t, math.nan) for t in run.term_names], dtype=float),
                 "failed": int(is_failed or abandon), "abandoned": int(abandon), "note": note_text}
         run.store.answer_pending(told, kept, {ASKED: json.dumps(asked)})
-        problem = _advance(run)
+        problem = advance(run)
         out: dict[str, Any] = {"trial": trial, "status": "abandoned" if abandon else "told", "kind": str(rec["kind"]),
                "failed": bool(is_failed or abandon), "run_status": str(run.store.attrs.get("status"))}
         if not abandon:
@@ -368,7 +384,7 @@ def tell(run_dir: Path, trial: int, *, terms: Mapping[str, float] | None = None,
         return out, run.store
 
 
-def _told_target(run: _Run, trial: int) -> dict[str, Any]:
+def _told_target(run: ExternalRun, trial: int) -> dict[str, Any]:
     store = run.store
     if trial not in store.pending_ids():
         if 0 <= trial < store.n_trials:
@@ -396,7 +412,7 @@ def _evaluated_ids(store: Any) -> set[int]:
     return ids
 
 
-def _check_terms(run: _Run, terms: Mapping[str, float] | None, cost: float | None) -> dict[str, float]:
+def _check_terms(run: ExternalRun, terms: Mapping[str, float] | None, cost: float | None) -> dict[str, float]:
     names = run.term_names
     if cost is not None:
         if terms:
@@ -419,7 +435,7 @@ def _check_terms(run: _Run, terms: Mapping[str, float] | None, cost: float | Non
     return {k: float(terms[k]) for k in names}
 
 
-def _check_series(run: _Run, series: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+def _check_series(run: ExternalRun, series: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     declared = list(run.params.get("series") or [])
     out: dict[str, np.ndarray] = {}
     for k, v in series.items():
@@ -471,7 +487,7 @@ def read_series(path: Path) -> dict[str, np.ndarray]:
 
 # -- settling: what every ask and tell does first and last -----------------------------------------
 
-def _advance(run: _Run) -> str:
+def advance(run: ExternalRun) -> str:
     """Store every told record that continues the trials table, complete the evaluations whose
     rollouts are all told, make the end-of-run steps once learning is told, set the status.
     Returns a problem to report ('' when none)."""
@@ -494,7 +510,7 @@ def _advance(run: _Run) -> str:
     return ""
 
 
-def _end_done(run: _Run) -> bool:
+def _end_done(run: ExternalRun) -> bool:
     steps = run.store.end_steps()
     need = ["model", "final"]
     if run.cfg.evaluation.kappas:
@@ -504,7 +520,7 @@ def _end_done(run: _Run) -> bool:
     return all(k in steps for k in need)
 
 
-def _finish(run: _Run) -> str:
+def _finish(run: ExternalRun) -> str:
     from varisk_cli.runner import _check_not_all_failed, finish, restore_algorithm
 
     try:
@@ -517,7 +533,7 @@ def _finish(run: _Run) -> str:
     return ""
 
 
-def _flush(run: _Run) -> None:
+def _flush(run: ExternalRun) -> None:
     """Told learning records that continue the trials table → shards, one per decision."""
     from varisk_cli.algorithms.base import Proposal
     from varisk_cli.runner import record_trials
@@ -548,7 +564,7 @@ def _flush(run: _Run) -> None:
                       int(first["batch_size"]), seconds, {}, status=WAITING, answered=[int(r["trial"]) for r in group])
 
 
-def _rollout(run: _Run, rec: Mapping[str, Any]) -> Any:
+def _rollout(run: ExternalRun, rec: Mapping[str, Any]) -> Any:
     from varisk_cli.tasks.base import Rollout
 
     terms = np.asarray(rec["terms"], dtype=float)
@@ -578,14 +594,14 @@ def _seconds(rec: Mapping[str, Any]) -> float:
 
 # -- evaluation rollouts --------------------------------------------------------------------------
 
-def _request_end_evaluation(run: _Run, sid: int) -> None:
+def _request_end_evaluation(run: ExternalRun, sid: int) -> None:
     """The ``evaluation`` end-of-run step of an external run: its rollouts as pending records (once)."""
     if any(str(r.get("step", "")) == "evaluation" for r in run.records().values()):
         return
     request_evaluation(run, sid=sid, repeats=run.cfg.evaluation.repeats, step="evaluation")
 
 
-def request_evaluation(run: _Run, *, sid: int | None = None, thetas: np.ndarray | None = None,
+def request_evaluation(run: ExternalRun, *, sid: int | None = None, thetas: np.ndarray | None = None,
                        labels: list[str] | None = None, repeats: int, weights: Mapping[str, float] | None = None,
                        step: str = "") -> tuple[int, list[int]]:
     """Pending evaluation rollouts of a selection's policies (or of ``thetas`` (P, D)), ``repeats``
@@ -623,7 +639,7 @@ def request_evaluation(run: _Run, *, sid: int | None = None, thetas: np.ndarray 
     return eid, [int(r["trial"]) for r in recs]
 
 
-def _complete_evaluations(run: _Run) -> None:
+def _complete_evaluations(run: ExternalRun) -> None:
     """Store each evaluation whose rollouts are all told; hand out again those abandoned."""
     from varisk_cli.offline import evaluation_record
     from varisk_cli.store.run import now_iso

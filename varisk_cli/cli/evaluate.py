@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -39,6 +39,9 @@ def command(
         raise UserError("--selection/--theta", "give either --selection ID or one or more --theta", "e.g. --selection 0 --repeats 10")
     store = RunStore.open(run)
     weights = check_weights(store, parse_weights(weight or []) or None)
+    if str(store.attrs.get("task")) == "external":
+        _external(store, selection, theta, repeats, weights, as_json, wait)
+        return
     ex = make_executor("process" if workers > 1 else "serial", workers)
     try:
         with RunLock(store.dir / LOCK, wait=wait, command="varisk evaluate", note=note):
@@ -79,3 +82,36 @@ def command(
         for x in tests:
             tt.add_row(x["a"], x["b"], f"{x['welch_t']:.3g}", f"{x['welch_p']:.3g}", f"{x['f']:.3g}", f"{x['f_p']:.3g}")
         out.print(tt)
+
+
+def _external(store: Any, selection: int | None, theta: list[str] | None, repeats: int,
+              weights: dict[str, float] | None, as_json: bool, wait: float) -> None:
+    """An external run's evaluation: its rollouts become pending trials that `varisk ask` hands out."""
+    import numpy as np
+
+    from varisk_cli.asktell import ExternalRun, advance, request_evaluation
+    from varisk_cli.cli.reselect import parse_theta
+    from varisk_cli.store.lock import RunLock
+    from varisk_cli.store.schema import LOCK
+
+    with RunLock(store.dir / LOCK, wait=max(wait, 1.0), command="varisk evaluate", note=note):
+        run = ExternalRun(store)
+        advance(run)
+        learning = [i for i in store.pending_ids() if str(store.pending(i)["kind"]) == "learning"]
+        if learning or run.counted_rows() < run.budget:
+            raise UserError("RUN", f"the learning trials of {store.dir} are not all told yet",
+                            "tell them first (varisk ask RUN hands them out); evaluate a complete run")
+        if selection is not None:
+            store.selection(selection)
+            eid, ids = request_evaluation(run, sid=selection, repeats=repeats, weights=weights)
+        else:
+            thetas = np.array([parse_theta(t, store.theta_names) for t in theta or []])
+            eid, ids = request_evaluation(run, thetas=thetas, labels=[f"θ{i}" for i in range(len(thetas))],
+                                          repeats=repeats, weights=weights)
+        advance(run)
+    if as_json:
+        print_json({"evaluation": eid, "pending": ids, "status": "waiting"})
+        return
+    console().print(f"evaluation {eid}: {len(ids)} rollouts are pending (trials {ids[0]}..{ids[-1]}); "
+                    f"`varisk ask {store.dir}` hands them out, and the statistics are stored when all are told",
+                    markup=False)

@@ -22,7 +22,10 @@ def _summary(store: Any) -> dict[str, Any]:
     a = store.attrs
     status = store.status()
     resume = {"resume": store.resume_command()} if status == "interrupted" else {}
+    from varisk_cli.asktell import pending_summary
+
     return {
+        "pending": pending_summary(store) if a.get("task") == "external" else None,
         "run": str(store.dir), "name": a.get("name"), "task": a.get("task"), "algorithm": a.get("algorithm"),
         "status": status, "created": a.get("created"), "seed": int(a.get("seed", 0)),
         "n_trials": store.n_trials, "failed": int(np.sum(t["failed"])), "diverged": int(np.sum(t["diverged"])),
@@ -72,13 +75,17 @@ def ls(
     from rich.table import Table
 
     table = Table(title=f"runs in {folder}")
-    for col in ("name", "task", "algorithm", "trials", "failed episodes", "errors", "best cost", "status", "created"):
+    from varisk_cli.asktell import format_age
+
+    for col in ("name", "task", "algorithm", "trials", "failed episodes", "errors", "best cost", "status", "pending", "created"):
         table.add_column(col)
     for r in rows:
         best = "—" if r["best_cost"] is None else f"{r['best_cost']:.4g}"
+        waits = r["pending"]
+        pend = "—" if waits is None else f"{waits['pending']}" + (f" (oldest {format_age(waits['age_s'])})" if waits["pending"] else "")
         name = f"{Path(r['sweep']).name}/{Path(r['run']).name}" if "sweep" in r else str(r["name"])
         table.add_row(name, str(r["task"]), str(r["algorithm"]), str(r["n_trials"]), str(r["failed_episodes"]),
-                      str(r["errors"]), best, str(r["status"]), str(r["created"]))
+                      str(r["errors"]), best, str(r["status"]), pend, str(r["created"]))
     c = console()
     c.print(table, markup=False)
     c.print("failed episodes: the episode ran and failed (e.g. the robot fell; the cost is stored); errors: no cost "

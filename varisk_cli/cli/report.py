@@ -61,6 +61,10 @@ def command(
         c.print(t, markup=False)
         if s.get("resume"):
             c.print(f"interrupted (no process is writing it): continue with {s['resume']}", markup=False)
+        if s.get("pending"):
+            from varisk_cli.report.build import pending_text
+
+            c.print(f"status {s['status']}: pending trials {pending_text(s['pending'])}", markup=False)
         if s["best"]:
             theta = ", ".join(f"{k}={v:.4g}" for k, v in s["best"]["theta"].items())
             c.print(f"best trial {s['best']['trial']}: cost {s['best']['cost']:.4g} at {theta}")

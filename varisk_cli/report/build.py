@@ -60,6 +60,7 @@ def run_sections(store: RunStore, out: Path, tag: str | None = None) -> tuple[li
         ("task", summary["task"]), ("algorithm", summary["algorithm"]), ("status", summary["status"]),
         *([("continue with", summary["resume"])] if summary.get("resume") else []),
         ("trials", summary["n_trials"]), ("failed", summary["failed"]), ("diverged", summary["diverged"]),
+        *([("pending trials", pending_text(summary["pending"]))] if summary.get("pending") else []),
         ("weights", ", ".join(f"{k}={v:g}" for k, v in summary["weights"].items())),
         ("best trial", None if summary["best"] is None else summary["best"]["trial"]),
         ("best cost", None if summary["best"] is None else summary["best"]["cost"]),
@@ -70,6 +71,13 @@ def run_sections(store: RunStore, out: Path, tag: str | None = None) -> tuple[li
     figs = "".join(figure(p, cap) for p, cap in figures)
     sections = [(f"{name}: overview", overview + phases), (f"{name}: figures", figs), *extra_sections]
     return sections, summary
+
+
+def pending_text(p: dict[str, Any]) -> str:
+    """'2 (oldest asked 3.1 h ago)': an external run's trials asked and not yet told."""
+    from varisk_cli.asktell import format_age
+
+    return f"{p['pending']}" + (f" (oldest asked {format_age(p['age_s'])} ago, {p['oldest']})" if p["pending"] else "")
 
 
 def build_report(stores: list[RunStore], out: Path) -> dict[str, Any]:

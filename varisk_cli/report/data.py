@@ -29,7 +29,10 @@ def trial_summary(store: RunStore) -> dict[str, Any]:
                        "failed": int(np.asarray(t["failed"])[m].sum()),
                        "mean_cost": float(c.mean()) if c.size else None, "min_cost": float(c.min()) if c.size else None})
     a = store.attrs
+    from varisk_cli.asktell import pending_summary
+
     return {
+        "pending": pending_summary(store) if a.get("task") == "external" else None,
         "name": a.get("name"), "run": str(store.dir), "task": a.get("task"), "algorithm": a.get("algorithm"),
         "status": store.status(), "n_trials": len(cost), "failed": int(np.sum(t["failed"])),
         "diverged": int(np.sum(t["diverged"])), "theta_names": store.theta_names, "weights": store.weights,
