@@ -224,6 +224,7 @@ class RunStore:
         with self.lock:
             hdf5.append_index(self.index_path, rows, rel, sorted(models), {"n_trials": n, "status": status},
                               remove=[(PENDING, str(int(t))) for t in answered])
+            self._drop_answered(answered)
         # Only this process writes the run (lock), so counters kept here stay true and the index
         # need not be read back after every shard (that made long runs quadratic).
         self._next_shard, self._n = k + 1, n
@@ -508,6 +509,13 @@ class RunStore:
                               {**attrs, "updated": now_iso()})
         self._index = None
 
+    def _drop_answered(self, answered: Sequence[int]) -> None:
+        """The files of pending records the index no longer links (a kill before this leaves them
+        to `_clean_pending`)."""
+        for t in answered:
+            for prefix in ("trial", "told"):
+                (self.dir / PENDING / f"{prefix}_{int(t):06d}.h5").unlink(missing_ok=True)
+
     def _clean_pending(self) -> None:
         """Under the index lock: delete temporary files of ``pending/`` and the files no link points to
         (written by an ask or tell killed before its index swap, or answered and flushed)."""
@@ -583,6 +591,7 @@ class RunStore:
             hdf5.write_record(self.dir / rel, "evaluation", {"id": eid, "created": now_iso(), **record}, rollouts)
             hdf5.update_links(self.index_path, [("evaluations", str(eid), rel, "/evaluation")],
                               [(PENDING, str(int(t))) for t in answered], {**self._step_attrs(step, eid), **(attrs or {})})
+            self._drop_answered(answered)
         self._index = None
         return eid
 
