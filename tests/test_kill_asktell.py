@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-import userfuncs
 from varisk_cli.asktell import ask, tell
 from varisk_cli.config import load_config
 from varisk_cli.errors import UserError
@@ -26,6 +25,7 @@ from varisk_cli.seeding import rng_from_seed
 from varisk_cli.store import hdf5
 from varisk_cli.store.run import RunStore
 
+import userfuncs
 from helpers import TESTS, Crash, assert_same_table, store_snapshot, trials_table, write_config
 
 
