@@ -320,3 +320,20 @@ def test_a_pending_trial_moves_the_next_proposal_away() -> None:
     (alone,) = bo.propose(hist, phase, 1, np.random.default_rng(0))
     (beside,) = bo.propose(hist, phase, 1, np.random.default_rng(0), pending=alone.theta[None])
     assert abs(float(beside.theta[0] - alone.theta[0])) > 0.02
+
+
+def test_rebuild_index_keeps_the_pending_records(tmp_path: Path) -> None:
+    """`--resume`'s rebuild (or a repair) of an external run's index keeps its proposed and told
+    records, so the run goes on as if nothing happened."""
+    run = external_run(_config(tmp_path))
+    trials = run.ask(n=3)
+    run.tell(2, terms=_answer(trials[2]))  # told, waiting for 0 and 1
+    store = RunStore.open(run.path)
+    before = {i: store.pending(i)["told_flag"] for i in store.pending_ids()}
+    n, notes = store.rebuild_index()
+    assert n == 0 and notes == []
+    store = RunStore.open(run.path)
+    assert {i: store.pending(i)["told_flag"] for i in store.pending_ids()} == before == {0: 0, 1: 0, 2: 1}
+    for t in trials[:2]:
+        run.tell(t["trial"], terms=_answer(t))
+    assert RunStore.open(run.path).n_trials == 3
