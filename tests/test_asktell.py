@@ -337,3 +337,17 @@ def test_rebuild_index_keeps_the_pending_records(tmp_path: Path) -> None:
     for t in trials[:2]:
         run.tell(t["trial"], terms=_answer(t))
     assert RunStore.open(run.path).n_trials == 3
+
+
+def test_cost_for_a_task_with_one_term_and_abandon_takes_no_terms(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path, name="one", seed=0, task={"name": "external", "params": {"terms": ["cost"]}},
+                       output={"dir": str(tmp_path / "results")})
+    code, out = _invoke("ask", str(cfg), "--json")
+    assert code == 0 and json.loads(out)["trial"] == 0
+    rd = str(tmp_path / "results" / "one")
+    code, out = _invoke("tell", rd, "0", "--abandon", "--cost", "1")
+    assert code == 2 and "--abandon" in out
+    code, out = _invoke("tell", rd, "0", "--cost", "1.5", "--json")
+    assert code == 0 and json.loads(out) == {"trial": 0, "status": "told", "kind": "learning", "failed": False,
+                                             "run_status": "waiting", "terms": {"cost": 1.5}, "cost": 1.5}
+    assert RunStore.open(rd).trials()["cost"].tolist() == [1.5]
