@@ -297,7 +297,7 @@ def _hand_out(run: ExternalRun, n: int) -> list[Pending]:
 def _propose(run: ExternalRun, need: int, records: Mapping[int, Mapping[str, Any]]) -> bool:
     """Make the next learning decision (pending records + its snapshot, one swap); False when none
     can be made now (budget proposed, learning over, or the algorithm waits for answers)."""
-    from varisk_cli.runner import _phase_at, propose_decision, restore_algorithm
+    from varisk_cli.runner import _jsonable, _phase_at, propose_decision, restore_algorithm
     from varisk_cli.seeding import rollout_seed
     from varisk_cli.store.run import now_iso
 
@@ -331,12 +331,6 @@ def _propose(run: ExternalRun, need: int, records: Mapping[int, Mapping[str, Any
     store.add_pending(recs, {decision: snapshot} if snapshot is not None else {},
                       {NEXT_ID: max(run.next_id(records), decision + len(recs)), "status": WAITING})
     return True
-
-
-def _jsonable(d: Mapping[str, Any]) -> dict[str, Any]:
-    from varisk_cli.runner import _jsonable as conv
-
-    return conv(dict(d))
 
 
 # -- tell --------------------------------------------------------------------------------------
