@@ -81,7 +81,7 @@ def ls(
         table.add_column(col)
     for r in rows:
         best = "—" if r["best_cost"] is None else f"{r['best_cost']:.4g}"
-        waits = r["pending"]
+        waits: dict[str, Any] | None = r["pending"]  # type: ignore[assignment]
         pend = "—" if waits is None else f"{waits['pending']}" + (f" (oldest {format_age(waits['age_s'])})" if waits["pending"] else "")
         name = f"{Path(r['sweep']).name}/{Path(r['run']).name}" if "sweep" in r else str(r["name"])
         table.add_row(name, str(r["task"]), str(r["algorithm"]), str(r["n_trials"]), str(r["failed_episodes"]),
