@@ -9,7 +9,7 @@ import pytest
 
 from varisk_cli.errors import ModelError
 from varisk_cli.models.gp import GP
-from varisk_cli.models.vhgp import VHGP, vhgp_bound
+from varisk_cli.models.vhgp import VHGP, vhgp_bound, vhgp_bound_reference
 
 from helpers import ROBUST_CASES, robust_case
 
@@ -46,6 +46,31 @@ def test_bound_gradient_matches_finite_differences(seed):
         ]
     )
     assert _rel_err(g, fd) < 1e-5
+
+
+@pytest.mark.parametrize("spread", ["moderate", "box_ends"])
+def test_fast_bound_matches_the_reference_form(spread):
+    """The B⁻¹ form of `vhgp_bound` equals `vhgp_bound_reference` (Σ and C built explicitly): value,
+    gradient and the factors the predictions use, with log λ anywhere up to both box ends."""
+    from varisk_cli.models.vhgp import LOG_LAMBDA_BOUNDS
+
+    rng = np.random.default_rng(7)
+    N, D = 40, 3
+    X = rng.uniform(size=(N, D))
+    z = rng.normal(size=N)
+    if spread == "moderate":
+        log_lam = rng.normal(-0.5, 1.0, N)
+    else:
+        log_lam = rng.choice(np.array(LOG_LAMBDA_BOUNDS), N) + rng.normal(0.0, 0.01, N)
+        log_lam = np.clip(log_lam, *LOG_LAMBDA_BOUNDS)
+    p = np.concatenate([log_lam, [0.2], np.log([0.3, 0.5, 0.8]), [-0.3], np.log([0.4, 0.6, 0.2]), [-1.5]])
+    priors = VHGP()._priors()
+    v, g, fac = vhgp_bound(p, X, z, priors)
+    v0, g0, fac0 = vhgp_bound_reference(p, X, z, priors)
+    assert np.isclose(v, v0, rtol=1e-12, atol=1e-9)
+    assert np.max(np.abs(g - g0)) < 1e-9 * max(1.0, float(np.max(np.abs(g0))))
+    for key in ("LA", "alpha", "LB", "wr"):
+        assert np.allclose(fac[key], fac0[key], rtol=1e-10, atol=1e-12), key
 
 
 def test_bound_matches_its_definition_with_explicit_inverses():

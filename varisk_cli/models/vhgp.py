@@ -120,6 +120,116 @@ def vhgp_bound(
 ) -> tuple[float, Array, dict[str, Any]]:
     """F̂ = F + log priors (eqs. 4.5, 4.40) and its analytic gradient (module docstring).
 
+    Everything is written through B⁻¹ (one potri after the Cholesky of B) instead of Σ = K_g - K_g P
+    K_g and C = I - K_g P (`vhgp_bound_reference`): with S = Λ^½ K_g Λ^½ = B - I,
+
+        Σ = Λ^-½ (I - B⁻¹) Λ^-½,   C = Λ^-½ B⁻¹ Λ^½,   Cᵀ diag(s) C = Λ^½ B⁻¹ diag(s/λ) B⁻¹ Λ^½,
+        (Σ∘Σ) s = Λ⁻¹ [(B⁻¹∘B⁻¹) u + (1 - 2 diag B⁻¹)∘u],  u = s/λ,
+
+    (Σ = (K_g⁻¹ + Λ)⁻¹ = Λ^-½ S (I + S)⁻¹ Λ^-½, and K_g P = Λ^-½ (I - B⁻¹) Λ^½), so an evaluation is
+    two Cholesky factorisations, two inverses from them (B⁻¹, A⁻¹: 2N³/3 flops each) and one N×N
+    product B⁻¹ diag(u) B⁻¹ (2N³): about 4N³ flops against 9.7N³. The factors Λ^∓½ are at most
+    e^5 within `LOG_LAMBDA_BOUNDS`, and each term of B⁻¹ diag(u) B⁻¹, rescaled by Λ^½ on both sides,
+    is the matching term of Cᵀ diag(s) C, so the products round as the reference's do.
+
+    The noise variances are r_i = R_FLOOR + exp(log r_i) (the floor of the module docstring), so
+    A = K_f + R has its smallest eigenvalue ≥ R_FLOOR and every solve with it stays accurate; the
+    gradient uses ∂r_i/∂ log r_i = exp(log r_i), which is 0 where the overflow guard `LOG_R_MAX`
+    binds, so value and gradient agree everywhere. α = A⁻¹z is a Cholesky solve; A⁻¹ itself is
+    formed once because tr(A⁻¹ ∂K_f/∂ψ) needs it whole.
+
+    Args:
+        params: x = (log λ (N), log σ_f, log ℓ_f (D), log σ_g, log ℓ_g (D), μ0), shape (N + 2D + 3,).
+        X: unit-scaled inputs, shape (N, D).
+        z: standardised costs, shape (N,).
+        priors: priors on (log σ_f, log ℓ_f, log σ_g, log ℓ_g, μ0); None entries are flat.
+        jitter: fixed jitter on A = K_f + R, or None to add one only if its Cholesky fails.
+
+    Returns:
+        (F̂, dF̂/dx (N + 2D + 3,), factors {"F", "LA", "alpha", "LB", "sqrt_lam", "b", "jitter", "wr"}).
+    """
+    N, D = X.shape
+    sl = _slices(N, D)
+    lam = np.exp(params[sl["log_lambda"]])
+    log_sf, log_ls_f = float(params[sl["log_sf"]][0]), params[sl["log_ls_f"]]
+    log_sg, log_ls_g = float(params[sl["log_sg"]][0]), params[sl["log_ls_g"]]
+    mu0 = float(params[sl["mu0"]][0])
+    sqrt_lam = np.sqrt(lam)
+    b = lam - 0.5
+    diag = np.diag_indices(N)
+    Kf = se(X, None, log_sf, log_ls_f)
+    Kg = se(X, None, log_sg, log_ls_g)
+
+    # B = I + Λ^½ K_g Λ^½ = L_B L_Bᵀ; B⁻¹ from the factor gives tr B⁻¹, Σ and C (docstring).
+    B = Kg * sqrt_lam[:, None]
+    B *= sqrt_lam[None, :]
+    B[diag] += 1.0
+    LB, _ = cholesky_jitter(B, 0.0)
+    Binv = cho_inverse(LB)
+    dBinv = Binv[diag]
+    sigma_diag = (1.0 - dBinv) / lam  # diag Σ
+    Kg_b = Kg @ b
+    log_r = Kg_b + mu0 - 0.5 * sigma_diag
+    rho = np.exp(np.minimum(log_r, LOG_R_MAX))
+    r = R_FLOOR + rho
+    A = Kf.copy()
+    A[diag] += r
+    LA, jit = cholesky_jitter(A, jitter)
+    alpha = cho_solve((LA, True), z, check_finite=False)
+    Ainv = cho_inverse(LA)
+
+    kl = 0.5 * (float(np.sum(dBinv)) + float(b @ Kg_b) - N + 2.0 * float(np.sum(np.log(LB[diag]))))
+    F = (
+        -0.5 * float(z @ alpha)
+        - float(np.sum(np.log(LA[diag])))
+        - 0.5 * N * math.log(2.0 * math.pi)
+        - 0.25 * float(np.sum(sigma_diag))
+        - kl
+    )
+
+    # ∂F/∂ log r_i = ½ W_ii ∂r_i/∂ log r_i, with ∂r/∂ log r = ρ (0 where the overflow guard binds).
+    wr = (alpha * alpha - Ainv[diag]) * np.where(log_r > LOG_R_MAX, 0.0, rho)
+    s = 0.5 * lam - 0.25 * (1.0 + wr)
+    u = s / lam
+    grad = np.empty_like(params, dtype=float)
+    sigma2_s = ((Binv * Binv) @ u + (1.0 - 2.0 * dBinv) * u) / lam  # (Σ∘Σ) s
+    grad[sl["log_lambda"]] = lam * (-2.0 * (Kg @ s) - sigma2_s)
+    grad[sl["mu0"]] = 0.5 * float(np.sum(wr))
+    W = Ainv
+    W *= -0.5
+    W += 0.5 * alpha[:, None] * alpha[None, :]
+    g_sf, g_ls_f = se_trace_grad(X, Kf, W, log_ls_f)
+    # G = Λ^½ [B⁻¹ diag(u) B⁻¹ - ½ B⁻¹] Λ^½ - (b tᵀ + t bᵀ), t = s - ¼b  (Cᵀ diag(s) C - ½P + ...)
+    G = (Binv * u[None, :]) @ Binv
+    G -= 0.5 * Binv
+    G *= sqrt_lam[:, None]
+    G *= sqrt_lam[None, :]
+    t = s - 0.25 * b
+    G -= b[:, None] * t[None, :]
+    G -= t[:, None] * b[None, :]
+    g_sg, g_ls_g = se_trace_grad(X, Kg, G, log_ls_g)
+    grad[sl["log_sf"]] = g_sf
+    grad[sl["log_ls_f"]] = g_ls_f
+    grad[sl["log_sg"]] = g_sg
+    grad[sl["log_ls_g"]] = g_ls_g
+
+    value = F
+    for prior, key in zip(priors, ("log_sf", "log_ls_f", "log_sg", "log_ls_g", "mu0"), strict=True):
+        pv, pg = log_prior(prior, params[sl[key]])
+        value += pv
+        grad[sl[key]] += pg
+    factors = {"F": F, "LA": LA, "alpha": alpha, "LB": LB, "sqrt_lam": sqrt_lam, "b": b, "jitter": jit,
+               "wr": wr}
+    return value, grad, factors
+
+
+def vhgp_bound_reference(
+    params: Array, X: Array, z: Array, priors: Priors, jitter: float | None = None
+) -> tuple[float, Array, dict[str, Any]]:
+    """Reference form of `vhgp_bound` (the one this module used first): Σ = K_g - K_g P K_g and
+    C = I - K_g P built explicitly, about 9.7 N³ flops per evaluation. Tests check the fast form
+    against it; the fits do not call it.
+
     The noise variances are r_i = R_FLOOR + exp(log r_i) (the floor of the module docstring), so
     A = K_f + R has its smallest eigenvalue ≥ R_FLOOR and every solve with it stays accurate; the
     gradient uses ∂r_i/∂ log r_i = exp(log r_i), which is 0 where the overflow guard `LOG_R_MAX`
