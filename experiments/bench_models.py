@@ -1,6 +1,7 @@
 """Benchmark of the cost models: fit and prediction times of the VHGP and the GP.
 
-Data: x ~ U[0, 1]^4, f = sin(3x0) + cos(2x1) + 0.5·x2² - x3, noise sd 0.05 + 0.5·x0².
+Data: x ~ U[0, 1]^4, f = sin(3x0) + cos(2x1) + 0.5·x2² - x3, noise sd 0.05 + 0.5·x0² (``--dims 2``:
+x ~ U[0, 1]^2, f = sin(3x0) + cos(2x1), the same noise).
 Prints one JSON line per measurement:
     {"model", "N", "D", "what", "seconds", "cpu_seconds", ...}
 where ``what`` is "fit_single" (VHGP, one start, no restarts), "fit_restarts" (10 restarts),
@@ -14,13 +15,19 @@ see `VHGP.fit`), then maximise EI (eq. 4.20, 45 Gauss-Hermite nodes) with 25 sta
 torch suffices) BoTorch's standard proposal runs on the same data in the same process, interleaved
 with ours (``--reps`` times, alternating which goes first, after one untimed warm-up of each):
 SingleTaskGP + fit_gpytorch_mll + LogExpectedImprovement, optimize_acqf with 25 restarts / 512
-raw samples, one torch thread. A "proposal_summary" line per N gives the median CPU and wall
-seconds of both, their ratio (ours / BoTorch's), and each model's held-out NLPD (nats/point) on
+raw samples, one torch thread. With ``--cold`` each repetition also times a cold proposal: the VHGP
+fitted from scratch (``restarts`` = 10, no warm start: the first proposal of a run, or any refit
+that does not continue the previous one) and the same EI search; BoTorch refits cold every
+proposal, so its one time is the reference for both. ``--dims 2 4`` runs every N on the 2-D and on
+the 4-D data. A "proposal_summary" line per (D, N) gives the median CPU and wall
+seconds of both (``vhgp_cold_*`` for the cold proposals), their ratios (ours / BoTorch's:
+``ratio`` warm, ``ratio_cold``), and each model's held-out NLPD (nats/point) on
 1000 fresh points of the same heteroscedastic function (the VHGP's under its Gauss–Hermite mixture
 predictive, eq. 4.8; BoTorch's Gaussian posterior with observation noise).
 
     python experiments/bench_models.py [--sizes 25 50 100] [--restarts 10] [--blas-threads 1]
     python experiments/bench_models.py --proposal [--vs-botorch] [--reps 3] [--proposal-sizes 50 200 500]
+        [--dims 2 4] [--cold]
 
 ``--blas-threads`` (default 1) sets OPENBLAS_NUM_THREADS/OMP_NUM_THREADS/MKL_NUM_THREADS before
 numpy loads: the models' matrices are at most 1000×1000, where BLAS threads help little and, on a
@@ -37,12 +44,18 @@ import sys
 import time
 
 
-def _data(N: int, seed: int = 0):
+def _data(N: int, seed: int = 0, D: int = 4):
+    """The bench function in D = 4 (module docstring), or its first two terms in D = 2:
+    f = sin(3x0) + cos(2x1), the same noise sd 0.05 + 0.5·x0²."""
     import numpy as np
 
     rng = np.random.default_rng(seed)
-    X = rng.uniform(size=(N, 4))
-    f = np.sin(3 * X[:, 0]) + np.cos(2 * X[:, 1]) + 0.5 * X[:, 2] ** 2 - X[:, 3]
+    X = rng.uniform(size=(N, D))
+    f = np.sin(3 * X[:, 0]) + np.cos(2 * X[:, 1])
+    if D == 4:
+        f = f + 0.5 * X[:, 2] ** 2 - X[:, 3]
+    elif D != 2:
+        raise SystemExit(f"--dims takes 2 or 4, got {D}")
     return X, f + (0.05 + 0.5 * X[:, 0] ** 2) * rng.normal(size=N)
 
 
@@ -70,10 +83,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--restarts", type=int, default=10)
     parser.add_argument("--blas-threads", type=int, default=1)
     parser.add_argument("--skip-gp", action="store_true", help="only the VHGP")
+    parser.add_argument("--skip-single", action="store_true", help="no fit_single (one start) lines")
     parser.add_argument("--proposal", action="store_true", help="time VBO proposals at --proposal-sizes")
     parser.add_argument("--proposal-restarts", type=int, default=10)
     parser.add_argument("--proposal-sizes", type=int, nargs="+", default=[50, 200, 500])
     parser.add_argument("--reps", type=int, default=3, help="interleaved repetitions per N (median)")
+    parser.add_argument("--dims", type=int, nargs="+", default=[4], help="data dimensions (2 and/or 4)")
+    parser.add_argument("--cold", action="store_true", help="also time cold-fit proposals")
     parser.add_argument("--vs-botorch", action="store_true",
                         help="time BoTorch's proposal in the same run (needs botorch installed)")
     args = parser.parse_args(argv)
@@ -87,15 +103,18 @@ def main(argv: list[str] | None = None) -> None:
 
     threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
     if args.proposal:
-        _proposals(args.proposal_restarts, threads, args.proposal_sizes, args.reps, args.vs_botorch)
+        for D in args.dims:
+            _proposals(args.proposal_restarts, threads, args.proposal_sizes, args.reps, args.vs_botorch,
+                       D, args.cold)
         return
     Xq = np.random.default_rng(1).uniform(size=(1000, 4))
     for N in args.sizes:
         X, y = _data(N)
-        t = _Clock()
-        single = VHGP(restarts=0).fit(X, y)
-        _emit(model="vhgp", N=N, D=4, what="fit_single", **t.read(),
-              bound=round(single.bound_, 3), blas_threads=threads)
+        if not args.skip_single:
+            t = _Clock()
+            single = VHGP(restarts=0).fit(X, y)
+            _emit(model="vhgp", N=N, D=4, what="fit_single", **t.read(),
+                  bound=round(single.bound_, 3), blas_threads=threads)
         t = _Clock()
         multi = VHGP(restarts=args.restarts, random_state=0).fit(X, y)
         _emit(model="vhgp", N=N, D=4, what="fit_restarts", restarts=args.restarts,
@@ -189,7 +208,8 @@ def _nlpd_botorch(gp, Xt, yt) -> float:
     return float(0.5 * np.mean(np.log(2 * math.pi * v) + (yt - m) ** 2 / v))
 
 
-def _proposals(restarts: int, threads: str, sizes: list[int], reps: int, vs_botorch: bool) -> None:
+def _proposals(restarts: int, threads: str, sizes: list[int], reps: int, vs_botorch: bool, D: int = 4,
+               cold: bool = False) -> None:
     import numpy as np
 
     from varisk_cli.models import VHGP
@@ -199,21 +219,30 @@ def _proposals(restarts: int, threads: str, sizes: list[int], reps: int, vs_boto
 
         torch.set_num_threads(1)
     # Warm-up (imports, first-call overheads of both libraries), not timed.
-    Xw, yw = _data(20, seed=2)
+    Xw, yw = _data(20, seed=2, D=D)
     _vbo_proposal(Xw, yw, None, 0, seed=0)
     if vs_botorch:
         _botorch_proposal(Xw, yw, seed=0)
     for N in sizes:
-        X, y = _data(N)
-        Xt, yt = _data(1000, seed=1)
+        X, y = _data(N, D=D)
+        Xt, yt = _data(1000, seed=1, D=D)
         previous = VHGP(restarts=restarts, random_state=0).fit(X[:-1], y[:-1]).state()
-        common = {"N": N, "D": 4, "restarts": restarts, "blas_threads": threads}
-        times: dict[str, list[float]] = {"vhgp": [], "botorch": []}
-        walls: dict[str, list[float]] = {"vhgp": [], "botorch": []}
+        common = {"N": N, "D": D, "restarts": restarts, "blas_threads": threads}
+        times: dict[str, list[float]] = {"vhgp": [], "vhgp_cold": [], "botorch": []}
+        walls: dict[str, list[float]] = {"vhgp": [], "vhgp_cold": [], "botorch": []}
         for rep in range(reps):
-            order = ("vhgp", "botorch") if rep % 2 == 0 else ("botorch", "vhgp")
+            order = ["vhgp", "botorch"] + (["vhgp_cold"] if cold else [])
+            if rep % 2 == 1:
+                order.reverse()
             for which in order:
-                if which == "vhgp":
+                if which == "vhgp_cold":
+                    cold_model, fit_t, ei_t, n_evals = _vbo_proposal(X, y, None, restarts, seed=rep)
+                    times["vhgp_cold"].append(fit_t["cpu_seconds"] + ei_t["cpu_seconds"])
+                    walls["vhgp_cold"].append(fit_t["seconds"] + ei_t["seconds"])
+                    _emit(model="vhgp", what="proposal_fit_cold", rep=rep, **fit_t,
+                          objective=round(cold_model.objective_, 3), **common)
+                    _emit(model="vhgp", what="proposal_ei_cold", rep=rep, **ei_t, ei_evals=n_evals, **common)
+                elif which == "vhgp":
                     model, fit_t, ei_t, n_evals = _vbo_proposal(X, y, previous, restarts, seed=rep)
                     times["vhgp"].append(fit_t["cpu_seconds"] + ei_t["cpu_seconds"])
                     walls["vhgp"].append(fit_t["seconds"] + ei_t["seconds"])
@@ -230,11 +259,17 @@ def _proposals(restarts: int, threads: str, sizes: list[int], reps: int, vs_boto
                 "vhgp_cpu_seconds": round(float(np.median(times["vhgp"])), 4),
                 "vhgp_seconds": round(float(np.median(walls["vhgp"])), 4),
                 "vhgp_nlpd": round(_nlpd_vhgp(model, Xt, yt), 4)}
+        if cold:
+            line["vhgp_cold_cpu_seconds"] = round(float(np.median(times["vhgp_cold"])), 4)
+            line["vhgp_cold_seconds"] = round(float(np.median(walls["vhgp_cold"])), 4)
+            line["vhgp_cold_nlpd"] = round(_nlpd_vhgp(cold_model, Xt, yt), 4)
         if vs_botorch:
             line["botorch_cpu_seconds"] = round(float(np.median(times["botorch"])), 4)
             line["botorch_seconds"] = round(float(np.median(walls["botorch"])), 4)
             line["ratio"] = round(line["vhgp_cpu_seconds"] / line["botorch_cpu_seconds"], 3)
             line["ratio_wall"] = round(line["vhgp_seconds"] / line["botorch_seconds"], 3)
+            if cold:
+                line["ratio_cold"] = round(line["vhgp_cold_cpu_seconds"] / line["botorch_cpu_seconds"], 3)
             line["botorch_nlpd"] = round(_nlpd_botorch(gp, Xt, yt), 4)
         _emit(**line)
 

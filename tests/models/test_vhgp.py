@@ -163,20 +163,34 @@ def test_warm_start_reuses_lambda_and_runs_without_random_restarts():
     assert warm.objective_ >= VHGP(restarts=0).fit(X, y).objective_ - 1.0
 
 
-def test_restarts_on_subsets_for_large_data():
+def test_restarts_on_subsets_for_large_data(monkeypatch: pytest.MonkeyPatch) -> None:
+    import varisk_cli.models.vhgp as vhgp_module
+    from varisk_cli.models.vhgp import FIXED_POINT_ITERS
+
     rng = np.random.default_rng(0)
     X = rng.uniform(size=(60, 1))
     y = np.sin(6 * X[:, 0]) + 0.1 * rng.normal(size=60)
+    sizes: list[int] = []
+
+    def counting(params: np.ndarray, X_: np.ndarray, *args: Any, **kwargs: Any) -> Any:
+        sizes.append(X_.shape[0])
+        return vhgp_bound(params, X_, *args, **kwargs)
+
+    monkeypatch.setattr(vhgp_module, "vhgp_bound", counting)
     m = VHGP(restarts=2, restart_subset=20, random_state=0).fit(X, y)
-    # two subset restarts; three informed starts, the default and the best subset optimum in full
-    # (capped at refine_evals), then the best of those polished to convergence
+    # three informed starts, the default and two random ones screened on one subset of 20 points,
+    # the best of them solved there, then the winner alone on all the data
     assert m.n_restarts_run_ == 8
+    assert set(sizes) == {20, 60}
+    # all-data evaluations: the fixed-point steps, one solve (≤ max_evals) and the final factorisation
+    assert sizes.count(60) <= 1 + FIXED_POINT_ITERS + m.max_evals + 1
+    assert sizes.index(60) > len(sizes) // 2  # none before the screens
     assert np.all(np.isfinite(m.predict(X)[1]))
 
 
 def test_polish_solves_the_capped_winner_to_convergence():
-    """On large data the full-data solves stop at ``refine_evals``; the winner is then solved on to
-    ``max_evals`` (issue 13's N = 200 misses were capped solves): never lower, here higher."""
+    """On large data a cold fit's one all-data solve runs to ``max_evals`` (``polish``, default) or
+    stops at ``refine_evals`` (issue 13's N = 200 misses were capped solves): never lower, here higher."""
     rng = np.random.default_rng(1)
     X = rng.uniform(size=(60, 2))
     y = np.sin(6 * X[:, 0]) + X[:, 1] + np.exp(-2 + 2 * X[:, 1]) * rng.normal(size=60)
@@ -184,7 +198,7 @@ def test_polish_solves_the_capped_winner_to_convergence():
     capped = VHGP(polish=False, **kw).fit(X, y)
     polished = VHGP(**kw).fit(X, y)
     assert polished.objective_ > capped.objective_ + 1e-3
-    assert polished.n_restarts_run_ == capped.n_restarts_run_ + 1
+    assert polished.n_restarts_run_ == capped.n_restarts_run_
     # a warm refit stays cheap: no polish there
     warm = VHGP(**kw).fit(X, y, warm_start=polished.state())
     assert warm.n_restarts_run_ == VHGP(polish=False, **kw).fit(X, y, warm_start=polished.state()).n_restarts_run_

@@ -36,7 +36,14 @@ def cholesky_jitter(A: Array, jitter: float | None = None) -> tuple[Array, float
     With ``jitter`` given, exactly that jitter is used (rebuilding a stored model); otherwise the
     ladder `JITTERS` (relative to mean(diag A)) is climbed until the factorisation succeeds.
     """
-    ladder = (jitter,) if jitter is not None else tuple(r * float(np.mean(np.diag(A))) for r in JITTERS)
+    if jitter is not None:
+        ladder: tuple[float, ...] = (jitter,)
+    else:
+        L = _potrf(A)  # the ladder's first rung (JITTERS[0] = 0): most calls end here
+        if L is not None:
+            return L, 0.0
+        scale = float(np.mean(np.diag(A)))
+        ladder = tuple(r * scale for r in JITTERS[1:])
     for j in ladder:
         L = _potrf(A if j == 0.0 else A + j * np.eye(A.shape[0]))
         if L is not None:
@@ -53,7 +60,7 @@ def cho_inverse(L: Array) -> Array:
     # potri fills the lower triangle and leaves L's zero upper triangle, so inv + invᵀ double-counts
     # only the diagonal.
     full = inv + inv.T
-    full[np.diag_indices_from(full)] *= 0.5
+    full.flat[:: full.shape[0] + 1] *= 0.5
     return full
 
 

@@ -328,11 +328,11 @@ class VHGP:
 
     Args:
         restarts: random restarts of a cold fit (no warm start), default 10, on top of the
-            informed and the default start (see `fit`). When N
-            exceeds ``restart_subset``, each restart (or, with none, the default start) runs on a
-            random subset of that many points, and only the best subset optimum (its Λ on the subset,
-            λ = ½ elsewhere) is refined on all the data, which keeps restarts affordable at O(N³)
-            per evaluation.
+            informed and the default start (see `fit`). When N exceeds ``restart_subset``, every
+            start is screened and the best solved on one random subset of that many points, and only
+            that optimum (its Λ on the subset, then fixed-point steps for all N) meets the full data,
+            in one solve: an evaluation costs O(N³), so a 10-restart fit spends about 100 of them
+            on all the data (N = 1000: 13 s instead of 77 s).
         log_ls_prior: (mean, sd) of log ℓ_f (length-scales of the cost) in unit-scaled θ.
         log_ls_g_prior: (mean, sd) of log ℓ_g (length-scales of the log noise variance).
         log_sf_prior: (mean, sd) of log σ_f, standardised cost units.
@@ -345,22 +345,22 @@ class VHGP:
         ftol_rel: relative tolerance on F̂ of each local solve.
         optimizer: local solver: "lbfgsb" (scipy, default), or nlopt's "mma" / "slsqp" (slower or
             less stable on the VHGP bound here, see `_numerics.minimize_bounded`).
-        restart_subset: subset size for restarts on large data sets (see ``restarts``).
+        restart_subset: subset size for the restarts of a cold fit on large data (see ``restarts``),
+            and the N above which a warm refit caps its solves at ``refine_evals``.
         screen_evals: when N <= ``restart_subset``, each random restart first runs this many
             evaluations; only the best screened start is then solved to convergence (with the warm
             start). Most restarts end in the same few optima, so screening keeps the multi-start
             search while 10 restarts at N = 50 cost about a third of full solves.
         warm_restarts: screened random restarts of a warm-started refit (default 0, see `fit`).
         warm_evals: evaluation cap of the warm start's solve in a warm-started refit (see `fit`).
-        refine_evals: evaluation cap of each full-data solve when N > ``restart_subset`` (the
-            refinement and the warm start). On the benchmark data at N = 500 the predictive mean
-            and sd after 30-60 refinement evaluations differ from the converged fit by under 3%,
-            while each evaluation costs O(N³).
-        polish: on large data, solve the best capped full-data candidate of a cold fit on to
-            ``max_evals`` (default on). The cap can stop a solve short of its optimum: on the
-            optimum benchmark (tests/models/test_vhgp_optima.py) N = 200, D = 4, seed 1 ends 0.44
-            nats below the best of 30 full solves capped, 0.01 polished, for one more solve that
-            starts next to its optimum (3.8 → 3.9 s). Warm refits stay capped.
+        refine_evals: evaluation cap of the full-data solves of a warm refit when N >
+            ``restart_subset``, and of a cold fit's full-data solve with ``polish`` off. On the
+            benchmark data at N = 500 the predictive mean and sd after 30-60 refinement evaluations
+            differ from the converged fit by under 3%, while each evaluation costs O(N³).
+        polish: on large data, run a cold fit's one full-data solve on to ``max_evals`` (default
+            on) instead of stopping at ``refine_evals``. The cap can stop a solve short of its
+            optimum (issue 13: N = 200, D = 4, seed 1 of the optimum benchmark ended 0.44 nats below
+            the best of 30 full solves capped). Warm refits stay capped.
 
     Fitted attributes: X_, y_, Lambda_ (N,), lengthscales_ (D,), lengthscales_g_ (D,), signal_sd_
     (cost units), signal_sd_g_, mu0_ (cost units, log variance), bound_ (F of eq. 4.5 in cost units),
@@ -477,12 +477,19 @@ class VHGP:
         The restart schedule (seeded: ``random_state``, or with None a seed derived from the data,
         so the same data always give the same fit):
 
-        * cold fit (no ``warm_start``): the *informed* start (`_informed_starts`: a homoscedastic
-          GP's σ_f, ℓ_f and noise level in three shapes, Λ by the fixed point λ = ½(1 + w∘r)) and
-          the default start
-          are solved in full; then ``restarts`` random starts are screened and the best screened
-          one is solved in full (see the class docstring); on large data (N > ``restart_subset``)
-          the full solves stop at ``refine_evals`` and the best of them is then polished (``polish``);
+        * cold fit (no ``warm_start``), N ≤ ``restart_subset``: the *informed* starts
+          (`_informed_starts`: a homoscedastic GP's σ_f, ℓ_f and noise level in three shapes, Λ by
+          the fixed point λ = ½(1 + w∘r)) and the default start are solved in full; then
+          ``restarts`` random starts are screened and the best screened one is solved in full (see
+          the class docstring);
+        * cold fit on large data (N > ``restart_subset``, `_cold_large`): the same starts (the GP
+          and Λ fitted on the subset) are all screened for ``screen_evals`` on one random subset of
+          ``restart_subset`` points, the best ``screen_keep`` solved there in full, and only the
+          best subset optimum goes on to all the data: its Λ on the subset, fixed-point steps for
+          every λ, then one solve to ``max_evals`` (``polish``). On the optimum benchmark's
+          N = 200 problems it ends within 0.1 nats of the old schedule (five capped full-data solves
+          and a polish) in 8 of 9, 2-4× faster; at N = 1000 it spends ~110 full-data evaluations
+          where the old one spent ~400;
         * warm-started refit: the warm start (a previous `state()`: its hyperparameters, and Λ of
           the points it shares with X; new points get λ = ½) and, up to ``restart_subset``
           points, the three informed starts (their GP from its default start only) are solved for
@@ -513,6 +520,10 @@ class VHGP:
             return self
         rng = make_rng(self.random_state if self.random_state is not None else data_seed(X, y))
         large = N > self.restart_subset
+        if warm_start is None and large:
+            best, n_solves = self._cold_large(X, y, z, std, rng)
+            self._fit_params(X, y, std, best, n_solves)
+            return self
         full_evals = min(self.max_evals, self.refine_evals) if large else self.max_evals
         n_solves = 0
         if warm_start is None:
@@ -526,7 +537,7 @@ class VHGP:
                 # cheap here, and a warm start alone stays in the previous fit's optimum (a GP
                 # from its default start only, for speed)
                 full_starts += self._informed_starts(X, y, z, std, rng, gp_restarts=0)
-        if large and n_random > 0:
+        if large and n_random > 0:  # warm refits with warm_restarts only (cold: `_cold_large`)
             best_sub: tuple[float, Array, Array] | None = None
             for _ in range(n_random):
                 idx = np.sort(rng.choice(N, size=self.restart_subset, replace=False))
@@ -557,14 +568,56 @@ class VHGP:
             x, f = self._solve(x0, X, z, full_evals)
             candidates.append((f, x))
             n_solves += 1
-        f_best, best = min(candidates, key=lambda c: c[0])
-        if warm_start is None and large and full_evals < self.max_evals and self.polish:
-            x, f = self._solve(best, X, z, self.max_evals)
-            n_solves += 1
-            if f < f_best:
-                best = x
+        _, best = min(candidates, key=lambda c: c[0])
         self._fit_params(X, y, std, best, n_solves)
         return self
+
+    def _cold_large(self, X: Array, y: Array, z: Array, std: Standardizer,
+                    rng: np.random.Generator) -> tuple[Array, int]:
+        """Cold fit above ``restart_subset`` points: every start is screened, and the best solved, on
+        one random subset; only the winner meets the full data (fixed-point Λ, then one capped solve).
+
+        Returns (x on all N points (N + 2D + 3,), local solves run)."""
+        N, D = X.shape
+        m = int(self.restart_subset)
+        idx = np.sort(rng.choice(N, size=m, replace=False))
+        Xs, zs = X[idx], z[idx]
+        starts = [*self._informed_starts(Xs, y[idx], zs, std, rng), self._default_start(m, D)]
+        starts += [self._random_start(rng, m, D) for _ in range(int(self.restarts))]
+        screened = sorted((self._solve(x0, Xs, zs, self.screen_evals)[::-1] for x0 in starts),
+                          key=lambda c: c[0])
+        n_solves = len(starts)
+        best_f, best_sub = math.inf, starts[0]
+        for _, x0 in screened[: max(1, int(self.screen_keep))]:
+            x, f = self._solve(x0, Xs, zs, self.max_evals)
+            n_solves += 1
+            if f < best_f:
+                best_f, best_sub = f, x
+        x = np.full(N + 2 * D + 3, math.log(0.5))
+        x[idx] = best_sub[:m]
+        x[N:] = best_sub[m:]
+        x = self._fixed_point(x, X, z)
+        x, _ = self._solve(x, X, z, self.max_evals if self.polish else min(self.max_evals, self.refine_evals))
+        return x, n_solves + 1
+
+    def _fixed_point(self, x: Array, X: Array, z: Array) -> Array:
+        """Up to `FIXED_POINT_ITERS` steps λ = ½(1 + w∘r) on Λ of x, each kept only if it raises F̂."""
+        N = X.shape[0]
+        priors = self._priors()
+        lo, hi = self._bounds(*X.shape)
+        x = np.clip(x, lo, hi)
+        try:
+            value, _, fac = vhgp_bound(x, X, z, priors)
+            for _ in range(FIXED_POINT_ITERS):
+                step = x.copy()
+                step[:N] = np.log(np.clip(0.5 * (1.0 + fac["wr"]), *np.exp(LOG_LAMBDA_BOUNDS)))
+                v, _, f = vhgp_bound(step, X, z, priors)
+                if not v > value:
+                    break
+                x, value, fac = step, v, f
+        except np.linalg.LinAlgError:
+            pass
+        return x
 
     def _fit_params(self, X: Array, y: Array, std: Standardizer, params: Array, n_solves: int) -> None:
         N, D = X.shape
