@@ -64,9 +64,12 @@ def test_fast_bound_matches_the_reference_form(spread):
         log_lam = rng.choice(np.array(LOG_LAMBDA_BOUNDS), N) + rng.normal(0.0, 0.01, N)
         log_lam = np.clip(log_lam, *LOG_LAMBDA_BOUNDS)
     p = np.concatenate([log_lam, [0.2], np.log([0.3, 0.5, 0.8]), [-0.3], np.log([0.4, 0.6, 0.2]), [-1.5]])
-    priors = VHGP()._priors()
-    v, g, fac = vhgp_bound(p, X, z, priors)
-    v0, g0, fac0 = vhgp_bound_reference(p, X, z, priors)
+    full = VHGP()._priors()
+    for priors in (full, (None, full[1], None, full[3], None)):  # some flat: `_prior_terms` skips them
+        v, g, fac = vhgp_bound(p, X, z, priors)
+        v0, g0, fac0 = vhgp_bound_reference(p, X, z, priors)
+        assert np.isclose(v, v0, rtol=1e-12, atol=1e-9)
+        assert np.max(np.abs(g - g0)) < 1e-9 * max(1.0, float(np.max(np.abs(g0))))
     assert np.isclose(v, v0, rtol=1e-12, atol=1e-9)
     assert np.max(np.abs(g - g0)) < 1e-9 * max(1.0, float(np.max(np.abs(g0))))
     for key in ("LA", "alpha", "LB", "wr"):

@@ -27,7 +27,7 @@ JITTERS = (0.0, 1e-10, 1e-8, 1e-6, 1e-4)
 def _potrf(A: Array) -> Array | None:
     """Lower Cholesky factor of A with the upper triangle zeroed, or None if A is not positive definite."""
     L, info = lapack.dpotrf(A, lower=1, clean=1, overwrite_a=0)
-    return L if info == 0 and np.all(np.isfinite(np.diag(L))) else None
+    return L if info == 0 and bool(np.isfinite(L.diagonal()).all()) else None
 
 
 def cholesky_jitter(A: Array, jitter: float | None = None) -> tuple[Array, float]:

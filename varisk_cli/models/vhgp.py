@@ -58,7 +58,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from scipy.linalg import cho_solve, solve_triangular
+from scipy.linalg import cho_solve, lapack, solve_triangular
 
 from varisk_cli.errors import ModelError
 from varisk_cli.models._numerics import (
@@ -175,15 +175,15 @@ def vhgp_bound(
     A = Kf.copy()
     A[diag] += r
     LA, jit = cholesky_jitter(A, jitter)
-    alpha = cho_solve((LA, True), z, check_finite=False)
+    alpha = _potrs(LA, z)
     Ainv = cho_inverse(LA)
 
-    kl = 0.5 * (float(np.sum(dBinv)) + float(b @ Kg_b) - N + 2.0 * float(np.sum(np.log(LB[diag]))))
+    kl = 0.5 * (float(dBinv.sum()) + float(b @ Kg_b) - N + 2.0 * float(np.log(LB[diag]).sum()))
     F = (
         -0.5 * float(z @ alpha)
-        - float(np.sum(np.log(LA[diag])))
+        - float(np.log(LA[diag]).sum())
         - 0.5 * N * math.log(2.0 * math.pi)
-        - 0.25 * float(np.sum(sigma_diag))
+        - 0.25 * float(sigma_diag.sum())
         - kl
     )
 
@@ -194,7 +194,7 @@ def vhgp_bound(
     grad = np.empty_like(params, dtype=float)
     sigma2_s = ((Binv * Binv) @ u + (1.0 - 2.0 * dBinv) * u) / lam  # (Σ∘Σ) s
     grad[sl["log_lambda"]] = lam * (-2.0 * (Kg @ s) - sigma2_s)
-    grad[sl["mu0"]] = 0.5 * float(np.sum(wr))
+    grad[sl["mu0"]] = 0.5 * float(wr.sum())
     W = Ainv
     W *= -0.5
     W += 0.5 * alpha[:, None] * alpha[None, :]
@@ -213,14 +213,52 @@ def vhgp_bound(
     grad[sl["log_sg"]] = g_sg
     grad[sl["log_ls_g"]] = g_ls_g
 
-    value = F
-    for prior, key in zip(priors, ("log_sf", "log_ls_f", "log_sg", "log_ls_g", "mu0"), strict=True):
-        pv, pg = log_prior(prior, params[sl[key]])
-        value += pv
-        grad[sl[key]] += pg
+    # eq. 4.40 in one vectorised step (five `log_prior` calls cost a tenth of a small evaluation)
+    pos, mean, sd, const = _prior_terms(priors, D)
+    u_psi = (params[N + pos] - mean) / sd
+    value = F - 0.5 * float(u_psi @ u_psi) - const
+    grad[N + pos] -= u_psi / sd
     factors = {"F": F, "LA": LA, "alpha": alpha, "LB": LB, "sqrt_lam": sqrt_lam, "b": b, "jitter": jit,
                "wr": wr}
     return value, grad, factors
+
+
+def _potrs(L: Array, z: Array) -> Array:
+    """A⁻¹z from the lower Cholesky factor L (N, N) of A, z (N,): LAPACK potrs, what
+    ``cho_solve((L, True), z)`` calls, without its per-call argument checks."""
+    x, info = lapack.dpotrs(L, z, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dpotrs failed with info={info}")
+    return np.asarray(x)
+
+
+#: `_prior_terms` of the last (priors, D): a local solve passes the same tuple at every evaluation,
+#: and hashing five dataclasses per call would cost more than the terms themselves.
+_PRIOR_CACHE: list[Any] = [None, -1, None]
+
+
+def _prior_terms(priors: Priors, D: int) -> tuple[Array, Array, Array, float]:
+    """The non-flat priors of ``priors`` (log σ_f, log ℓ_f, log σ_g, log ℓ_g, μ0) laid out on
+    x[N:] (shape (2D + 3,)): (positions, means, sds, Σ (log sd + ½ log 2π)) — the same log
+    density as `priors.log_prior`, summed."""
+    if _PRIOR_CACHE[0] is priors and _PRIOR_CACHE[1] == D:
+        cached: tuple[Array, Array, Array, float] = _PRIOR_CACHE[2]
+        return cached
+    sizes = (1, D, 1, D, 1)
+    pos: list[int] = []
+    mean: list[float] = []
+    sd: list[float] = []
+    start = 0
+    for prior, size in zip(priors, sizes, strict=True):
+        if prior is not None:
+            pos += range(start, start + size)
+            mean += [prior.mean] * size
+            sd += [prior.sd] * size
+        start += size
+    const = float(sum(math.log(v) + 0.5 * math.log(2.0 * math.pi) for v in sd))
+    terms = (np.asarray(pos, dtype=np.intp), np.asarray(mean, dtype=float), np.asarray(sd, dtype=float), const)
+    _PRIOR_CACHE[:] = [priors, D, terms]
+    return terms
 
 
 def vhgp_bound_reference(
