@@ -101,6 +101,9 @@ MU0_BOUNDS = (math.log(R_FLOOR) - 2.0, 5.0)
 LOG_R_MAX = 60.0
 #: Fixed-point steps λ = ½(1 + w∘r) that build Λ of the informed start.
 FIXED_POINT_ITERS = 5
+#: A large-data cold fit's full-data solve runs at a tolerance tightened by (N / FULL_SOLVE_N)²
+#: below this many points, and with an evaluation cap shrinking as N⁻³ above (`VHGP._cold_large`).
+FULL_SOLVE_N = 1000
 
 
 def _slices(N: int, D: int) -> dict[str, slice]:
@@ -497,7 +500,8 @@ class VHGP:
             2.0 * math.log(0.1),
         )
 
-    def _solve(self, x0: Array, X: Array, z: Array, max_evals: int) -> tuple[Array, float]:
+    def _solve(self, x0: Array, X: Array, z: Array, max_evals: int,
+               ftol_rel: float | None = None) -> tuple[Array, float]:
         priors = self._priors()
         lo, hi = self._bounds(*X.shape)
 
@@ -505,7 +509,8 @@ class VHGP:
             v, g, _ = vhgp_bound(x, X, z, priors)
             return -v, -g
 
-        x, f, _ = minimize_bounded(negative, x0, lo, hi, max_evals=max_evals, ftol_rel=self.ftol_rel,
+        x, f, _ = minimize_bounded(negative, x0, lo, hi, max_evals=max_evals,
+                                   ftol_rel=self.ftol_rel if ftol_rel is None else ftol_rel,
                                    method=self.optimizer)
         return x, f
 
@@ -635,7 +640,15 @@ class VHGP:
         x[idx] = best_sub[:m]
         x[N:] = best_sub[m:]
         x = self._fixed_point(x, X, z)
-        x, _ = self._solve(x, X, z, self.max_evals if self.polish else min(self.max_evals, self.refine_evals))
+        # The bound has flat ridges (σ_g against μ0) along which L-BFGS-B's relative-reduction test
+        # stops 0.1-0.3 nats short (3 of 9 N = 200 optimum problems at ftol_rel = 1e-6, none at
+        # 1e-7); the tolerance is tightened by (N / FULL_SOLVE_N)², so where an evaluation is cheap
+        # the solve goes on, and at N ≥ FULL_SOLVE_N (0.4 nats, 4e-4 per point, at N = 1000) it does
+        # not. Above FULL_SOLVE_N the evaluation cap shrinks as N⁻³ (a fixed CPU budget, an
+        # evaluation costing O(N³)), to no less than ``refine_evals``.
+        ftol = self.ftol_rel * min(1.0, (N / FULL_SOLVE_N) ** 2)
+        cap = max(int(self.refine_evals), int(self.max_evals * min(1.0, (FULL_SOLVE_N / N) ** 3)))
+        x, _ = self._solve(x, X, z, min(self.max_evals, cap if self.polish else self.refine_evals), ftol)
         return x, n_solves + 1
 
     def _fixed_point(self, x: Array, X: Array, z: Array) -> Array:
