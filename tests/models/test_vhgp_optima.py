@@ -11,6 +11,12 @@ noise length-scale that 1 of the 30 random starts reaches, none of the informed 
 D=1 seed 0 (65.576 vs 65.915). Before the large-data polish (`VHGP.polish`: the best capped
 full-data solve solved on to convergence) it was 51/54, N=200 D=4 seed 1 ending at −161.476 vs
 −161.039 in a solve stopped at ``refine_evals``; polished, −161.047.
+
+Issue 25 (large-data cold fits on one subset, `VHGP._cold_large`; 2026-12-24, the references
+computed once with `reference` and the fits checked against them): 53/54 — 24/24, 20/21 (the
+same N = 50 miss), 9/9 at N = 200 (the N = 200 fits 5.9 s for the nine; the previous schedule,
+8/9 against the same references, 20.3 s). Three of the nine had stopped 0.15-0.3 nats short
+before the full-data solve's tolerance was tightened below 1000 points.
 """
 
 from __future__ import annotations

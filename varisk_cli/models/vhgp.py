@@ -40,9 +40,11 @@ C = ΣK_g⁻¹ = I - K_g P):
 
 where the last two terms of G are the explicit KL partial ½[K_g⁻¹ΣK_g⁻¹ + K_g⁻¹(μ-μ0)(μ-μ0)ᵀK_g⁻¹
 - K_g⁻¹] = ½[b bᵀ - P] (again free of K_g⁻¹). Kernel hyperparameter gradients are then
-tr(½W ∂K_f/∂ψ) and tr(G ∂K_g/∂ψ) (`kernels.se_trace_grad`), and ∂/∂log λ = λ ∘ ∂F/∂λ. The cost per
-evaluation is two Cholesky factorisations, one triangular inverse L_B⁻¹ (P = VᵀV, V = L_B⁻¹Λ^½), A⁻¹
-(which W needs whole; α itself is a Cholesky solve) and four N×N products.
+tr(½W ∂K_f/∂ψ) and tr(G ∂K_g/∂ψ) (`kernels.se_trace_grad`), and ∂/∂log λ = λ ∘ ∂F/∂λ. Written
+as here (`vhgp_bound_reference`) an evaluation is two Cholesky factorisations, one triangular inverse
+L_B⁻¹ (P = VᵀV, V = L_B⁻¹Λ^½), A⁻¹ (which W needs whole; α itself is a Cholesky solve) and four N×N
+products; `vhgp_bound` expresses Σ, C and Cᵀ diag(s) C through B⁻¹ instead (two inverses from the
+factors and one N×N product, about 4N³ flops against 9.7N³).
 
 Prediction at θ* (section 4.2.1):
 
@@ -373,7 +375,7 @@ class VHGP:
             start is screened and the best solved on one random subset of that many points, and only
             that optimum (its Λ on the subset, then fixed-point steps for all N) meets the full data,
             in one solve: an evaluation costs O(N³), so a 10-restart fit spends about 100 of them
-            on all the data (N = 1000: 13 s instead of 77 s).
+            on all the data (N = 1000: 10.6 s CPU instead of 77 s; N = 2000: 52 s).
         log_ls_prior: (mean, sd) of log ℓ_f (length-scales of the cost) in unit-scaled θ.
         log_ls_g_prior: (mean, sd) of log ℓ_g (length-scales of the log noise variance).
         log_sf_prior: (mean, sd) of log σ_f, standardised cost units.
@@ -529,10 +531,11 @@ class VHGP:
           and Λ fitted on the subset) are all screened for ``screen_evals`` on one random subset of
           ``restart_subset`` points, the best ``screen_keep`` solved there in full, and only the
           best subset optimum goes on to all the data: its Λ on the subset, fixed-point steps for
-          every λ, then one solve to ``max_evals`` (``polish``). On the optimum benchmark's
-          N = 200 problems it ends within 0.1 nats of the old schedule (five capped full-data solves
-          and a polish) in 8 of 9, 2-4× faster; at N = 1000 it spends ~110 full-data evaluations
-          where the old one spent ~400;
+          every λ, then one solve (to ``max_evals`` with ``polish``; tolerance and cap scaled with
+          N, see `_cold_large`). On the optimum benchmark's N = 200 problems it reaches the best of
+          30 full solves (less 0.1 nats) in 9 of 9, where the old schedule (five capped full-data
+          solves and a polish) reached 8, in 5.9 s for the nine against 20.3 s; at N = 1000 it
+          spends ~100 full-data evaluations where the old one spent ~400 (10.6 s against 77 s);
         * warm-started refit: the warm start (a previous `state()`: its hyperparameters, and Λ of
           the points it shares with X; new points get λ = ½) and, up to ``restart_subset``
           points, the three informed starts (their GP from its default start only) are solved for
