@@ -237,24 +237,26 @@ def _potrs(L: Array, z: Array) -> Array:
     return np.asarray(x)
 
 
-#: `_prior_terms` of the last (priors, D): a local solve passes the same tuple at every evaluation,
-#: and hashing five dataclasses per call would cost more than the terms themselves.
-_PRIOR_CACHE: list[Any] = [None, -1, None]
+#: `_prior_terms` of the last (priors, D), one tuple replaced whole (so a fit in another thread reads
+#: either the old or the new entry, never a mix): a local solve passes the same tuple at every
+#: evaluation, and hashing five dataclasses per call would cost more than the terms themselves.
+_PRIOR_CACHE: tuple[Any, int, Any] = (None, -1, None)
 
 
 def _prior_terms(priors: Priors, D: int) -> tuple[Array, Array, Array, float]:
     """The non-flat priors of ``priors`` (log σ_f, log ℓ_f, log σ_g, log ℓ_g, μ0) laid out on
     x[N:] (shape (2D + 3,)): (positions, means, sds, Σ (log sd + ½ log 2π)) — the same log
     density as `priors.log_prior`, summed."""
-    if _PRIOR_CACHE[0] is priors and _PRIOR_CACHE[1] == D:
-        cached: tuple[Array, Array, Array, float] = _PRIOR_CACHE[2]
+    global _PRIOR_CACHE
+    last = _PRIOR_CACHE
+    if last[0] is priors and last[1] == D:
+        cached: tuple[Array, Array, Array, float] = last[2]
         return cached
-    sizes = (1, D, 1, D, 1)
     pos: list[int] = []
     mean: list[float] = []
     sd: list[float] = []
     start = 0
-    for prior, size in zip(priors, sizes, strict=True):
+    for prior, size in zip(priors, (1, D, 1, D, 1), strict=True):
         if prior is not None:
             pos += range(start, start + size)
             mean += [prior.mean] * size
@@ -262,7 +264,7 @@ def _prior_terms(priors: Priors, D: int) -> tuple[Array, Array, Array, float]:
         start += size
     const = float(sum(math.log(v) + 0.5 * math.log(2.0 * math.pi) for v in sd))
     terms = (np.asarray(pos, dtype=np.intp), np.asarray(mean, dtype=float), np.asarray(sd, dtype=float), const)
-    _PRIOR_CACHE[:] = [priors, D, terms]
+    _PRIOR_CACHE = (priors, D, terms)
     return terms
 
 
