@@ -377,7 +377,7 @@ class VHGP:
             start is screened and the best solved on one random subset of that many points, and only
             that optimum (its Λ on the subset, then fixed-point steps for all N) meets the full data,
             in one solve: an evaluation costs O(N³), so a 10-restart fit spends about 100 of them
-            on all the data (N = 1000: 10.6 s CPU instead of 77 s; N = 2000: 52 s).
+            on all the data (N = 1000: 10.6 s CPU instead of 77 s; N = 2000: 51 s).
         log_ls_prior: (mean, sd) of log ℓ_f (length-scales of the cost) in unit-scaled θ.
         log_ls_g_prior: (mean, sd) of log ℓ_g (length-scales of the log noise variance).
         log_sf_prior: (mean, sd) of log σ_f, standardised cost units.
