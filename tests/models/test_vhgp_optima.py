@@ -3,8 +3,8 @@ default schedule (informed + default start, screened restarts) must reach the be
 starts each solved in full, less 0.1 nats, in at least 95 % of the cases.
 
 The full set (54 problems, N ∈ {20, 50, 200}, D ∈ {1, 2, 4}) is a benchmark (about 20 CPU-minutes
-before issue 25's faster bound, about 3 since, most of it the 30-start references at N = 200): ``pytest tests/models/test_vhgp_optima.py -m
-benchmark -s`` prints the count. The default test command runs one N = 20 problem per D. Measured
+before issue 25's faster bound, about 3 since, most of it the 30-start references at N = 200):
+``pytest tests/models/test_vhgp_optima.py -m benchmark -s`` prints the count. The default test command runs one N = 20 problem per D. Measured
 with these functions (2026-12-15, 643 s on the 2-core machine): 52/54 — 24/24 at N = 20, 20/21 at
 N = 50, 8/9 at N = 200; the misses N=50 D=1 seed 6 (−6.476 vs −5.704: an optimum with a short
 noise length-scale that 1 of the 30 random starts reaches, none of the informed ones) and N=200
