@@ -4,13 +4,14 @@ starts each solved in full, less 0.1 nats, in at least 95 % of the cases.
 
 The full set (54 problems, N ∈ {20, 50, 200}, D ∈ {1, 2, 4}) is a benchmark (about 20 CPU-minutes
 before issue 25's faster bound, about 3 since, most of it the 30-start references at N = 200):
-``pytest tests/models/test_vhgp_optima.py -m benchmark -s`` prints the count. The default test command runs one N = 20 problem per D. Measured
-with these functions (2026-12-15, 643 s on the 2-core machine): 52/54 — 24/24 at N = 20, 20/21 at
-N = 50, 8/9 at N = 200; the misses N=50 D=1 seed 6 (−6.476 vs −5.704: an optimum with a short
-noise length-scale that 1 of the 30 random starts reaches, none of the informed ones) and N=200
-D=1 seed 0 (65.576 vs 65.915). Before the large-data polish (`VHGP.polish`: the best capped
-full-data solve solved on to convergence) it was 51/54, N=200 D=4 seed 1 ending at −161.476 vs
-−161.039 in a solve stopped at ``refine_evals``; polished, −161.047.
+``pytest tests/models/test_vhgp_optima.py -m benchmark -s`` prints the count. The default test
+command runs one N = 20 problem per D. Measured with these functions (2026-12-15, 643 s on the
+2-core machine): 52/54 — 24/24 at N = 20, 20/21 at N = 50, 8/9 at N = 200; the misses N=50 D=1 seed
+6 (−6.476 vs −5.704: an optimum with a short noise length-scale that 1 of the 30 random starts
+reaches, none of the informed ones) and N=200 D=1 seed 0 (65.576 vs 65.915). Before the large-data
+polish (`VHGP.polish`: the best capped full-data solve solved on to convergence) it was 51/54, N=200
+D=4 seed 1 ending at −161.476 vs −161.039 in a solve stopped at ``refine_evals``; polished,
+−161.047.
 
 Issue 25 (large-data cold fits on one subset, `VHGP._cold_large`, and the B⁻¹ form of the bound;
 2026-12-24, 493 s on the loaded 2-core machine): 53/54 — 24/24, 20/21 (the same N = 50 miss),
