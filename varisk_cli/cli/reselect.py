@@ -10,7 +10,6 @@ import typer
 
 from varisk_cli.cli.common import console, escape, guarded, print_json
 from varisk_cli.errors import UserError
-from varisk_cli.models.check import flat_mean_warning
 
 #: Most κ values one reselect takes: each is an optimisation, and a selection file holds them all.
 MAX_KAPPAS = 1000
@@ -173,6 +172,8 @@ def command(
             at = "" if math.isnan(r["kappa"]) else f" at κ={r['kappa']:g}"
             out.print(f"[bold yellow]! extrapolated{at}:[/] {escape(r['extrapolates'])}; the predicted mean and sd there "
                       "are the model's guess, not evidence — evaluate the pick before trusting it.")
+    from varisk_cli.models.check import flat_mean_warning
+
     flat = flat_mean_warning(record.get("mean_share"))
     if flat:
         out.print(f"[bold yellow]warning:[/] {flat}.")
