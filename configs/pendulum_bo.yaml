@@ -9,7 +9,6 @@ cost: {weights: {angle: 0.01, effort: 0.0001}}
 algorithm:
   name: bo
   model: {kind: gp, restarts: 10}
-  starts: 25
   phases:
     - {criterion: random, trials: 15}
     - {criterion: ei, trials: 25, xi: 1.0, epsilon: 0.2}

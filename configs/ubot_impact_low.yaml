@@ -1,7 +1,8 @@
 # uBot-5 impact recovery, low impact (thesis 3.3-3.4): a 5.6 Ns pendulum strike, symmetric
 # cubic-spline arm motions θ = [alpha_shoulder, alpha_elbow, t_wp, t_f] under constraints 3.6-3.9,
 # cost 3.10 (g = 0.001, 0.005 after a failure). Bayesian optimisation of the expected cost with a
-# MAP GP (log-length-scale prior N(0, 3²), 30 restarts) and EI (ξ = 0.1·σ_f, 40 restarts): 30
+# MAP GP (log-length-scale prior N(0, 3²), 30 restarts) and EI (ξ = 0.1·σ_f; the thesis ran 40
+# optimiser restarts, varisk its screened search, see docs/architecture.md): 30
 # trials in all, the first 10 random (the thesis does not give N0). At the end BO picks a greedy
 # policy by probability of improvement (eq. 3.11). Fixed arms: θ = [0, 0, 0.5, 1.0].
 #   varisk run configs/ubot_impact_low.yaml
@@ -19,7 +20,6 @@ cost: {weights: {wheel: 1.0, energy: 0.001, energy_failed: 0.004, diverged: 100.
 algorithm:
   name: bo
   model: {kind: gp, restarts: 30}
-  starts: 40
   phases:
     - {criterion: random, trials: 10}
     - {criterion: ei, trials: 20, xi: 0.1}

@@ -27,6 +27,8 @@ if TYPE_CHECKING:
 Array = np.ndarray
 
 __all__ = [
+    "LOCAL_STARTS",
+    "RAW_SAMPLES",
     "Objective",
     "build_model",
     "check_criterion",
@@ -230,6 +232,11 @@ def criterion_params(name: str, model: Any, X_data_unit: Array, *, kappa: float 
 
 Objective = Callable[[Array], tuple[float, Array]]
 
+#: Quasi-random points a criterion search values in one vectorised call before its local runs.
+RAW_SAMPLES = 512
+#: Local SLSQP runs of a criterion search, from the best of those points (`optimize_criterion`).
+LOCAL_STARTS = 4
+
 
 def criterion_objective(name: str, model: Any, params: Mapping[str, Any]) -> Objective:
     """u (D,) -> (criterion value, gradient (D,)) in unit space, in the criterion's own sense."""
@@ -280,29 +287,40 @@ def unit_constraints(policy: Policy, center: Array | None = None, radius: float 
 
 def optimize_criterion(name: str, model: Any, params: Mapping[str, Any], policy: Policy, *,
                        starts: int, rng: np.random.Generator, candidates: Array | None = None,
-                       center: Array | None = None, radius: float | None = None) -> tuple[Array, float]:
-    """Multi-start constrained optimisation of a criterion over the unit box (Alg. 1/2 step b).
+                       center: Array | None = None, radius: float | None = None,
+                       raw_samples: int = RAW_SAMPLES) -> tuple[Array, float]:
+    """Screened constrained optimisation of a criterion over the unit box (Alg. 1/2 step b).
 
-    Searches u ∈ [0, 1]^D (or the box around ``center`` of half-width ``radius`` intersected
-    with the ball ‖u − center‖ <= radius, Alg. 4) under the policy's constraints mapped to unit
-    space, with ``starts`` random starts plus the best of ``candidates`` (e.g. the data points) as
-    an extra start; the result is never worse than that candidate.
+    Searches u ∈ [0, 1]^D (or, for Alg. 4, the ball ‖u − center‖ <= radius within the box) under
+    the policy's constraints mapped to unit space: the criterion is valued in one vectorised call
+    on ``raw_samples`` quasi-random points (uniform in the ball for Alg. 4), the ``candidates``
+    (e.g. the data points) and points near the best of them, and SLSQP runs from the ``starts``
+    best (`varisk_cli.optim.optimize_screened`); the result is never worse than the best candidate.
 
     Args:
-        candidates: unit-space points (K, D), feasible, scored as fall-back starts.
+        candidates: unit-space points (K, D), feasible, valued with the pool.
+        starts: local SLSQP runs. raw_samples: size of the quasi-random pool.
 
     Returns:
         (u* (D,) feasible, criterion value at u* in the criterion's own sense).
     """
-    from varisk_cli.optim import NoFeasiblePoint, optimize
+    from varisk_cli.optim import NoFeasiblePoint, optimize_screened
 
     info = check_criterion(name)
     maximize = info.sense == "max"
     dim = policy.dim
     lower, upper = np.zeros(dim), np.ones(dim)
+    sampler = None
     if center is not None and radius is not None:
-        lower = np.clip(np.asarray(center) - radius, 0.0, 1.0)
-        upper = np.clip(np.asarray(center) + radius, 0.0, 1.0)
+        c0, rad = np.asarray(center, dtype=float), float(radius)
+        lower, upper = np.clip(c0 - rad, 0.0, 1.0), np.clip(c0 + rad, 0.0, 1.0)
+
+        def sampler(gen: np.random.Generator, n: int) -> Array:
+            # uniform in the ball; clipping to the box (which holds the centre) keeps a point in it
+            d = gen.standard_normal((n, dim))
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            return np.clip(c0 + rad * d * gen.uniform(size=(n, 1)) ** (1.0 / dim), lower, upper)
+
     cfun, m = unit_constraints(policy, center, radius)
     fun = criterion_objective(name, model, params)
     best_u, best_v = None, None
@@ -311,9 +329,9 @@ def optimize_criterion(name: str, model: Any, params: Mapping[str, Any], policy:
         j = int(np.nanargmax(vals) if maximize else np.nanargmin(vals))
         best_u, best_v = np.asarray(candidates[j], dtype=float), float(vals[j])
     try:
-        res = optimize(fun, lower, upper, constraints=cfun, n_constraints=m, starts=int(starts), rng=rng,
-                       x0=None if best_u is None else best_u[None, :], maximize=maximize,
-                       batch_fun=lambda X: criterion_values(name, model, params, X))
+        res = optimize_screened(fun, lambda X: criterion_values(name, model, params, X), lower, upper,
+                                rng=rng, constraints=cfun, n_constraints=m, raw_samples=int(raw_samples),
+                                starts=int(starts), x0=candidates, sampler=sampler, maximize=maximize)
     except NoFeasiblePoint:
         res = None
     if res is not None and res.feasible and np.all(np.isfinite(res.x)):

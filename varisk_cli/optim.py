@@ -3,7 +3,8 @@
 The thesis maximises EI with 25-40 random restarts of NLOPT's SQP or MMA under box bounds and
 smooth nonlinear inequality constraints (sections 3.3.3 and 4.3.1, constraints 3.6-3.9), and
 selects policies offline in a neighbourhood of a given θ (Alg. 4). `optimize` does the former,
-`minimize_local` the latter.
+`minimize_local` the latter; `optimize_screened` (the criterion searches since issue 25) values
+hundreds of quasi-random candidates in one vectorised call and runs NLOPT from the best few.
 
 Guarantees:
 * Never an infeasible answer: every point a local run evaluated is a candidate, but one is only
@@ -325,6 +326,132 @@ def optimize(fun: Objective, lower: Array, upper: Array, *,
                      rng=rng, x0=x0, batch_fun=batch_fun, maximize=maximize, method=method,
                      max_evals=max_evals, xtol_rel=xtol_rel, n_candidates=n_candidates,
                      feas_tol=feas_tol, sampler=None)
+
+
+def quasi_random(rng: np.random.Generator, n: int, dim: int) -> Array:
+    """n points of the randomly shifted R_d lattice in [0, 1)^dim, shape (n, dim).
+
+    x_k = frac(s + k·α), k = 1..n, α_j = φ_d^-(j+1) with φ_d the positive root of x^(d+1) = x + 1
+    and the shift s ~ U[0, 1)^d from ``rng`` (Roberts 2018, "The unreasonable effectiveness of
+    quasirandom sequences"): low discrepancy for every n, like a scrambled Sobol set, without
+    importing scipy.stats (0.3-0.7 s, which every `varisk run` would pay at start-up).
+    """
+    phi = 2.0
+    for _ in range(60):  # Newton on x^(d+1) − x − 1, from above: converges to φ_d monotonically
+        phi -= (phi ** (dim + 1) - phi - 1.0) / ((dim + 1) * phi**dim - 1.0)
+    alpha = phi ** -np.arange(1, dim + 1, dtype=float)
+    k = np.arange(1, n + 1, dtype=float)[:, None]
+    return np.mod(rng.uniform(size=dim) + k * alpha, 1.0)
+
+
+def _distinct_best(pool: Array, values: Array, starts: int, min_dist: float) -> Array:
+    """Indices of up to ``starts`` best finite values, each ≥ ``min_dist`` from those before it."""
+    order = np.argsort(values, kind="stable")
+    order = order[np.isfinite(values[order])]
+    chosen: list[int] = []
+    for i in order:
+        if all(np.linalg.norm(pool[i] - pool[j]) >= min_dist for j in chosen):
+            chosen.append(int(i))
+            if len(chosen) == starts:
+                break
+    return np.asarray(chosen, dtype=int)
+
+
+def optimize_screened(fun: Objective, batch_fun: Callable[[Array], Array], lower: Array, upper: Array, *,
+                      rng: np.random.Generator, constraints: Constraints | None = None,
+                      n_constraints: int = 0, raw_samples: int = 512, starts: int = 4,
+                      x0: Array | None = None, near: int = 4, near_scale: float = 0.05,
+                      sampler: Sampler | None = None, maximize: bool = False, method: str = "slsqp",
+                      max_evals: int = 100, xtol_rel: float = 1e-6, feas_tol: float = 1e-8) -> OptResult:
+    """Screen many candidates in one vectorised call, then run local optimisations from the best few.
+
+    The criterion searches of BO/VBO and offline selection (BoTorch's raw-samples scheme):
+    1. a pool of ``raw_samples`` quasi-random points (`quasi_random`, scaled to the box; or
+       ``sampler(rng, raw_samples)``, clipped to the box) and the rows of ``x0`` (e.g. the data),
+       kept where feasible, valued by one ``batch_fun`` call;
+    2. ``raw_samples // 8`` points drawn N(x_i, (near_scale·(upper − lower))²) around each of the
+       ``near`` best pool points (clipped to the box, kept where feasible), valued by one more
+       call: the incumbent's basin is sampled densely, which a uniform pool is not;
+    3. local NLOPT runs (``method``, analytic gradient, ``max_evals``, ``xtol_rel``) from the
+       ``starts`` best points of both, each at least 10 % of the box diagonal from the ones before
+       (starts in one basin find one optimum several times: on 120 EI/CB searches of VHGP fits to
+       200 points in 2-D and 4-D, 1 % missed the best optimum in 17, 10 % in none).
+    The best valued point is itself a candidate, so the result is never worse than the pool's best.
+    Against `optimize`'s 25 starts (the thesis' multi-start) it takes 1/4 to 1/2 of the CPU time
+    (`experiments/bench_search.py`) and finds the optimum at least as well against dense grids
+    (`tests/test_criterion_search.py`).
+
+    Args:
+        fun: x (D,) -> (value, gradient (D,)). batch_fun: X (M, D) -> values (M,), the same function.
+        lower, upper: box, shape (D,), finite. constraints, n_constraints: c(x) <= 0 as `optimize`.
+        raw_samples: size of the quasi-random pool (≥ 1). starts: local runs (≥ 1).
+        x0: extra candidates (k, D), projected onto the box; infeasible rows are skipped.
+        near: pool points whose neighbourhoods are sampled; near_scale: that spread, a fraction of
+            the box's side (0 skips step 2).
+        sampler: (rng, n) -> (n, D) instead of the lattice (e.g. uniform in Alg. 4's ball).
+        maximize, method, feas_tol: as `optimize`.
+
+    Returns:
+        `OptResult` (``n_screened``: points valued by ``batch_fun``).
+
+    Raises:
+        NoFeasiblePoint: no feasible pool point and no local run reached the feasible set.
+    """
+    if method not in _METHODS:
+        raise ValueError(f"method must be one of {sorted(_METHODS)}, got {method!r}")
+    if starts < 1 or raw_samples < 1:
+        raise ValueError(f"starts and raw_samples must be at least 1, got {starts} and {raw_samples}")
+    lo, hi = _as_box(lower, upper)
+    D = lo.shape[0]
+    if constraints is not None and n_constraints <= 0:
+        n_constraints = int(np.size(constraints(0.5 * (lo + hi))[0]))
+    prob = _Problem(lo, hi, constraints if n_constraints > 0 else None, n_constraints, feas_tol)
+    sign = -1.0 if maximize else 1.0
+    span = hi - lo
+
+    def feasible_rows(P: Array) -> Array:
+        P = np.clip(P[np.all(np.isfinite(P), axis=1)], lo, hi)
+        if prob.constraints is None:
+            return P
+        return P[np.array([prob.feasible(x) for x in P], dtype=bool)] if len(P) else P
+
+    if sampler is None:
+        raw = lo + span * quasi_random(rng, raw_samples, D)
+        # An extrapolating model's spread, and with it EI and CB at κ < 0, peaks on the box's faces
+        # and vertices, which interior samples never reach: a quarter of the pool is snapped there.
+        snap = rng.random((raw_samples // 4, D)) < 0.5
+        faces = raw[: raw_samples // 4]
+        raw = np.concatenate([raw, np.where(snap, np.where(faces - lo < hi - faces, lo, hi), faces)])
+    else:
+        raw = np.asarray(sampler(rng, raw_samples), dtype=float)
+    infeasible_raw = np.clip(raw, lo, hi)
+    given = np.zeros((0, D)) if x0 is None else np.atleast_2d(np.asarray(x0, dtype=float))
+    if given.shape[1] != D:
+        raise ValueError(f"x0 must have shape (k, {D}), got {given.shape}")
+    pool = feasible_rows(np.concatenate([given, raw]))
+    values = sign * np.asarray(batch_fun(pool), dtype=float).reshape(-1) if len(pool) else np.zeros(0)
+    if len(pool) and near > 0 and near_scale > 0:
+        centres = pool[_distinct_best(pool, values, near, 0.01 * float(np.linalg.norm(span)))]
+        per = max(1, raw_samples // 8)
+        extra = feasible_rows((centres[:, None, :] + near_scale * span
+                               * rng.standard_normal((len(centres), per, D))).reshape(-1, D))
+        if len(extra):
+            pool = np.concatenate([pool, extra])
+            values = np.concatenate([values, sign * np.asarray(batch_fun(extra), dtype=float).reshape(-1)])
+    best = _Best()
+    chosen = _distinct_best(pool, values, starts, 0.1 * float(np.linalg.norm(span)))
+    if len(chosen):
+        best.offer(pool[chosen[0]], float(values[chosen[0]]))
+    x_starts = pool[chosen]
+    if len(x_starts) < starts:
+        # nothing (or too little) feasible was sampled: local runs may still reach the feasible set
+        x_starts = np.concatenate([x_starts, infeasible_raw[: starts - len(x_starts)]])
+    n_evals = sum(_local_run(prob, fun, x, sign, method, max_evals, xtol_rel, best) for x in x_starts)
+    if best.x is None:
+        raise NoFeasiblePoint(
+            f"no point satisfying the bounds and the {prob.n_constraints} constraint(s) was found among "
+            f"{raw_samples} samples and {len(x_starts)} local runs; check that c(x) <= 0 admits a point in the box")
+    return OptResult(best.x, sign * best.f, n_evals, len(x_starts), True, len(pool))
 
 
 def _neighbourhood_box(lo: Array, hi: Array, center: Array | None,

@@ -8,7 +8,8 @@ cost weights, globally or near θ?" from a run's history:
    their finite penalty cost are data;
 2. model: the stored snapshot rebuilt without refitting when it was fitted on exactly these data,
    otherwise a refit (warm-started from the snapshot when there is one). With ``weights`` the
-   snapshot is never used (its costs are the old ones) and the model is refitted;
+   snapshot's costs are the old ones, so the model is refitted, warm-started from the snapshot's
+   hyperparameters (a cold refit with random restarts took 31 s at 500 trials, issue 25);
 3. per κ: θ* = argopt_θ C(θ, κ) over the unit box under the policy's constraints (Alg. 2 step b),
    or, with ``local``, Alg. 4: a model fitted on the data within unit-scaled distance ``radius``
    of ``center`` (cKDTree ε-ball) and θ* searched within that ball.
@@ -29,6 +30,7 @@ from scipy.spatial import cKDTree
 from varisk_cli.algorithms.base import History
 from varisk_cli.errors import ModelError, UserError
 from varisk_cli.modelling import (
+    LOCAL_STARTS,
     check_criterion,
     criterion_params,
     criterion_values,
@@ -142,7 +144,7 @@ def _default_center(history: History, cost: Array) -> Array:
 def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, Any],
              snapshot: Mapping[str, Any] | None, criterion: str = "cb", kappas: list[float],
              weights: Mapping[str, float] | None = None, local: bool = False, center: Array | None = None,
-             radius: float | None = None, starts: int = 25, rng: np.random.Generator,
+             radius: float | None = None, starts: int = LOCAL_STARTS, rng: np.random.Generator,
              min_neighbors: int = 5, alpha: float | None = None, spread: str | None = None,
              widen: bool = False) -> list[Selection]:
     """Select θ* for every κ from the stored data (see the module docstring).
@@ -211,8 +213,7 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
         model = refit_or_rebuild(history, policy, model_settings, None, rng=r_fit, cost=mask)
         X = box.to_unit(history.theta[rows[near]])
     else:
-        model = refit_or_rebuild(history, policy, model_settings, None if weights is not None else snapshot,
-                                 rng=r_fit, cost=cost)
+        model = refit_or_rebuild(history, policy, model_settings, snapshot, rng=r_fit, cost=cost)
         theta, _, _ = usable_data(history, cost)
         X = box.to_unit(theta)
     share = mean_share(model)

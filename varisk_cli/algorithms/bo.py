@@ -1,8 +1,10 @@
 """Bayesian optimisation with expected improvement (thesis Alg. 1, section 2.3, setup of 3.3.3).
 
 A homoscedastic GP (MAP hyperparameters, log ℓ ~ N(0, 3²), 30 restarts plus the previous
-optimum as warm start), EI with ξ = xi·σ_f (Lizotte scaling; xi = 0.1 in 3.3.3) maximised with
-40 random starts under the policy's constraints. After the last trial, `finalize` returns the
+optimum as warm start), EI with ξ = xi·σ_f (Lizotte scaling; xi = 0.1 in 3.3.3) maximised under
+the policy's constraints (the thesis: 40 random SLSQP starts; here the screened search of
+`varisk_cli.modelling.optimize_criterion`, ``starts`` local runs from the best of 512 quasi-random
+points and the data). After the last trial, `finalize` returns the
 greedy policy maximising the probability of improvement (eq. 3.11),
 PI(θ) = Φ((μ_best − E[Ĵ(θ)]) / s(θ)), μ_best = min_i E[Ĵ(θ_i)] over the data.
 ``batch: q`` proposes q EI trials per decision as VBO does (kriging believer / constant liar on
@@ -17,8 +19,9 @@ import numpy as np
 
 from varisk_cli.algorithms.base import History
 from varisk_cli.algorithms.registry import register_algorithm
-from varisk_cli.algorithms.vbo import BATCH_DOC, LIE_DOC, MIN_DATA, ModelBased
+from varisk_cli.algorithms.vbo import BATCH_DOC, LIE_DOC, MIN_DATA, STARTS_DOC, ModelBased
 from varisk_cli.modelling import (
+    LOCAL_STARTS,
     criterion_params,
     optimize_criterion,
     predictive,
@@ -33,11 +36,11 @@ class BO(ModelBased):
 
     name = "bo"
     default_model: ClassVar[dict[str, Any]] = {"kind": "gp", "restarts": 30}
-    default_starts: ClassVar[int] = 40
+    default_starts: ClassVar[int] = LOCAL_STARTS
     settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {
         "model": ({"kind": "gp", "restarts": 30},
                   "cost model: kind (gp | vhgp), restarts, log_ls_prior [mean, sd] of log length-scales"),
-        "starts": (40, "random restarts of the EI optimisation (40 in 3.3.3)"),
+        "starts": (LOCAL_STARTS, STARTS_DOC.replace("25 random restarts, 4.3.1", "40 random restarts, 3.3.3")),
         "batch": (1, BATCH_DOC),
         "batch_lie": ("mean", LIE_DOC),
     }

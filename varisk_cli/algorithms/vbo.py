@@ -3,7 +3,8 @@
 Each model-based proposal: (a) fit the cost model (VHGP by default, eq. 4.40 bound with log
 hyperpriors, warm-started from the previous fit plus random restarts) on every usable trial in
 unit-scaled θ; (b) optimise the phase's criterion over the unit box under the policy's
-constraints with multi-start SLSQP:
+constraints with the screened search of `varisk_cli.modelling.optimize_criterion` (one
+vectorised valuation of 512 quasi-random points and the data, SLSQP from the best few):
 
 * ``ei``:  maximise EI(θ, μ_best) (eq. 4.20) with μ_best = min_j E_q[Ĵ(θ_j)] and ξ·σ_f;
 * ``cb``:  minimise E_q[Ĵ] + κ √V_q[Ĵ] (eq. 4.41), κ fixed;
@@ -36,6 +37,7 @@ from varisk_cli.algorithms.registry import register_algorithm
 from varisk_cli.criteria import SPREADS
 from varisk_cli.errors import UserError
 from varisk_cli.modelling import (
+    LOCAL_STARTS,
     build_model,
     criterion_params,
     fit_model,
@@ -61,7 +63,7 @@ class ModelBased(Algorithm):
     """
 
     default_model: ClassVar[dict[str, Any]] = {"kind": "vhgp", "restarts": 10}
-    default_starts: ClassVar[int] = 25
+    default_starts: ClassVar[int] = LOCAL_STARTS
     takes_pending: ClassVar[bool] = True
 
     def __init__(self, policy: Policy, settings: Mapping[str, Any], phases: list[PhaseSpec]) -> None:
@@ -182,6 +184,9 @@ class ModelBased(Algorithm):
         return Proposal(theta=theta, criterion=phase.criterion, kappa=kappa, info=info)
 
 
+STARTS_DOC = ("local SLSQP runs of the criterion search, from the best of 512 quasi-random points, the data "
+              "and points near the best of them, all valued in one vectorised call (the thesis ran 25 random "
+              "restarts, 4.3.1; this search finds the optimum at least as well, tests/test_criterion_search.py)")
 _SPREAD_DOC = ("what the spread prices: total (thesis, V_q = c*² + E e^g), noise (the outcomes' "
                "spread E e^g only, not the model's uncertainty about the mean) or supported (the outcomes' "
                "spread with g at its one-sided bound μ ± σ against the criterion's side)")
@@ -199,7 +204,7 @@ class VBO(ModelBased):
     name = "vbo"
     settings_doc: ClassVar[dict[str, tuple[Any, str]]] = {
         "model": ({"kind": "vhgp", "restarts": 10}, _MODEL_DOC),
-        "starts": (25, "random restarts of the criterion optimisation (25 in 4.3.1)"),
+        "starts": (LOCAL_STARTS, STARTS_DOC),
         "batch": (1, BATCH_DOC),
         "batch_lie": ("mean", LIE_DOC),
     }
