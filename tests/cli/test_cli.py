@@ -208,3 +208,14 @@ def test_reselect_by_cvar_and_var_without_kappa(run_dir: Path) -> None:
     assert code == 0, out
     sel = json.loads(out)
     assert sel["criterion"] == "cb" and sel["rows"][0]["kappa"] == -2.0
+
+
+def test_report_prints_a_progress_line_per_step_unless_json_or_quiet(run_dir: Path, tmp_path: Path) -> None:
+    code, out = _run("report", str(run_dir), "--out", str(tmp_path / "rep"))
+    assert code == 0, out
+    steps = [line for line in out.splitlines() if line.startswith("report: ") and line.endswith(" s)")]
+    assert steps[0].startswith("report: trials and learning curve (") and steps[-1].startswith("report: index.html (")
+    assert len(steps) >= 4
+    for args in (["--json"], ["-q"]):
+        code, out = _run("report", str(run_dir), "--out", str(tmp_path / "rep"), *args)
+        assert code == 0 and not [line for line in out.splitlines() if line.endswith(" s)")]

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated
 
@@ -11,11 +14,24 @@ import typer
 from varisk_cli.cli.common import console, escape, guarded, print_json
 
 
+def _progress_lines(quiet: bool) -> Callable[[str], None]:
+    """A line on standard error as each step of the report starts (it takes seconds), with the time so far."""
+    start = time.perf_counter()
+
+    def step(text: str) -> None:
+        if not quiet:
+            sys.stderr.write(f"report: {text} ({time.perf_counter() - start:.1f} s)\n")
+            sys.stderr.flush()
+
+    return step
+
+
 @guarded
 def command(
     runs: Annotated[list[Path], typer.Argument(help="One or more run folders, or a sweep folder (varisk run -m).")],
     out: Annotated[Path | None, typer.Option("--out", help="Output folder (default: RUN/report, SWEEP/report, or for several runs report-<run>-<run>... next to the first run, e.g. results/report-a-b).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines (on standard error; --json prints none either).")] = False,
 ) -> None:
     """Summarise RUNS in the terminal and write figures + index.html; runs that differ only in seed
     are also aggregated (per-κ picks and evaluations as mean ± sd over seeds)."""
@@ -40,7 +56,7 @@ def command(
     single_sweep = len(runs) == 1 and sweep.is_sweep(runs[0])
     target = out or (runs[0] / "report" if single_sweep else stores[0].dir / "report" if len(stores) == 1
                      else _comparison_folder([s.dir for s in stores]))
-    result = build_report(stores, target)
+    result = build_report(stores, target, _progress_lines(quiet or as_json))
     if missing:
         result["missing_members"] = [str(m) for m in missing]
     if as_json:

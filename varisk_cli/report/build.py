@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -13,10 +14,19 @@ from varisk_cli.report.files import write_text
 from varisk_cli.report.html import figure, page, table
 from varisk_cli.store.run import RunStore
 
+Progress = Callable[[str], None]
 
-def run_sections(store: RunStore, out: Path, tag: str | None = None) -> tuple[list[tuple[str, str]], dict[str, Any]]:
+
+def _silent(step: str) -> None:
+    pass
+
+
+def run_sections(store: RunStore, out: Path, tag: str | None = None,
+                 progress: Progress = _silent) -> tuple[list[tuple[str, str]], dict[str, Any]]:
     """HTML sections and the summary of one run; figures go to ``out``, prefixed by ``tag`` (default:
-    the run name; `build_report` makes tags unique when runs share a name)."""
+    the run name; `build_report` makes tags unique when runs share a name). ``progress(step)`` is
+    called as each step starts (the CLI prints a line: a report takes seconds)."""
+    progress("trials and learning curve")
     summary = trial_summary(store)
     name = tag or str(summary["name"])
     t = store.trials()
@@ -51,7 +61,7 @@ def run_sections(store: RunStore, out: Path, tag: str | None = None) -> tuple[li
                            "best_mean": float(np.nanmin(stats["mean"]))}
     from varisk_cli.report import extras
 
-    extra_sections, extra_figs, extra_summary = extras.sections(store, out, name)
+    extra_sections, extra_figs, extra_summary = extras.sections(store, out, name, progress)
     figures += extra_figs
     summary.update(extra_summary)
     summary["figures"] = [str(p) for p, _ in figures] + list(summary.get("figure_files", {}).values())
@@ -80,20 +90,24 @@ def pending_text(p: dict[str, Any]) -> str:
     return f"{p['pending']}" + (f" (oldest asked {format_age(p['age_s'])} ago, {p['oldest']})" if p["pending"] else "")
 
 
-def build_report(stores: list[RunStore], out: Path) -> dict[str, Any]:
-    """Write figures and ``index.html`` into ``out``; return the summary (what ``--json`` prints)."""
+def build_report(stores: list[RunStore], out: Path, progress: Progress = _silent) -> dict[str, Any]:
+    """Write figures and ``index.html`` into ``out``; return the summary (what ``--json`` prints).
+
+    ``progress(step)`` is called as each step starts, e.g. ``"run 1/2 quickstart: cost model"``."""
     out.mkdir(parents=True, exist_ok=True)
     sections: list[tuple[str, str]] = []
     summaries = []
     names = [str(s.attrs.get("name")) for s in stores]
     for i, store in enumerate(stores):
         tag = f"{names[i]}-{i}" if names.count(names[i]) > 1 else names[i]
-        s, summary = run_sections(store, out, tag)
+        s, summary = run_sections(store, out, tag, lambda step, i=i, tag=tag: progress(
+            f"run {i + 1}/{len(stores)} {tag}: {step}" if len(stores) > 1 else step))
         sections += s
         summaries.append(summary)
     if len(stores) > 1:
         from varisk_cli.report import aggregate_plots, extras
 
+        progress("comparison and seed aggregates")
         cmp_sections, cmp_summary = extras.comparison(stores, out)
         seed_sections, seed_summary = aggregate_plots.sections(stores, out)
         sections = seed_sections + cmp_sections + sections
@@ -104,5 +118,6 @@ def build_report(stores: list[RunStore], out: Path) -> dict[str, Any]:
     title = "varisk report: " + (", ".join(named) if len(named) <= 4 else f"{len(named)} runs ({named[0]} … {named[-1]})")
     meta = " | ".join(f"{s['name']}: {s['run']}" for s in summaries if "run" in s)
     html_path = out / "index.html"
+    progress("index.html")
     write_text(html_path, page(title, sections, meta))
     return {"html": str(html_path), "runs": summaries}

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import html as _html
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -38,10 +39,12 @@ def evaluation_rows(store: RunStore) -> list[dict[str, Any]]:
     return rows
 
 
-def sections(store: RunStore, out: Path, name: str) -> tuple[list[tuple[str, str]], list[tuple[Path, str]], dict[str, Any]]:
+def sections(store: RunStore, out: Path, name: str, progress: Callable[[str], None] = lambda step: None,
+             ) -> tuple[list[tuple[str, str]], list[tuple[Path, str]], dict[str, Any]]:
     """The run's sections after the learning curve: selections, cost model, criteria, length-scales,
     κ sweeps, evaluations. Figures are embedded in these sections (the returned figure list, for
-    the run's figures section, stays empty); their paths are in ``summary["figure_files"]``."""
+    the run's figures section, stays empty); their paths are in ``summary["figure_files"]``.
+    ``progress(step)`` is called as each step starts."""
     secs: list[tuple[str, str]] = []
     figs: list[tuple[Path, str]] = []
     summary: dict[str, Any] = {"figure_files": {}}
@@ -56,10 +59,13 @@ def sections(store: RunStore, out: Path, name: str) -> tuple[list[tuple[str, str
             + "<p>Each selection is a fit of the model on the trials the run had then: a <b>stale</b> one was "
               "made before the run had its present trials (an extension adds new end-of-run selections and keeps "
               "the old ones); weights are listed where they differ from the run's.</p>"))
+    progress("cost model, its held-out check and criteria figures")
     secs += model_sections(store, out, name, sel, summary)
+    progress("κ sweeps")
     secs += sweep_sections(store, out, name, sel, summary)
     ev = evaluation_rows(store)
     if ev:
+        progress("evaluations")
         summary["evaluations"] = ev
         secs += evaluation_sections(store, out, name, summary)
     return secs, figs, summary
