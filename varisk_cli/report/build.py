@@ -100,8 +100,12 @@ def build_report(stores: list[RunStore], out: Path, progress: Progress = _silent
     names = [str(s.attrs.get("name")) for s in stores]
     for i, store in enumerate(stores):
         tag = f"{names[i]}-{i}" if names.count(names[i]) > 1 else names[i]
-        s, summary = run_sections(store, out, tag, lambda step, i=i, tag=tag: progress(
-            f"run {i + 1}/{len(stores)} {tag}: {step}" if len(stores) > 1 else step))
+        prefix = f"run {i + 1}/{len(stores)} {tag}: " if len(stores) > 1 else ""
+
+        def step(text: str, prefix: str = prefix) -> None:
+            progress(prefix + text)
+
+        s, summary = run_sections(store, out, tag, step)
         sections += s
         summaries.append(summary)
     if len(stores) > 1:
