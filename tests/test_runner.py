@@ -132,7 +132,10 @@ def test_unknown_user_function_is_a_user_error_and_nothing_is_written(tmp_path: 
     assert not (tmp_path / "results").exists()
 
 
-def test_an_unreachable_dask_scheduler_writes_nothing(tmp_path: Path) -> None:
+def test_an_unreachable_dask_scheduler_writes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from varisk_cli import executors
+
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 0.5)  # the refusal, not the 10 s wait, is under test
     cfg = load_config(write_config(tmp_path), ["executor.kind=dask", "executor.address=tcp://127.0.0.1:9"])
     with pytest.raises(UserError, match="cannot reach a Dask scheduler"):
         execute(cfg, run_dir_for(cfg))

@@ -111,6 +111,10 @@ class ProcessExecutor:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
+#: Seconds a Dask client waits for the scheduler at ``--address`` before the run is refused.
+CONNECT_TIMEOUT_S = 10.0
+
+
 class DaskExecutor:
     """A Dask distributed cluster: the scheduler at ``address``, or a LocalCluster on loopback."""
 
@@ -123,7 +127,7 @@ class DaskExecutor:
         self.address = address
         if address:
             try:
-                self._client = Client(address, timeout="10s")
+                self._client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
             except (OSError, TimeoutError) as exc:
                 raise UserError("--address", f"cannot reach a Dask scheduler at {address}: {exc}",
                                 "start one (dask scheduler) or leave --address out for a local cluster") from None
