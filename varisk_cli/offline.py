@@ -16,6 +16,7 @@ from varisk_cli.config import ExperimentConfig, parse
 from varisk_cli.errors import UserError
 from varisk_cli.executors import Executor
 from varisk_cli.factory import TaskSpec, make_policy, task_spec
+from varisk_cli.modelling import LOCAL_STARTS
 from varisk_cli.seeding import evaluation_seed, selection_rng
 from varisk_cli.store.run import RunStore
 from varisk_cli.tasks.base import Rollout, total_cost
@@ -68,7 +69,7 @@ def final_rssgd_policy(store: RunStore) -> np.ndarray | None:
 def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "cb",
                  weights: Mapping[str, float] | None = None, local: bool = False,
                  center: np.ndarray | None = None, radius: float | None = None, label: str = "reselect",
-                 seed: int | None = None, starts: int = 25, model: Mapping[str, Any] | None = None,
+                 seed: int | None = None, starts: int = LOCAL_STARTS, model: Mapping[str, Any] | None = None,
                  alpha: float | None = None, spread: str | None = None, step: str | None = None,
                  widen: bool = False) -> int:
     """Select θ* per κ from the stored data (Alg. 2 step b / Alg. 4), store it, return its id.

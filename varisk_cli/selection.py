@@ -8,8 +8,9 @@ cost weights, globally or near θ?" from a run's history:
    their finite penalty cost are data;
 2. model: the stored snapshot rebuilt without refitting when it was fitted on exactly these data,
    otherwise a refit (warm-started from the snapshot when there is one). With ``weights`` the
-   snapshot's costs are the old ones, so the model is refitted, warm-started from the snapshot's
-   hyperparameters (a cold refit with random restarts took 31 s at 500 trials, issue 25);
+   snapshot is never used (its costs are the old ones) and the model is refitted cold: a refit
+   warm-started from its hyperparameters was 6 × faster at 500 trials but its bound 105 nats
+   worse (issue 25, README's performance table);
 3. per κ: θ* = argopt_θ C(θ, κ) over the unit box under the policy's constraints (Alg. 2 step b),
    or, with ``local``, Alg. 4: a model fitted on the data within unit-scaled distance ``radius``
    of ``center`` (cKDTree ε-ball) and θ* searched within that ball.
@@ -213,7 +214,8 @@ def reselect(history: History, policy: Policy, *, model_settings: Mapping[str, A
         model = refit_or_rebuild(history, policy, model_settings, None, rng=r_fit, cost=mask)
         X = box.to_unit(history.theta[rows[near]])
     else:
-        model = refit_or_rebuild(history, policy, model_settings, snapshot, rng=r_fit, cost=cost)
+        model = refit_or_rebuild(history, policy, model_settings, None if weights is not None else snapshot,
+                                 rng=r_fit, cost=cost)
         theta, _, _ = usable_data(history, cost)
         X = box.to_unit(theta)
     share = mean_share(model)
