@@ -13,8 +13,19 @@ from varisk_cli.store.run import RunStore
 CONFIGS = sorted((Path(__file__).resolve().parent.parent / "configs").glob("*.yaml"))
 
 
+#: Budgets of `python`-task functions that are experiments themselves: the calibration objective
+#: measures every fact on 12 + 5 episodes per policy over 4.1 s (19 s a trial, 38 s of the suite);
+#: the smoke test needs one episode each (test_calibration.py checks the objective on this budget).
+TINY_KWARGS = {"varisk_cli.sim.calibration:objective": {"n_fixed": 1, "n_policy": 1, "horizon": 1.0,
+                                                        "lift_poses": 1, "lift_hold": 0.5}}
+
+
 def tiny(data: dict, out: Path) -> dict:
-    """The same experiment with 2-3 trials per phase, a 2-point grid and 2 evaluation rollouts."""
+    """The same experiment with 2-3 trials per phase, a 2-point grid, 2 evaluation rollouts and, for
+    a `python` task named in `TINY_KWARGS`, its smallest budget."""
+    params = (data.get("task") or {}).get("params") or {}
+    if str(params.get("function")) in TINY_KWARGS:
+        params["kwargs"] = {**(params.get("kwargs") or {}), **TINY_KWARGS[str(params["function"])]}
     dim = len((data.get("policy") or {}).get("bounds") or {}) or 1
     for ph in data["algorithm"]["phases"]:
         if ph["criterion"] == "grid":
