@@ -8,7 +8,7 @@ system CPU: on a loaded machine what the wall time would be on an idle core), ..
 * ``help`` / ``version`` / ``complete``: `varisk --help`, `--version` and one bash completion
   request (``varisk re<TAB>``); goal ≤ 0.25 s.
 * ``run_ubot``: `varisk run configs/ubot_variable_risk.yaml` end to end (45 trials, the VHGP
-  fits, the selections and 50 evaluation rollouts) into a temporary folder; goal ≤ 10 s wall.
+  fits, the selections and 40 evaluation rollouts) into a temporary folder; goal ≤ 10 s wall.
 * ``reselect`` / ``reselect_weight``: `reselect --kappa -2:2:9` without and with
   ``--weight effort=10`` on a 500-trial random-search run of the noisy pendulum (made here by a
   cheap synthetic config: its end-of-run VHGP fit is what reselect rebuilds or warm-starts from);
