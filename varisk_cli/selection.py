@@ -9,7 +9,7 @@ cost weights, globally or near θ?" from a run's history:
 2. model: the stored snapshot rebuilt without refitting when it was fitted on exactly these data,
    otherwise a refit (warm-started from the snapshot when there is one). With ``weights`` the
    snapshot is never used (its costs are the old ones) and the model is refitted cold: a refit
-   warm-started from its hyperparameters was 6 × faster at 500 trials but its bound 105 nats
+   warm-started from its hyperparameters was 10-20 × faster at 500 trials but its bound 105 nats
    worse (issue 25, README's performance table);
 3. per κ: θ* = argopt_θ C(θ, κ) over the unit box under the policy's constraints (Alg. 2 step b),
    or, with ``local``, Alg. 4: a model fitted on the data within unit-scaled distance ``radius``
