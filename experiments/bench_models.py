@@ -10,10 +10,10 @@ where ``what`` is "fit_single" (VHGP, one start, no restarts), "fit_restarts" (1
 With ``--proposal`` it instead times one VBO proposal (Alg. 2 steps a-b) at N = 50, 200 and 500
 (``--proposal-sizes``): refit the VHGP warm-started from its fit on the first N - 1 points (the
 VBO loop's situation; ``restarts`` = 10 as in the configs, which a warm-started refit does not run,
-see `VHGP.fit`), then maximise EI (eq. 4.20, 45 Gauss-Hermite nodes) with 25 starts of
-`varisk_cli.optim.optimize`. With ``--vs-botorch`` (needs ``pip install -e ".[bench]"``, a CPU
-torch suffices) BoTorch's standard proposal runs on the same data in the same process, interleaved
-with ours (``--reps`` times, alternating which goes first, after one untimed warm-up of each):
+see `VHGP.fit`), then maximise EI (eq. 4.20, 45 Gauss-Hermite nodes) as VBO does, with
+`varisk_cli.optim.optimize_screened` (512 screened points, 4 SLSQP runs). With ``--vs-botorch``
+(needs ``pip install -e ".[bench]"``, a CPU torch suffices) BoTorch's standard proposal runs on
+the same data in the same process, interleaved with ours (``--reps`` times, alternating which goes first, after one untimed warm-up of each):
 SingleTaskGP + fit_gpytorch_mll + LogExpectedImprovement, optimize_acqf with 25 restarts / 512
 raw samples, one torch thread. With ``--cold`` each repetition also times a cold proposal: the VHGP
 fitted from scratch (``restarts`` = 10, no warm start: the first proposal of a run, or any refit
@@ -137,12 +137,13 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def _vbo_proposal(X, y, previous, restarts: int, seed: int):
-    """One VBO proposal (Alg. 2 steps a-b): warm-started VHGP refit, then EI with 25 starts."""
+    """One VBO proposal (Alg. 2 steps a-b): warm-started VHGP refit, then EI searched as VBO searches
+    it (`optim.optimize_screened`: 512 screened points, the data, 4 SLSQP runs)."""
     import numpy as np
 
     from varisk_cli.criteria import expected_improvement
     from varisk_cli.models import VHGP
-    from varisk_cli.optim import optimize
+    from varisk_cli.optim import optimize_screened
 
     rng = np.random.default_rng(seed)
     fit = _Clock()
@@ -159,8 +160,8 @@ def _vbo_proposal(X, y, previous, restarts: int, seed: int):
     def ei_batch(U: np.ndarray) -> np.ndarray:
         return expected_improvement(model.moments(U), mu_best)[0]
 
-    res = optimize(ei, np.zeros(X.shape[1]), np.ones(X.shape[1]), starts=25, rng=rng, maximize=True,
-                   batch_fun=ei_batch, x0=X)
+    res = optimize_screened(ei, ei_batch, np.zeros(X.shape[1]), np.ones(X.shape[1]), rng=rng,
+                            maximize=True, x0=X)
     return model, fit_time, ei_clock.read(), res.n_evals
 
 
