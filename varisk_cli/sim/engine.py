@@ -8,7 +8,10 @@ the safety rig; the bob is caught `catch_delay` after the impact so it does not 
 
 `simulate_batch` steps the episodes together in C (``mujoco.rollout``, `control_substeps` physics
 steps per control tick) and evaluates the sensors, the LQR, the failure and impact detectors and the
-arm controller for a whole group of episodes as a fixed number of numpy operations per tick. The
+arm controller for a whole group of episodes as a fixed number of numpy operations per tick (for a
+group of one episode, the q = 1 case, the measurement and the LQR on Python floats instead: the same
+IEEE-754 operations in the same order, without numpy's per-call overhead). What does not depend on
+the state (sensor noise, the balancing sway) is drawn or evaluated once per episode at setup. The
 batch is split into one group per core, each stepped on its own thread (``mujoco.rollout`` releases
 the GIL), so one group's numpy tick overlaps the other groups' physics. `simulate_reference` runs
 one episode at a time with ``mj_step`` in a plain Python loop and gives bit-identical results
@@ -46,7 +49,11 @@ from varisk_cli.sim.params import UbotParams
 
 Array = np.ndarray
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_CTRL_SPEC = mujoco.mjtState.mjSTATE_CTRL.value
 _N_NOISE = 3  # pitch, pitch rate, forward acceleration
+# the ufuncs' own methods: the ndarray methods (``a.sum()``) add a Python wrapper per call
+_add_reduce, _max_reduce, _min_reduce = np.add.reduce, np.maximum.reduce, np.minimum.reduce
+_arctan2 = np.arctan2
 
 
 @dataclass
@@ -140,14 +147,27 @@ class _Loop:
         scale = np.array([p.pitch_noise, p.gyro_noise, p.accel_noise])
         self.noise = np.ascontiguousarray(np.transpose(noise * scale, (1, 2, 0)))
         self.bob_angle = np.array([release_angle(p, mom) for mom in self.momentum])
+        self.b, self.dt = b, p.control_dt
+        # the balancing sway of every tick, (ticks, B): per-episode constants, computed once
+        ticks = np.arange(n_ticks) * self.dt
+        self.sway = p.sway_amplitude * np.sin((2.0 * math.pi * p.sway_frequency * ticks)[:, None]
+                                              + self.sway_phase[None, :])
+        self.k_gain = [float(v) for v in lqr.K]
         self.detect_time = np.full(b, np.inf)
+        # detect_time + response_delay and + catch_delay, updated when an impact is detected
+        self.response_at = np.full(b, np.inf)
+        self.catch_at = np.full(b, np.inf)
         self.first_detect = math.inf  # the earliest entry of detect_time
+        self.first_catch = math.inf  # first_detect + catch_delay
+        self.n_undetected = b  # entries of detect_time still inf
+        self.n_failed = 0  # ``failed.sum()``
         self.failed = np.zeros(b, dtype=bool)
         self.fail_time = np.full(b, np.nan)
         self.diverged = np.zeros(b, dtype=bool)
         self.warning = [""] * b
         self.any_diverged = False  # ``diverged.any()``, kept so the common case skips masked writes
         self.prev_x = np.zeros(b)
+        self.prev_x1 = 0.0  # prev_x of the one-episode path, a float
         n_motor = len(ix.frc_sensor)
         self.motor_energy = np.zeros((b, n_motor))
         self.motor_energy_after_failure = np.zeros((b, n_motor))
@@ -156,6 +176,10 @@ class _Loop:
         self.arm_q, self.arm_v = _as_slice(ix.arm_q), _as_slice(ix.arm_v)
         self.wheel_q, self.wheel_v = _as_slice(ix.wheel_q), _as_slice(ix.wheel_v)
         self.ctrl = np.zeros((b, ix.nu))
+        self.ctrl_flat = self.ctrl.reshape(-1)
+        self.wheel_ctrl = (int(ix.wheel_ctrl[0]), int(ix.wheel_ctrl[1]))
+        self.pd_mode = controller.mode == "pd"
+        self.arm_power_ctrl = _as_slice(ix.arm_ctrl[:, 0])  # the voltage inputs in power mode
         self.arm_pd_ctrl = ix.arm_ctrl.T.ravel()  # position refs of the 8 joints, then velocity refs
         # the pd actuators as a (B, 8, 2) view of ctrl when they are one run ordered joint by joint
         # (position, velocity): one write per tick instead of a gather-scatter
@@ -163,80 +187,74 @@ class _Loop:
         self.arm_pd_view: Array | None = None
         if ix.arm_ctrl.shape == (8, 2) and np.array_equal(run, np.arange(run[0], run[0] + run.size)):
             view = self.ctrl[:, int(run[0]):int(run[0]) + run.size].reshape(b, 8, 2)
-            self.arm_pd_view = view if np.shares_memory(view, self.ctrl) else None
+            # as (B, 2, 8), the controller's layout: cmd is written without a swapaxes per tick
+            self.arm_pd_view = view.transpose(0, 2, 1) if np.shares_memory(view, self.ctrl) else None
         self.t_batch = np.empty(b)
+        self.abs_frc: Array | None = None  # |actuator force| of a control period's k steps, (B, k, 11)
+        self.energy_scale = p.supply_voltage * p.timestep
+        self.observe = getattr(controller, "observe_steps", None)
         n_rec = (n_ticks - 1) // ticks_per_record + 1
         self.ticks_per_record = ticks_per_record
         # raw samples; currents, voltages and power are derived from them once, in `result`
         self.rec = {name: np.full((b, n_rec, *shape), np.nan) for name, shape in (
-            ("pitch", ()), ("pitch_rate", ()), ("wheel_x", ()), ("wheel_v", ()), ("arm_q", (8,)),
+            ("pitch", ()), ("pitch_rate", ()), ("wheel_q", (2,)), ("wheel_qd", (2,)), ("arm_q", (8,)),
             ("arm_qd", (8,)), ("frc", (n_motor,)), ("vel", (n_motor,)))}
         self.t_rec = np.arange(n_rec) * ticks_per_record * p.control_dt
 
     def controls(self, tick: int, state: Array, sens: Array) -> Array:
         """Controls (B, nu) for the coming control period from the state (B, nstate) reached and the
         sensor values (B, nsensordata) of the last physics step. The returned array is reused by the
-        next call."""
-        p, ix, lq = self.p, self.ix, self.lqr
-        t = tick * p.control_dt
-        qs = ix.quat_sensor
-        w, x, y, z = sens[:, qs], sens[:, qs + 1], sens[:, qs + 2], sens[:, qs + 3]
-        pitch = np.arctan2(2.0 * (w * y - x * z), 1.0 - 2.0 * (x * x + y * y))
-        if self.pitch0 != 0.0:
-            pitch = pitch - self.pitch0
-        rate = sens[:, ix.gyro_sensor + 1]
+        next call.
+
+        The measurement and the LQR (the same arithmetic, operation by operation, for any B) run on
+        Python floats when B = 1 (a q = 1 loop: numpy's per-call overhead would dominate) and as
+        numpy operations on (B,) columns otherwise; both give the same bits (IEEE-754 doubles,
+        ``np.arctan2`` for both)."""
+        p, ix = self.p, self.ix
+        t = tick * self.dt
         noise = self.noise[tick]
-
-        newly_failed = ~self.failed & (np.abs(pitch) > p.fail_pitch)
-        if newly_failed.any():
-            self.fail_time[newly_failed] = t
-            self.failed |= newly_failed
-        hit = np.isinf(self.detect_time) & (sens[:, ix.acc_sensor] - self.acc_rest + noise[2] > p.impact_accel_threshold)
-        if hit.any():
-            self.detect_time[hit] = t
-            self.first_detect = min(self.first_detect, t)
-
-        sway = p.sway_amplitude * np.sin(2.0 * math.pi * p.sway_frequency * t + self.sway_phase)
-        pitch_m = pitch + noise[0] + sway
-        rate_m = rate + noise[1]
-        enc = np.rint(state[:, self.wheel_q] / p.encoder_resolution)  # np.round(·) at 0 decimals, without its wrapper
-        enc *= p.encoder_resolution
-        x_m = p.wheel_radius * (0.5 * (enc[:, 0] + enc[:, 1]) + pitch_m)
-        v_m = (x_m - self.prev_x) / p.control_dt if tick > 0 else np.zeros_like(x_m)
-        self.prev_x = x_m
-        k = lq.K
-        u = -(k[0] * pitch_m + k[1] * rate_m + k[2] * x_m + k[3] * v_m)
-        turn = p.yaw_damping * sens[:, ix.gyro_sensor + 2]
-
         ctrl = self.ctrl
-        ctrl[:, ix.wheel_ctrl[0]] = u + turn
-        ctrl[:, ix.wheel_ctrl[1]] = u - turn
+        w0, w1 = self.wheel_ctrl
+        pitch: Array | float
+        rate: Array | float
+        if self.b == 1:
+            pitch, rate = self._measure_one(tick, t, state, sens, noise)
+        else:
+            pitch, rate = self._measure(tick, t, state, sens, noise)
         q = state[:, self.arm_q]
         qd = state[:, self.arm_v]
+        t_resp = np.subtract(t, self.response_at)
         self.t_batch.fill(t)
-        t_resp = t - (self.detect_time + p.response_delay)
         cmd = np.asarray(self.controller(ArmObs(t=self.t_batch, t_response=t_resp, q=q, qd=qd)))
         gate = getattr(self.controller, "wheel_gate", None)
         if gate is not None:  # optional: a controller that switches the balance LQR off (bracing, sec. 6.2)
-            ctrl[:, ix.wheel_ctrl[0]] *= gate
-            ctrl[:, ix.wheel_ctrl[1]] *= gate
-        if self.controller.mode == "pd":
+            ctrl[:, w0] *= gate
+            ctrl[:, w1] *= gate
+        if self.pd_mode:
             if self.arm_pd_view is not None:
-                np.multiply(np.swapaxes(cmd, 1, 2), p.arm_gear, out=self.arm_pd_view)
+                np.multiply(cmd, p.arm_gear, out=self.arm_pd_view)
             else:
                 ctrl[:, self.arm_pd_ctrl] = (cmd * p.arm_gear).reshape(cmd.shape[0], -1)
         else:
-            ctrl[:, ix.arm_ctrl[:, 0]] = np.clip(cmd, -1.0, 1.0) * p.supply_voltage
-        if t >= self.first_detect + p.catch_delay:  # no bob is caught before the first detection's catch
-            caught = t >= self.detect_time + p.catch_delay
-            ctrl[:, ix.bob_ctrl] = np.where(caught, -p.catch_damping * state[:, ix.bob_v], 0.0)
+            volts = np.minimum(np.maximum(cmd, -1.0), 1.0)  # np.clip(cmd, -1, 1) without its wrapper
+            volts *= p.supply_voltage
+            ctrl[:, self.arm_power_ctrl] = volts
+        if t >= self.first_catch:  # no bob is caught before the first detection's catch
+            if self.b == 1:  # the np.where below on floats
+                ctrl[0, ix.bob_ctrl] = -p.catch_damping * float(state[0, ix.bob_v]) if t >= self.catch_at[0] else 0.0
+            else:
+                caught = t >= self.catch_at
+                ctrl[:, ix.bob_ctrl] = np.where(caught, -p.catch_damping * state[:, ix.bob_v], 0.0)
 
-        if not np.isfinite(ctrl).all():
-            bad = ~np.isfinite(ctrl).all(axis=1) & ~self.diverged
-            for i in np.flatnonzero(bad):
-                self.warning[i] = f"non-finite control at t={t:.3f} s (arm controller output or sensor)"
-            self.diverged |= bad
-            self.any_diverged = True
+        # one sum carries any NaN/Inf (an overflow to Inf only sends a finite batch to the exact check)
+        if not math.isfinite(_add_reduce(self.ctrl_flat)):
+            finite = np.isfinite(ctrl).all(axis=1)
+            if not finite.all():
+                bad = ~finite & ~self.diverged
+                for i in np.flatnonzero(bad):
+                    self.warning[i] = f"non-finite control at t={t:.3f} s (arm controller output or sensor)"
+                self.diverged |= bad
+                self.any_diverged = True
         if self.any_diverged:
             ctrl[self.diverged] = 0.0
 
@@ -244,44 +262,147 @@ class _Loop:
             self._record(tick // self.ticks_per_record, state, sens, pitch, rate)
         return ctrl
 
-    def _record(self, j: int, state: Array, sens: Array, pitch: Array, rate: Array) -> None:
-        p, rec = self.p, self.rec
-        wq, wv = state[:, self.wheel_q], state[:, self.wheel_v]
-        values = {
-            "pitch": pitch,
-            "pitch_rate": rate,
-            "wheel_x": p.wheel_radius * (0.5 * (wq[:, 0] + wq[:, 1]) + pitch),
-            "wheel_v": p.wheel_radius * (0.5 * (wv[:, 0] + wv[:, 1]) + rate),
-            "arm_q": state[:, self.arm_q],
-            "arm_qd": state[:, self.arm_v],
-            "frc": sens[:, self.frc],
-            "vel": sens[:, self.vel],
-        }
+    def _detected(self, hit: Array, t: float) -> None:
+        """Latch the impact detection of the episodes ``hit`` (B,) at time t."""
+        p = self.p
+        self.detect_time[hit] = t
+        self.response_at[hit] = self.detect_time[hit] + p.response_delay
+        self.catch_at[hit] = self.detect_time[hit] + p.catch_delay
+        self.first_detect = min(self.first_detect, t)
+        self.first_catch = self.first_detect + p.catch_delay
+        self.n_undetected = int(np.count_nonzero(np.isinf(self.detect_time)))
+
+    def _measure(self, tick: int, t: float, state: Array, sens: Array, noise: Array) -> tuple[Array, Array]:
+        """Sensors, detectors and the LQR's wheel commands of B > 1 episodes (written into ``ctrl``);
+        returns the true pitch and pitch rate (B,)."""
+        p, ix, k = self.p, self.ix, self.lqr.K
+        qs = ix.quat_sensor
+        w, x, y, z = sens[:, qs], sens[:, qs + 1], sens[:, qs + 2], sens[:, qs + 3]
+        pitch = np.arctan2(2.0 * (w * y - x * z), 1.0 - 2.0 * (x * x + y * y))
+        if self.pitch0 != 0.0:
+            pitch -= self.pitch0
+        rate = sens[:, ix.gyro_sensor + 1]
+
+        if self.n_failed < self.b:
+            over = np.abs(pitch) > p.fail_pitch
+            if np.count_nonzero(over):
+                newly_failed = ~self.failed & over
+                if np.count_nonzero(newly_failed):
+                    self.fail_time[newly_failed] = t
+                    self.failed |= newly_failed
+                    self.n_failed = int(np.count_nonzero(self.failed))
+        if self.n_undetected:
+            acc = sens[:, ix.acc_sensor] - self.acc_rest
+            acc += noise[2]
+            hit = acc > p.impact_accel_threshold
+            hit &= np.isinf(self.detect_time)
+            if np.count_nonzero(hit):
+                self._detected(hit, t)
+
+        pitch_m = pitch + noise[0]
+        pitch_m += self.sway[tick]
+        rate_m = rate + noise[1]
+        enc = np.rint(state[:, self.wheel_q] / p.encoder_resolution)  # np.round(·) at 0 decimals, without its wrapper
+        enc *= p.encoder_resolution
+        e = enc[:, 0] + enc[:, 1]
+        e *= 0.5
+        e += pitch_m
+        x_m = np.multiply(p.wheel_radius, e, out=e)
+        if tick > 0:
+            v_m = x_m - self.prev_x
+            v_m /= self.dt
+        else:
+            v_m = np.zeros_like(x_m)
+        self.prev_x = x_m
+        u = k[0] * pitch_m
+        u += k[1] * rate_m
+        u += k[2] * x_m
+        u += k[3] * v_m
+        np.negative(u, out=u)
+        turn = sens[:, ix.gyro_sensor + 2] * p.yaw_damping
+        w0, w1 = self.wheel_ctrl
+        np.add(u, turn, out=self.ctrl[:, w0])
+        np.subtract(u, turn, out=self.ctrl[:, w1])
+        return pitch, rate
+
+    def _measure_one(self, tick: int, t: float, state: Array, sens: Array, noise: Array) -> tuple[float, float]:
+        """`_measure` for one episode on Python floats: the same operations in the same order."""
+        p, k = self.p, self.k_gain
+        qs, gy = self.ix.quat_sensor, self.ix.gyro_sensor
+        s = sens[0]
+        w, x, y, z = s[qs:qs + 4].tolist()
+        pitch = float(_arctan2(2.0 * (w * y - x * z), 1.0 - 2.0 * (x * x + y * y)))
+        if self.pitch0 != 0.0:
+            pitch = pitch - self.pitch0
+        rate = float(s[gy + 1])
+        n0, n1, n2 = noise[:, 0].tolist()
+
+        if self.n_failed == 0 and abs(pitch) > p.fail_pitch:
+            self.fail_time[0] = t
+            self.failed[0] = True
+            self.n_failed = 1
+        if self.n_undetected and float(s[self.ix.acc_sensor]) - self.acc_rest + n2 > p.impact_accel_threshold:
+            self._detected(np.ones(1, dtype=bool), t)
+
+        pitch_m = pitch + n0 + float(self.sway[tick, 0])
+        rate_m = rate + n1
+        res = p.encoder_resolution
+        q0, q1 = state[0, self.wheel_q].tolist()
+        e0, e1 = q0 / res, q1 / res
+        if math.isfinite(e0) and math.isfinite(e1):
+            e0, e1 = float(round(e0)) * res, float(round(e1)) * res  # round half to even, as np.rint
+        else:
+            e0, e1 = (float(v) for v in np.rint(np.array([e0, e1])) * res)
+        x_m = p.wheel_radius * (0.5 * (e0 + e1) + pitch_m)
+        v_m = (x_m - self.prev_x1) / self.dt if tick > 0 else 0.0
+        self.prev_x1 = x_m
+        u = -(k[0] * pitch_m + k[1] * rate_m + k[2] * x_m + k[3] * v_m)
+        turn = float(s[gy + 2]) * p.yaw_damping
+        w0, w1 = self.wheel_ctrl
+        ctrl = self.ctrl[0]
+        ctrl[w0] = u + turn
+        ctrl[w1] = u - turn
+        return pitch, rate
+
+    def _record(self, j: int, state: Array, sens: Array, pitch: Array | float, rate: Array | float) -> None:
+        # raw wheel angles and velocities; wheel_x and wheel_v are derived from them in `result`
+        rec = self.rec
+        values = ((rec["pitch"], pitch), (rec["pitch_rate"], rate), (rec["wheel_q"], state[:, self.wheel_q]),
+                  (rec["wheel_qd"], state[:, self.wheel_v]), (rec["arm_q"], state[:, self.arm_q]),
+                  (rec["arm_qd"], state[:, self.arm_v]), (rec["frc"], sens[:, self.frc]),
+                  (rec["vel"], sens[:, self.vel]))
         if self.any_diverged:  # a diverged episode's samples stay NaN
             ok = ~self.diverged
-            for name, v in values.items():
-                rec[name][ok, j] = v[ok]
+            for series, v in values:
+                series[ok, j] = np.asarray(v)[ok] if np.ndim(v) else v
         else:
-            for name, v in values.items():
-                rec[name][:, j] = v
+            for series, v in values:
+                series[:, j] = v
 
     def advance(self, tick: int, states: Array, sens: Array) -> None:
         """Account for the physics steps of one control period: states (B, k, nstate) and sensor
         values (B, k, nsensordata) of each of the k steps. Flags divergence, integrates energy."""
-        p, ix = self.p, self.ix
-        t_end = (tick + 1) * p.control_dt
+        ix = self.ix
+        t_end = (tick + 1) * self.dt
         # V · Σ_steps |i| · dt per motor, the k steps summed in time order
         # (axis 1 is not the innermost, so numpy adds its k entries one after another, in order)
-        total = np.abs(sens[:, :, self.frc]).sum(axis=1)
-        per_motor = motor_current(total, ix.motorconst) * (p.supply_voltage * p.timestep)
+        frc = sens[:, :, self.frc]
+        if self.abs_frc is None or self.abs_frc.shape != frc.shape:
+            self.abs_frc = np.empty(frc.shape)
+        total = _add_reduce(np.abs(frc, out=self.abs_frc), axis=1)
+        per_motor = np.divide(total, ix.motorconst, out=total)  # motor_current(total, motorconst)
+        per_motor *= self.energy_scale
         # A NaN/Inf inside the period persists to its last state (MuJoCo steps on from it) or, for the
         # sensors, into the integrated energy; MuJoCo's own instability reset rewinds time. Checking
         # those instead of every substep keeps this O(B) per tick.
         last = states[:, -1]
         # one sum carries any NaN/Inf (an overflow to Inf only sends a finite batch to the exact check)
-        t_last = last[:, 0]
-        if not (math.isfinite(float(last.sum()) + float(per_motor.sum()))
-                and t_last.max() - t_end <= 1e-6 and t_end - t_last.min() <= 1e-6):
+        if self.b == 1:
+            t_lo = t_hi = float(last[0, 0])
+        else:
+            t_lo, t_hi = float(_min_reduce(last[:, 0])), float(_max_reduce(last[:, 0]))
+        if not (math.isfinite(float(_add_reduce(last, axis=None)) + float(_add_reduce(per_motor, axis=None)))
+                and t_hi - t_end <= 1e-6 and t_end - t_lo <= 1e-6):
             finite = np.isfinite(last).all(axis=1) & np.isfinite(per_motor).all(axis=1)
             bad = (~finite | ~(np.abs(last[:, 0] - t_end) <= 1e-6)) & ~self.diverged
             for i in np.flatnonzero(bad):
@@ -293,10 +414,9 @@ class _Loop:
         if self.any_diverged:
             per_motor[self.diverged] = np.nan
         self.motor_energy += per_motor
-        observe = getattr(self.controller, "observe_steps", None)
-        if observe is not None:  # optional: a controller that measures every physics step (sim/brace.py)
-            observe(tick, states, sens, ix)
-        if self.failed.any():
+        if self.observe is not None:  # optional: a controller that measures every physics step (sim/brace.py)
+            self.observe(tick, states, sens, ix)
+        if self.n_failed:
             self.motor_energy_after_failure += np.where(self.failed[:, None], per_motor, 0.0)
 
     def result(self) -> BatchResult:
@@ -304,9 +424,11 @@ class _Loop:
         detect = np.where(np.isfinite(self.detect_time), self.detect_time, np.nan)
         current = motor_current(rec["frc"], ix.motorconst)
         voltage = terminal_voltage(current, rec["vel"], ix.motorconst, ix.resistance)
+        wq, wv = rec["wheel_q"], rec["wheel_qd"]
         return BatchResult(
-            t=self.t_rec, pitch=rec["pitch"], pitch_rate=rec["pitch_rate"], wheel_x=rec["wheel_x"],
-            wheel_v=rec["wheel_v"], arm_q=rec["arm_q"], arm_qd=rec["arm_qd"], current=current,
+            t=self.t_rec, pitch=rec["pitch"], pitch_rate=rec["pitch_rate"],
+            wheel_x=p.wheel_radius * (0.5 * (wq[..., 0] + wq[..., 1]) + rec["pitch"]),
+            wheel_v=p.wheel_radius * (0.5 * (wv[..., 0] + wv[..., 1]) + rec["pitch_rate"]), arm_q=rec["arm_q"], arm_qd=rec["arm_qd"], current=current,
             voltage=voltage, power=supply_power(current, p.supply_voltage),
             terminal_power=terminal_power(current, voltage), energy=ordered_sum(self.motor_energy, axis=1),
             motor_energy=self.motor_energy,
@@ -432,7 +554,7 @@ class _Group:
         if self.variants is not None:
             self.models = [self.variants[j] for j in loop.controller.variant]  # type: ignore[attr-defined]
         self.pool.rollout(self.models, self.datas, self.state, self.control, nstep=self.k, state=states,
-                          sensordata=sensors, skip_checks=True, control_spec=mujoco.mjtState.mjSTATE_CTRL.value,
+                          sensordata=sensors, skip_checks=True, control_spec=_CTRL_SPEC,
                           initial_warmstart=None, chunk_size=self.chunk)
         loop.advance(tick, states, sensors)
         if loop.any_diverged:  # a diverged episode restarts from its initial state, frozen
