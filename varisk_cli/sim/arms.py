@@ -71,13 +71,19 @@ class HoldArms:
 
     def __init__(self, params: UbotParams) -> None:
         self.params = params
+        self._ref: dict[int, Array] = {}  # batch size -> the (read-only) references, built once
 
     def take(self, idx: Array) -> HoldArms:
         return self  # the same for every episode
 
     def __call__(self, obs: ArmObs) -> Array:
-        ref = np.zeros((obs.q.shape[0], 2, 8))
-        ref[:, 0] = np.asarray(self.params.arm_initial)
+        b = obs.q.shape[0]
+        ref = self._ref.get(b)
+        if ref is None:
+            ref = np.zeros((b, 2, 8))
+            ref[:, 0] = np.asarray(self.params.arm_initial)
+            ref.flags.writeable = False
+            self._ref[b] = ref
         return ref
 
 
@@ -96,7 +102,9 @@ def retraction_power(q: Array, qd: Array, q_nominal: Array, params: UbotParams, 
     kg = params.arm_motorconst * params.arm_gear
     tau = kp * (q_nominal - q) - kd * qd
     volts = params.arm_motor_resistance * tau / kg + kg * qd
-    return np.clip(volts / params.supply_voltage, -1.0, 1.0)
+    volts /= params.supply_voltage
+    # np.clip's values without its Python wrapper (max then min, NaN propagated, as np.clip does)
+    return np.minimum(np.maximum(volts, -1.0, out=volts), 1.0, out=volts)
 
 
 def hold_power(q: Array, qd: Array, q_nominal: Array, params: UbotParams) -> Array:

@@ -36,6 +36,7 @@ ELBOW = [3, 7]
 #: Joint group of every arm joint for the exponential policy: 0 left pitch (shoulder pitch, elbow),
 #: 1 right pitch, 2 lateral (shoulder roll and yaw of both arms, mirrored by the joint axes).
 POWER_GROUP = [0, 2, 2, 0, 1, 2, 2, 1]
+_POWER_GROUP = np.array(POWER_GROUP)  # as an index array, converted once
 _ZERO = np.zeros(2)
 
 
@@ -51,7 +52,15 @@ def by_response_time(t_response: Array, fn: Callable[[Array, float], Array], out
         ``out``.
     """
     started = t_response >= 0.0
-    for t in np.unique(t_response[started]):
+    n = np.count_nonzero(started)
+    if not n:
+        return out
+    times = t_response[started]
+    if n == 1 or not np.count_nonzero(times != times[0]):  # one response time (always so at B = 1)
+        idx = started.nonzero()[0]  # np.flatnonzero(started), without its wrappers
+        out[idx] = fn(idx, float(times[0]))
+        return out
+    for t in np.unique(times):
         idx = np.flatnonzero(t_response == t)
         out[idx] = fn(idx, float(t))
     return out
@@ -130,14 +139,22 @@ class ExponentialArms:
         return exponential.power(self.thetas[idx], t)  # (n, 3)
 
     def __call__(self, obs: ArmObs) -> Array:
+        # The same commands as np.where(powered, drive, where(started, retract, hold)) for every tick,
+        # without computing the branches no episode takes (before the impact: only the hold law;
+        # after every episode's retraction: no drive)
         b = obs.q.shape[0]
+        started = obs.t_response >= 0.0
+        n_started = np.count_nonzero(started)
+        if not n_started:
+            return hold_power(obs.q, obs.qd, self.nominal, self.params)
         tau = by_response_time(obs.t_response, self._power, np.zeros((b, 3)))
-        powered = (obs.t_response >= 0.0) & np.any(tau >= self.retract_below, axis=1)
-        drive = self.direction * tau[:, POWER_GROUP]
-        if (obs.t_response >= 0.0).all():
+        powered = started & np.logical_or.reduce(tau >= self.retract_below, axis=1)  # np.any(·, axis=1)
+        if n_started == b:
             hold = retraction_power(obs.q, obs.qd, self.nominal, self.params)
         else:  # before its response an episode's drivers hold the rest pose; after it they retract
-            hold = np.where((obs.t_response >= 0.0)[:, None],
-                            retraction_power(obs.q, obs.qd, self.nominal, self.params),
+            hold = np.where(started[:, None], retraction_power(obs.q, obs.qd, self.nominal, self.params),
                             hold_power(obs.q, obs.qd, self.nominal, self.params))
+        if not np.count_nonzero(powered):
+            return hold
+        drive = self.direction * tau[:, _POWER_GROUP]
         return np.where(powered[:, None], drive, hold)
