@@ -1,20 +1,27 @@
-"""Throughput of the uBot-5 simulation, in physics steps per second (one JSON line per measurement).
+"""Closed-loop uBot-5 rollouts against open-loop ``mujoco.rollout``, in CPU seconds on one thread
+(one JSON line per measurement, so the figures read the same on a loaded machine).
 
-(i)   ``mj_step`` on the uBot model, no control, one thread;
-(ii)  open-loop ``mujoco.rollout`` of a batch, all cores, one call, zero controls (the robot
-      falls over and lies on the floor);
+For each controller and batch size B, in rounds that alternate the three (a shared machine slows
+them alike):
+
+(ii)  open-loop ``mujoco.rollout`` of B episodes, zero controls, one call (the robot falls over and
+      lies on the floor) — the issue's yardstick;
 (ii') open-loop ``mujoco.rollout`` of the *same* episodes as (iii): the controls the closed loop
       produced, recorded and replayed in one call from the same initial states — identical physics,
-      no Python between the steps, so (iii)/(ii') is the cost of closing the loop;
-(iii) the varisk closed-loop engine (`simulate_batch`): a batch of impact episodes, the LQR, the
-      detectors and the arm controller evaluated every control tick, all cores;
-(iv)  the naive per-step Python loop (`simulate_reference`).
-Target: (iii) ≥ 0.8 × (ii). A balancing robot with its wheels and arms driven costs MuJoCo more per
-step than a fallen one with zero controls, which is why (ii') is reported too. Each measurement
-is the best of ``--repeats`` rounds of (ii), (iii) and (ii') in turn (the machine may be shared); the
-ratios are given for the best times and as the median of the per-round ratios.
+      no Python between the steps, so (iii)/(ii') is the cost of closing the loop alone;
+(iii) the varisk closed-loop engine (`simulate_batch`, ``nthread=1``): the sensors, the LQR, the
+      detectors and the arm controller evaluated every control tick, episode setup included.
 
-    python experiments/bench_rollouts.py --batch 64 --horizon 2.0
+Each is timed with ``time.thread_time`` (everything runs on the calling thread: the rollouts with
+``nthread=0``, the engine with ``nthread=1``). ``closed_over_open`` = t(ii)/t(iii) on the best times
+(1.0: closing the loop costs nothing); ``median_round_*`` is the median of the per-round ratios.
+Goals (issue 25): ≥ 0.8 at B = 1, ≥ 0.95 at B ≥ 32. Also printed once: (i) plain ``mj_step`` and
+(iv) the per-step Python reference (`simulate_reference`).
+
+Controllers: ``hold`` (`HoldArms`, fixed arms; the figure the issue quotes) and ``exponential``
+(`ExponentialArms`, the power profiles of ``ubot_variable_risk``, θ drawn in its default bounds).
+
+    OMP_NUM_THREADS=1 python experiments/bench_rollouts.py --batch 1 32 64 --horizon 2.0 --repeats 3
 """
 
 from __future__ import annotations
@@ -30,27 +37,34 @@ import mujoco.rollout
 import numpy as np
 
 from varisk_cli.sim import HoldArms, UbotParams, simulate_batch, simulate_reference
+from varisk_cli.sim.arms import ArmController
 from varisk_cli.sim.model import build_model, initial_state, release_angle
+from varisk_cli.sim.policy_controllers import ExponentialArms
+
+MOMENTUM = 6.7
+GOAL_B1, GOAL_BATCH = 0.8, 0.95
+#: `ubot_variable_risk`'s default power_direction and retraction threshold
+DIRECTION = [-1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0, -1.0]
 
 
-def best_time(fn: Callable[[], object], repeats: int) -> float:
-    """Shortest wall time (s) of ``repeats`` calls."""
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+def cpu_time(fn: Callable[[], object]) -> float:
+    """CPU seconds of the calling thread spent in ``fn()``."""
+    t0 = time.thread_time()
+    fn()
+    return time.thread_time() - t0
 
 
-def emit(name: str, steps: int, seconds: float, **extra: object) -> float:
-    rate = steps / seconds
-    print(json.dumps({"bench": name, "steps": steps, "seconds": round(seconds, 4), "steps_per_s": round(rate),
-                      **extra}), flush=True)
-    return rate
+def make_controller(name: str, p: UbotParams, batch: int) -> ArmController:
+    if name == "hold":
+        return HoldArms(p)
+    if name == "exponential":
+        thetas = np.random.default_rng(0).uniform(1.0, 15.0, (batch, 3))
+        return ExponentialArms(thetas, p, DIRECTION, 0.25)
+    raise SystemExit(f"--controllers: unknown {name!r}; known: hold, exponential")
 
 
-def record_closed_loop(p: UbotParams, batch: int, horizon: float) -> tuple[np.ndarray, np.ndarray]:
+def record_closed_loop(p: UbotParams, ctl: ArmController, batch: int, horizon: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """Initial states (B, nstate) and per-step controls (B, T, nu) of the closed-loop episodes that
     (iii) simulates, captured by wrapping the engine's control callback (benchmark instrumentation)."""
     from varisk_cli.sim import engine
@@ -64,7 +78,7 @@ def record_closed_loop(p: UbotParams, batch: int, horizon: float) -> tuple[np.nd
         captured.append(ctrl.copy())
         return ctrl
 
-    def setup(*a: object, **k: object) -> tuple:  # type: ignore[type-arg]
+    def setup(*a: object, **k: object) -> tuple[object, ...]:
         out = original_setup(*a, **k)  # type: ignore[arg-type]
         starts.append(out[3].copy())
         return out
@@ -72,27 +86,63 @@ def record_closed_loop(p: UbotParams, batch: int, horizon: float) -> tuple[np.nd
     engine._Loop.controls, engine._setup = controls, setup  # type: ignore[method-assign, assignment]
     try:
         # one group (nthread=1), so the wrapped callback sees the whole batch in order
-        simulate_batch(p, HoldArms(p), 6.7, [np.random.default_rng(i) for i in range(batch)], horizon, nthread=1)
+        simulate_batch(p, ctl, MOMENTUM, [np.random.default_rng(i) for i in range(batch)], horizon, nthread=1)
     finally:
         engine._Loop.controls, engine._setup = original_controls, original_setup  # type: ignore[method-assign]
     per_tick = np.stack(captured, axis=1)  # (B, ticks, nu)
     return starts[0], np.repeat(per_tick, p.control_substeps, axis=1)
 
 
+def bench(p: UbotParams, name: str, batch: int, horizon: float, repeats: int) -> dict[str, object]:
+    ctl = make_controller(name, p, batch)
+    m = build_model(p, ctl.mode)
+    n_steps = round(horizon / p.timestep)
+    s0 = initial_state(m, p, release_angle(p, MOMENTUM))
+    states = np.tile(s0, (batch, 1))
+    zeros = np.zeros((batch, n_steps, m.nu))
+    replay_states, replay_ctrl = record_closed_loop(p, ctl, batch, horizon)
+    datas = [mujoco.MjData(m)]
+
+    def closed() -> None:
+        simulate_batch(p, ctl, MOMENTUM, [np.random.default_rng(i) for i in range(batch)], horizon, nthread=1)
+
+    runs: dict[str, list[float]] = {"open": [], "closed": [], "replay": []}
+    with mujoco.rollout.Rollout(nthread=0) as pool:
+        for _ in range(repeats):
+            runs["open"].append(cpu_time(lambda: pool.rollout(m, datas, states, zeros)))
+            runs["closed"].append(cpu_time(closed))
+            runs["replay"].append(cpu_time(lambda: pool.rollout(m, datas, replay_states, replay_ctrl)))
+    o, c, r = (np.array(runs[k]) for k in ("open", "closed", "replay"))
+    goal = GOAL_B1 if batch == 1 else GOAL_BATCH
+    ticks = n_steps // p.control_substeps
+    ratio = float(o.min() / c.min())
+    return {"bench": "closed_vs_open_loop", "controller": name, "batch": batch, "steps": batch * n_steps,
+            "cpu_s_open": round(float(o.min()), 5), "cpu_s_replay": round(float(r.min()), 5),
+            "cpu_s_closed": round(float(c.min()), 5),
+            "us_per_episode_tick_open": round(float(o.min()) / (batch * ticks) * 1e6, 2),
+            "us_per_episode_tick_closed": round(float(c.min()) / (batch * ticks) * 1e6, 2),
+            "closed_over_open": round(ratio, 3), "closed_over_replay": round(float(r.min() / c.min()), 3),
+            "median_round_closed_over_open": round(float(np.median(o / c)), 3),
+            "median_round_closed_over_replay": round(float(np.median(r / c)), 3),
+            "goal": goal, "meets_goal": ratio >= goal}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--batch", type=int, nargs="+", default=[1, 32, 64])
     ap.add_argument("--horizon", type=float, default=2.0, help="simulated seconds per episode")
-    ap.add_argument("--reference-episodes", type=int, default=2)
+    ap.add_argument("--controllers", nargs="+", default=["hold", "exponential"])
+    ap.add_argument("--reference-episodes", type=int, default=1, help="episodes of (iv); 0: skip it")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     p = UbotParams()
     m = build_model(p)
-    nthread = os.cpu_count() or 1
     n_steps = round(args.horizon / p.timestep)
-    s0 = initial_state(m, p, release_angle(p, 6.7))
-    print(json.dumps({"mujoco": mujoco.__version__, "cpus": nthread, "batch": args.batch,
-                      "horizon_s": args.horizon, "timestep": p.timestep, "control_substeps": p.control_substeps}))
+    s0 = initial_state(m, p, release_angle(p, MOMENTUM))
+    print(json.dumps({"mujoco": mujoco.__version__, "numpy": np.__version__, "cpus": os.cpu_count(),
+                      "omp_num_threads": os.environ.get("OMP_NUM_THREADS"), "batch": args.batch,
+                      "horizon_s": args.horizon, "timestep": p.timestep, "control_substeps": p.control_substeps,
+                      "timer": "time.thread_time, one thread"}), flush=True)
 
     d = mujoco.MjData(m)
 
@@ -100,49 +150,17 @@ def main() -> None:
         mujoco.mj_setState(m, d, s0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         mujoco.mj_step(m, d, nstep=n_steps)
 
-    emit("i_mj_step_no_control", n_steps, best_time(plain, args.repeats), threads=1)
-
-    states = np.tile(s0, (args.batch, 1))
-    ctrl = np.zeros((args.batch, n_steps, m.nu))
-    datas = [mujoco.MjData(m) for _ in range(nthread)]
-
-    def closed_loop() -> None:
-        simulate_batch(p, HoldArms(p), 6.7, [np.random.default_rng(i) for i in range(args.batch)], args.horizon)
-
-    replay_states, replay_ctrl = record_closed_loop(p, args.batch, args.horizon)
-
-    # (ii) and (iii) alternate, so a busy machine slows both alike; the best of each is reported
-    runs_open: list[float] = []
-    runs_closed: list[float] = []
-    runs_replay: list[float] = []
-    m_replay = build_model(p, "pd")
-    datas_replay = [mujoco.MjData(m_replay) for _ in range(nthread)]
-    with mujoco.rollout.Rollout(nthread=nthread) as pool:
-        for _ in range(args.repeats):
-            runs_open.append(best_time(lambda: pool.rollout(m, datas, states, ctrl), 1))
-            runs_closed.append(best_time(closed_loop, 1))
-            runs_replay.append(best_time(lambda: pool.rollout(m_replay, datas_replay, replay_states, replay_ctrl), 1))
-    # per-round ratios: each round's three runs are seconds apart, so a shared machine's slow
-    # phases affect them alike; their median is steadier than the ratio of the best times
-    pair_open = float(np.median(np.array(runs_open) / np.array(runs_closed)))
-    pair_replay = float(np.median(np.array(runs_replay) / np.array(runs_closed)))
-    t_open, t_closed, t_replay = min(runs_open), min(runs_closed), min(runs_replay)
-    open_loop = emit("ii_rollout_open_loop", args.batch * n_steps, t_open, threads=nthread)
-    replay = emit("ii_prime_rollout_replay_of_closed_loop", args.batch * n_steps, t_replay, threads=nthread)
-    closed = emit("iii_varisk_closed_loop", args.batch * n_steps, t_closed, threads=nthread,
-                  control_hz=round(1.0 / p.control_dt), includes="episode setup and LQR")
-
+    best = min(cpu_time(plain) for _ in range(args.repeats))
+    print(json.dumps({"bench": "i_mj_step_no_control", "steps": n_steps, "cpu_s": round(best, 5)}), flush=True)
+    for name in args.controllers:
+        for batch in args.batch:
+            print(json.dumps(bench(p, name, batch, args.horizon, args.repeats)), flush=True)
     k = args.reference_episodes
-
-    def reference() -> None:
-        simulate_reference(p, HoldArms(p), 6.7, [np.random.default_rng(i) for i in range(k)], args.horizon)
-
-    emit("iv_python_per_step_loop", k * n_steps, best_time(reference, 1), threads=1)
-
-    print(json.dumps({"closed_over_open_loop": round(closed / open_loop, 3),
-                      "closed_over_replay": round(closed / replay, 3),
-                      "median_round_closed_over_open_loop": round(pair_open, 3),
-                      "median_round_closed_over_replay": round(pair_replay, 3), "target": 0.8}))
+    if k > 0:
+        t = cpu_time(lambda: simulate_reference(p, HoldArms(p), MOMENTUM, [np.random.default_rng(i) for i in range(k)],
+                                                args.horizon))
+        print(json.dumps({"bench": "iv_python_per_step_loop", "controller": "hold", "steps": k * n_steps,
+                          "cpu_s": round(t, 5)}), flush=True)
 
 
 if __name__ == "__main__":
