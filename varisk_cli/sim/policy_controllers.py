@@ -19,6 +19,7 @@ whatever other episodes share its batch (the task's ``rollout_batch == rollout``
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -129,6 +130,8 @@ class ExponentialArms:
         self.direction = np.asarray(direction, dtype=float)
         self.retract_below = float(retract_below)
         self.nominal = np.asarray(params.arm_initial, dtype=float)
+        self._retract_for: Array | None = None  # the thetas `_retracted_after` was computed for
+        self._retract_at = np.zeros(0)
 
     def take(self, idx: Array) -> ExponentialArms:
         out = copy.copy(self)
@@ -137,6 +140,26 @@ class ExponentialArms:
 
     def _power(self, idx: Array, t: float) -> Array:
         return exponential.power(self.thetas[idx], t)  # (n, 3)
+
+    def _retracted_after(self) -> Array:
+        """(B,) response times after which episode i is surely retracted: every τ_j(t) < r.
+
+        t_r = ln(1/r)/min_j λ_j (`exponential.retract_time`) plus a relative margin of 1e-6: there
+        τ_j ≤ r^(1+1e-6) < r by far more than the rounding of exp, so computing τ would give
+        "retracted" too (the shortcut changes no bit). inf where that is not sure (λ ≤ 0 or not finite,
+        r outside (0, 1 − 1e-6]).
+        Cached for the current ``thetas`` object (`take` and reassignments get their own)."""
+        if self._retract_for is not self.thetas:
+            lam = self.thetas.min(axis=1) if self.thetas.ndim == 2 and self.thetas.shape[1] else np.zeros(0)
+            r = self.retract_below
+            # ln(1/r) ≥ 1e-6: the relative margin 1e-6·ln(1/r) on τ stays far above rounding
+            valid = 0.0 < r < 1.0 and math.log(1.0 / r) >= 1e-6
+            ok = np.isfinite(lam) & (lam > 0.0) if valid else np.zeros(lam.shape, dtype=bool)
+            with np.errstate(divide="ignore", over="ignore"):
+                t_r = math.log(1.0 / r) / np.where(ok, lam, 1.0) if valid else np.ones(lam.shape)
+            self._retract_at = np.where(ok, t_r * (1.0 + 1e-6) + 1e-9, np.inf)
+            self._retract_for = self.thetas
+        return self._retract_at
 
     def __call__(self, obs: ArmObs) -> Array:
         # The same commands as np.where(powered, drive, where(started, retract, hold)) for every tick,
@@ -147,6 +170,8 @@ class ExponentialArms:
         n_started = np.count_nonzero(started)
         if not n_started:
             return hold_power(obs.q, obs.qd, self.nominal, self.params)
+        if np.count_nonzero(obs.t_response >= self._retracted_after()) == b:  # all retracted: no τ needed
+            return retraction_power(obs.q, obs.qd, self.nominal, self.params)
         tau = by_response_time(obs.t_response, self._power, np.zeros((b, 3)))
         powered = started & np.logical_or.reduce(tau >= self.retract_below, axis=1)  # np.any(·, axis=1)
         if n_started == b:
