@@ -56,3 +56,12 @@ class ModelError(ValueError):
 class RunInterrupted(KeyboardInterrupt):
     """varisk's own stop request (a second Ctrl-C during a run): passes through user code, which
     otherwise may raise anything, KeyboardInterrupt included, without stopping the run."""
+
+
+class StoreFull(Exception):
+    """The disk filled up while a file of the run store was written. The file was a temporary one
+    and is deleted; the store is as it was before the write, so `--resume` continues it."""
+
+    def __init__(self, path: object) -> None:
+        self.path = path
+        super().__init__(f"no space left on device while writing {path}; free space and --resume")

@@ -36,8 +36,8 @@ from varisk_cli.references import start_provenance
 from varisk_cli.seeding import proposal_rng, rollout_seed
 from varisk_cli.store.lock import RunLock
 from varisk_cli.store.provenance import provenance
-from varisk_cli.store.run import RunStore, is_run
-from varisk_cli.store.schema import END_STEPS, INDEX, INDEX_LOCK, LOCK, SHARDS, TMP_SUFFIX
+from varisk_cli.store.run import RunStore, is_damaged_run, is_run
+from varisk_cli.store.schema import END_STEPS, INDEX, INDEX_LOCK, LOCK, SHARDS, SIDECAR, TMP_SUFFIX
 from varisk_cli.tasks.base import Rollout, total_cost
 
 Progress = Callable[[int, int, str], None]
@@ -117,7 +117,7 @@ def _leftovers_only(run_dir: Path) -> bool:
     if not run_dir.is_dir() or (run_dir / INDEX).exists():
         return False
     for child in run_dir.iterdir():
-        if child.name in (LOCK, INDEX_LOCK, INDEX + TMP_SUFFIX) or child.name.startswith(_TRASH):
+        if child.name in (LOCK, INDEX_LOCK, INDEX + TMP_SUFFIX, SIDECAR, SIDECAR + TMP_SUFFIX) or child.name.startswith(_TRASH):
             continue
         if child.name == SHARDS and child.is_dir() and all(p.name.endswith(TMP_SUFFIX) for p in child.iterdir()):
             continue
@@ -147,10 +147,12 @@ def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: boo
     leftovers = _leftovers_only(run_dir)
     exists = run_dir.exists() and any(run_dir.iterdir()) and not leftovers
     if resume:
-        if not is_run(run_dir):
+        if not is_run(run_dir) and (leftovers or not is_damaged_run(run_dir)):
             what = (" (only the leftovers of a start that was stopped before its first index write)" if leftovers else "")
             raise UserError("--resume", f"there is no run to resume at {run_dir}{what}", "drop --resume to start it")
         stored = RunStore.open(run_dir, repair=True)
+        if "config" not in stored.attrs:
+            return None  # run.h5 and run.json lost (a schema-1 run): the rebuild takes the given config
         try:
             old = parse(__import__("yaml").safe_load(stored.config_yaml)).comparable()
         except UserError as exc:
@@ -170,7 +172,7 @@ def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: boo
         what = "a varisk run" if is_run(run_dir) else "a folder that is not empty"
         raise UserError("output", f"{run_dir} already holds {what}",
                         "pass --resume to continue it, --force to replace it, or change `name`/output.dir")
-    if exists and force and not is_run(run_dir):
+    if exists and force and not is_run(run_dir) and not is_damaged_run(run_dir):
         raise UserError("--force", f"{run_dir} is not a varisk run; refusing to delete it", "choose another name or output.dir")
     return None
 
@@ -354,7 +356,8 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
                     _clear(run_dir)
             if resume:
                 store = RunStore.open(run_dir, repair=True)
-                resumed_from, notes = store.rebuild_index(list(policy.names), term_names, weights)
+                resumed_from, notes = store.rebuild_index(list(policy.names), term_names, weights,
+                                                          lambda: _fallback_attrs(cfg, task, invocation))
                 for msg in notes:
                     note(msg)
                 if extends is not None:
@@ -385,6 +388,20 @@ def create_store(cfg: ExperimentConfig, run_dir: Path, task: Any, policy: Any, i
         term_names=list(weights), weights=weights, status=status,
         provenance=provenance(task.provenance() | invocation | start_provenance(cfg.to_dict()["algorithm"].get("start"))),
     )
+
+
+def _fallback_attrs(cfg: ExperimentConfig, task: Any, invocation: dict[str, str]) -> dict[str, Any]:
+    """Root attributes for a schema-1 run whose run.h5 is lost (it has no run.json): what the
+    config says, and this command's provenance."""
+    import varisk_cli
+    from varisk_cli.store.run import now_iso
+    from varisk_cli.store.schema import SCHEMA_NAME, SCHEMA_VERSION
+
+    prov = provenance(task.provenance() | invocation | start_provenance(cfg.to_dict()["algorithm"].get("start")))
+    return {"schema": SCHEMA_NAME, "schema_version": SCHEMA_VERSION, "varisk_version": varisk_cli.__version__,
+            "created": now_iso(), "name": cfg.name, "config": cfg.to_yaml(), "config_hash": cfg.digest(), "seed": cfg.seed,
+            "task": cfg.task.name, "algorithm": cfg.algorithm.name, "status": "running", "n_trials": 0,
+            "provenance": json.dumps(dict(prov)), **{f"prov_{k}": v for k, v in prov.items()}}
 
 
 def _record_extension(cfg: ExperimentConfig, store: RunStore, budget: int, invocation: dict[str, str]) -> None:

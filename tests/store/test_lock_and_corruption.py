@@ -190,6 +190,13 @@ def test_not_a_run_or_corrupt_index(tmp_path: Path, damage: str) -> None:
         idx.unlink()
         with h5py.File(idx, "w") as f:
             f.attrs["hello"] = 1
+    # a run with shards (and run.json) is repairable: the message names `varisk repair`
+    expected = "not a readable varisk run" if damage == "foreign" else "is damaged.*varisk repair"
+    with pytest.raises(UserError, match=expected):
+        RunStore.open(run)
+    (run / "run.json").unlink()
+    for shard in (run / "shards").iterdir():
+        shard.unlink()
     with pytest.raises(UserError, match="not a readable varisk run"):
         RunStore.open(run)
 

@@ -5,7 +5,20 @@ from __future__ import annotations
 import typer
 
 from varisk_cli import __version__
-from varisk_cli.cli import ask, diff, evaluate, inspect, render, report, reselect, run, tell, trials, validate
+from varisk_cli.cli import (
+    ask,
+    diff,
+    evaluate,
+    inspect,
+    render,
+    report,
+    reselect,
+    run,
+    tell,
+    trials,
+    validate,
+    verify,
+)
 
 app = typer.Typer(
     name="varisk",
@@ -39,6 +52,8 @@ app.command("ls")(inspect.ls)
 app.command("show")(inspect.show)
 app.command("trials")(trials.command)
 app.command("diff")(diff.command)
+app.command("verify")(verify.verify)
+app.command("repair")(verify.repair)
 app.command("tasks")(inspect.tasks)
 app.command("algorithms")(inspect.algorithms)
 

@@ -56,13 +56,23 @@ def guarded(fn: F) -> F:
         except typer.Exit:
             raise
         except Exception as exc:
+            import errno
+
+            from varisk_cli.errors import StoreFull
             from varisk_cli.store.hdf5 import CorruptStore
 
             if isinstance(exc, CorruptStore) and not os.environ.get("VARISK_DEBUG"):
                 err_console().print(f"[bold red]error:[/] RUN: a file of the run store is damaged: {escape(str(exc))}. "
-                                    "`varisk run CONFIG --resume` moves damaged files to the run's quarantine/ "
-                                    "folder and redoes what they held.", markup=True)
+                                    "`varisk verify RUN` lists every damaged file; `varisk repair RUN` (or "
+                                    "`varisk run CONFIG --resume`) moves damaged files to the run's quarantine/ "
+                                    "folder and rebuilds the index, and `--resume` redoes what they held.", markup=True)
                 raise typer.Exit(EXIT_USAGE) from None
+            if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+                exc = StoreFull(exc.filename or "a file")
+            if isinstance(exc, StoreFull):
+                # the store is as it was before the write that failed (only temporary files were written)
+                err_console().print(f"[bold red]error:[/] {escape(str(exc))}", markup=True)
+                raise typer.Exit(EXIT_FAILURE) from None
             if os.environ.get("VARISK_DEBUG"):
                 raise
             err_console().print(f"[bold red]varisk failed:[/] {escape(f'{type(exc).__name__}: {exc}')}\n"

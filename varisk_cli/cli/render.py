@@ -34,6 +34,10 @@ def command(
     except RuntimeError as err:  # mujoco refuses to import with an unknown MUJOCO_GL
         raise UserError("MUJOCO_GL", str(err), "set MUJOCO_GL=egl (or osmesa for software rendering)", gl) from None
 
+    if out is not None:
+        from varisk_cli.store.run import check_output_path
+
+        check_output_path(out, "--out")
     result = render_trial(run, trial, out=out, frames=frames, duration=duration, gif=gif)
     if as_json:
         print_json(result)

@@ -37,7 +37,7 @@ def command(
     are also aggregated (per-κ picks and evaluations as mean ± sd over seeds)."""
     from varisk_cli import sweep
     from varisk_cli.report.build import build_report
-    from varisk_cli.store.run import RunStore, is_run
+    from varisk_cli.store.run import RunStore, check_output_path, is_run
 
     paths: list[Path] = []
     missing: list[Path] = []
@@ -52,6 +52,8 @@ def command(
         from varisk_cli.errors import UserError
 
         raise UserError("RUN", f"the sweep {runs[0]} has no finished member yet", f"run it first: {' '.join(sweep.read_record(runs[0])['command'])}")
+    if out is not None:
+        check_output_path(out / "index.html", "--out")
     stores = [RunStore.open(r) for r in paths]
     single_sweep = len(runs) == 1 and sweep.is_sweep(runs[0])
     target = out or (runs[0] / "report" if single_sweep else stores[0].dir / "report" if len(stores) == 1

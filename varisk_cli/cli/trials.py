@@ -52,7 +52,7 @@ def command(
     """Export RUN's trials: θ by name, total cost, every cost term, flags, seed, phase, criterion, κ."""
     from varisk_cli.api import trials_columns, trials_records
     from varisk_cli.errors import UserError
-    from varisk_cli.store.run import RunStore
+    from varisk_cli.store.run import RunStore, check_output_path
 
     if csv is not None and as_json:
         raise UserError("--csv/--json", "give one output format", "use --csv FILE or --json, not both")
@@ -66,6 +66,7 @@ def command(
         if str(csv) == "-":
             typer.echo(write_csv(None, cols), nl=False)
             return
+        check_output_path(csv, "--csv")
         if csv.exists() and not force:
             raise UserError("--csv", f"{csv} already exists", "give another file name, or --force to overwrite it")
         if not csv.parent.is_dir():

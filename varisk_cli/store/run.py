@@ -7,10 +7,11 @@ turns what is stored into `History` and plain dicts for the rest of varisk.
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import json
 import os
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +34,7 @@ from varisk_cli.store.schema import (
     SCHEMA_VERSION,
     SELECTIONS,
     SHARDS,
+    SIDECAR,
     TMP_SUFFIX,
 )
 
@@ -50,8 +52,45 @@ def _not_a_run(path: Path, why: str) -> UserError:
 
 def _damaged_index(path: Path, why: str) -> UserError:
     return UserError("RUN", f"the index {path / INDEX} of this run is damaged: {why}",
-                     "`varisk run CONFIG --resume` rebuilds it from the shards (CONFIG: the run's config, "
-                     "`varisk show RUN --config` cannot read it now, so use the file you ran)")
+                     f"`varisk repair {path}` rebuilds it from the shards and record files (so does "
+                     "`varisk run CONFIG --resume`, which then also runs what is missing)")
+
+
+def _sidecar_digest(data: Mapping[str, Any]) -> str:
+    body = {k: v for k, v in data.items() if k != "sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, ensure_ascii=False).encode()).hexdigest()
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return v
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON to ``path`` by temporary file, fsync, rename, folder fsync (a full disk raises
+    `StoreFull` and leaves the old file)."""
+    from varisk_cli.errors import StoreFull
+
+    tmp = path.with_name(path.name + TMP_SUFFIX)
+    try:
+        with open(tmp, "w") as fh:
+            json.dump(data, fh, indent=1, sort_keys=True, ensure_ascii=False)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.errno in (28, 122):  # ENOSPC, EDQUOT
+            raise StoreFull(path) from None
+        raise
+    os.replace(tmp, path)
+    fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 #: (folder, index group, root object in the file, file prefix) of the record files of a run.
@@ -69,6 +108,7 @@ class RunStore:
         self._next_shard: int | None = None
         self._n: int | None = None
         self._attrs_only: dict[str, Any] | None = None
+        self._weight_vec: list[float] | None = None
         self.lock = IndexLock(self.dir / INDEX_LOCK)
 
     # -- lifecycle -------------------------------------------------------------------------
@@ -89,6 +129,7 @@ class RunStore:
         for k, v in provenance.items():
             attrs[f"prov_{k}"] = v
         with store.lock:
+            store._write_sidecar(attrs, (theta_names, term_names, [weights[t] for t in term_names]))
             hdf5.create_index(store.index_path, attrs, theta_names, term_names, weights)
         return store
 
@@ -105,26 +146,37 @@ class RunStore:
         if not path.exists():
             raise UserError("RUN", f"{path} does not exist", "give the folder of a run; `varisk ls` lists runs")
         store = cls(path)
+        why = ""
+        attrs: dict[str, Any] = {}
         if not store.index_path.is_file():
-            raise _not_a_run(path, "there is no run.h5 in it")
-        if not hdf5.is_hdf5(store.index_path):
-            raise _not_a_run(path, "run.h5 is truncated or is not an HDF5 file")
-        try:
-            attrs = hdf5.read_attrs(store.index_path)
-        except hdf5.CorruptStore as exc:
-            raise _not_a_run(path, f"run.h5 is truncated or corrupted ({exc})") from None
-        if attrs.get("schema") != SCHEMA_NAME:
-            raise _not_a_run(path, "run.h5 was not written by varisk")
-        version = attrs.get("schema_version")
-        try:
-            version_ok = float(version) == int(version)  # type: ignore[arg-type]
-        except (TypeError, ValueError):
-            version_ok = False
-        if not version_ok:
-            raise _not_a_run(path, f"its schema_version {version!r} is not a whole number")
-        if int(version) > SCHEMA_VERSION:  # type: ignore[arg-type]
-            raise UserError("RUN", f"{path} uses run-store schema {version}, newer than this varisk ({SCHEMA_VERSION})",
-                            "upgrade varisk to read it")
+            why = "there is no run.h5 in it"
+        elif not hdf5.is_hdf5(store.index_path):
+            why = "run.h5 is truncated or is not an HDF5 file"
+        else:
+            try:
+                # the version first: a newer schema may check its attributes differently
+                attrs = hdf5.read_attrs(store.index_path, verify=False)
+            except hdf5.CorruptStore as exc:
+                why = f"run.h5 is truncated or corrupted ({str(exc).removeprefix(f'{store.index_path}: ')})"
+        if not why:
+            _check_version(path, attrs)
+            try:
+                attrs = hdf5.read_attrs(store.index_path)
+            except hdf5.CorruptStore as exc:
+                why = f"run.h5 is corrupted ({str(exc).removeprefix(f'{store.index_path}: ')})"
+        if why:
+            if not store.repairable():
+                raise _not_a_run(path, why)
+            if not repair:
+                raise UserError("RUN", f"the index {store.index_path} of this run is damaged: {why}",
+                                f"`varisk repair {path}` rebuilds it from the shards, record files and run.json "
+                                "(or `varisk run CONFIG --resume`, which then also runs what is missing)")
+            side = store.read_sidecar()
+            attrs = dict(side["attrs"]) if side else {"schema": SCHEMA_NAME, "schema_version": SCHEMA_VERSION}
+            _check_version(path, attrs)
+            store._attrs_only = attrs
+        if store._attrs_only is not None:
+            return store
         try:
             store.index()
         except hdf5.CorruptStore as exc:
@@ -132,6 +184,38 @@ class RunStore:
                 raise _damaged_index(path, str(exc).removeprefix(f"{store.index_path}: ")) from None
             store._attrs_only = attrs
         return store
+
+    def repairable(self) -> bool:
+        """Whether a run whose run.h5 is missing or unreadable can be rebuilt: it has run.json
+        (schema 2) or shard files."""
+        return (self.dir / SIDECAR).is_file() or bool(self.shard_paths())
+
+    # -- run.json: the root attributes a lost run.h5 is rebuilt from ----------------------------
+    def read_sidecar(self) -> dict[str, Any] | None:
+        """run.json if it reads and its checksum matches, else None."""
+        try:
+            data = json.loads((self.dir / SIDECAR).read_text())
+        except (OSError, ValueError):
+            return None
+        if not isinstance(data, dict) or data.get("sha256") != _sidecar_digest(data) or not isinstance(data.get("attrs"), dict):
+            return None
+        return data
+
+    def _write_sidecar(self, attrs: Mapping[str, Any], names: tuple[list[str], list[str], list[float]]) -> None:
+        """Under the index lock, *before* the index swap that sets ``attrs``: so run.json is never
+        behind run.h5 (ahead by one swap after a kill, which a rebuild reconciles with the files)."""
+        data: dict[str, Any] = {"schema": SCHEMA_NAME, "attrs": {k: _jsonable(v) for k, v in attrs.items()},
+                                "theta_names": list(names[0]), "term_names": list(names[1]),
+                                "weights": [float(w) for w in names[2]]}
+        data["sha256"] = _sidecar_digest(data)
+        write_json_atomic(self.dir / SIDECAR, data)
+
+    def _swap_attrs(self, updates: Mapping[str, Any]) -> None:
+        """run.json gets the index's root attributes with ``updates`` (under the index lock)."""
+        names = hdf5.read_names(self.index_path)
+        if names is None:
+            return
+        self._write_sidecar({**hdf5.read_attrs(self.index_path), **updates}, names)
 
     def index(self, refresh: bool = False) -> dict[str, Any]:
         if self._index is None or refresh:
@@ -219,7 +303,9 @@ class RunStore:
         rows = dict(rows)
         rows["shard"] = np.full(len(rows["trial"]), k, dtype=np.int64)
         rel = f"{SHARDS}/shard_{k:06d}.h5"
-        hdf5.write_shard(self.dir / rel, rows, rollouts, models)
+        if self._weight_vec is None:
+            self._weight_vec = [float(w) for w in self.index()["weights"]]
+        hdf5.write_shard(self.dir / rel, rows, rollouts, models, self._weight_vec)
         n = self._n + len(rows["trial"])
         with self.lock:
             hdf5.append_index(self.index_path, rows, rel, sorted(models), {"n_trials": n, "status": status},
@@ -231,46 +317,76 @@ class RunStore:
         self._index = None
 
     def set_status(self, status: str, **extra: str) -> None:
-        with self.lock:
-            hdf5.set_attrs(self.index_path, {"status": status, "updated": now_iso(), **extra})
-        self._index = None
+        self.update_attrs({"status": status, **extra})
 
     def update_attrs(self, attrs: Mapping[str, Any]) -> None:
         """Set root attributes of the index in one atomic swap (e.g. the config of an extended run)."""
         with self.lock:
-            hdf5.set_attrs(self.index_path, {**attrs, "updated": now_iso()})
+            new = {**attrs, "updated": now_iso()}
+            self._swap_attrs(new)
+            hdf5.set_attrs(self.index_path, new)
         self._index = None
 
     def rebuild_index(self, theta_names: list[str] | None = None, term_names: list[str] | None = None,
-                      weights: Mapping[str, float] | None = None) -> tuple[int, list[str]]:
-        """After a crash: re-create the index from the files on disk, then swap it in.
+                      weights: Mapping[str, float] | None = None,
+                      fallback_attrs: Callable[[], Mapping[str, Any]] | None = None) -> tuple[int, list[str]]:
+        """After a crash or damage: re-create the index from the files on disk, then swap it in.
 
         Temporary files are deleted (their writers are gone: every writer holds the run lock or
         the index lock). The trials come from the shards in order; the first shard that does not
-        read, or whose trials do not continue the sequence (a shard deleted or damaged by hand),
-        is moved with every shard after it into ``quarantine/`` — its trials are then run again
-        by `--resume`, and the move is reported, so it happens once and never silently. Record
-        files (models, selections, evaluations) linked by the old index are kept; an unreadable
-        one is quarantined; one the old index did not link (its writer died before linking it)
-        was never committed and is deleted. The new index is written to a temporary file and only
-        swapped in when complete, so a failure leaves the old one as it was.
+        read or verify (a checksum, a Fletcher-32 filter, cost ≠ Σ w·terms), or whose trials do
+        not continue the sequence (a shard deleted or damaged by hand), is moved with every shard
+        after it into ``quarantine/`` — its trials are then run again by `--resume`, and the move
+        is reported, so it happens once and never silently. Record files (models, selections,
+        evaluations) linked by the old index are kept; an unreadable one is quarantined; one the
+        old index did not link (its writer died before linking it) was never committed and is
+        deleted. The new index is written to a temporary file and only swapped in when complete,
+        so a failure leaves the old one as it was.
 
-        The column names (theta, terms, weights) come from the old index, or from the arguments
-        when its trials table is damaged. Returns (trials recovered, notes for the user).
+        When run.h5 is missing or unreadable its root attributes and column names come from
+        run.json, else (a schema-1 run) the column names from the arguments and the attributes
+        from ``fallback_attrs`` (what `--resume` knows from the config); every readable record
+        file is then linked. When only its trials table is damaged, the attributes and links
+        come from it. Returns (trials recovered, notes for the user).
         """
         notes: list[str] = []
         with self.lock:
+            names: tuple[list[str], list[str], list[float]] | None
+            attrs: dict[str, Any] | None
             try:
                 idx = hdf5.read_index(self.index_path)
                 attrs, old_links = dict(idx["attrs"]), idx["links"]
-                theta_names, term_names = list(idx["theta_names"]), list(idx["term_names"])
-                weights = dict(zip(term_names, map(float, idx["weights"]), strict=True))
+                names = (list(idx["theta_names"]), list(idx["term_names"]), [float(w) for w in idx["weights"]])
             except hdf5.CorruptStore as exc:
-                if theta_names is None or term_names is None or weights is None:
-                    raise _damaged_index(self.dir, str(exc)) from None
-                attrs = hdf5.read_attrs(self.index_path)
-                old_links = hdf5.read_links(self.index_path)
-                notes.append(f"the trials table of run.h5 was damaged ({exc}); rebuilt it from the shards")
+                why = str(exc).removeprefix(f"{self.index_path}: ")
+                try:
+                    attrs = hdf5.read_attrs(self.index_path)
+                    old_links = hdf5.read_links(self.index_path)
+                    names = hdf5.read_names(self.index_path)
+                    source = "the shards"
+                except hdf5.CorruptStore:
+                    attrs, old_links, names = None, None, None
+                side = self.read_sidecar()
+                if side is not None and (attrs is None or names is None):
+                    attrs = attrs if attrs is not None else dict(side["attrs"])
+                    names = names or (list(side["theta_names"]), list(side["term_names"]), list(side["weights"]))
+                    source = "the shards, record files and run.json"
+                if names is None and theta_names is not None and term_names is not None and weights is not None:
+                    names = (list(theta_names), list(term_names), [float(weights[t]) for t in term_names])
+                if attrs is None and fallback_attrs is not None and names is not None:
+                    attrs = dict(fallback_attrs())
+                    source = "the shards, record files and the config (run.json was missing: the provenance is now this command's)"
+                if attrs is None or names is None:
+                    raise UserError("RUN", f"the index {self.index_path} of this run is damaged ({why}) and it has no "
+                                    f"readable {SIDECAR} to rebuild its attributes from (a run started before schema 2)",
+                                    "`varisk run CONFIG --resume` with the run's config rebuilds it from the shards "
+                                    "(its provenance then becomes the resume's)") from None
+                assert attrs is not None
+                what = "was missing" if not self.index_path.exists() else \
+                    f"was damaged ({why})" if old_links is None else f"had a damaged trials table ({why})"
+                notes.append(f"run.h5 {what}; rebuilt it from {source}")
+            theta_names, term_names = names[0], names[1]
+            weights = dict(zip(term_names, names[2], strict=True))
             for folder in (self.dir, self.dir / SHARDS, *(self.dir / sub for sub, *_ in _RECORDS)):
                 for tmp in folder.glob(f"*{TMP_SUFFIX}"):
                     tmp.unlink(missing_ok=True)
@@ -285,8 +401,11 @@ class RunStore:
                 try:
                     rows = hdf5.read_shard_rows(path)
                     models = hdf5.shard_model_trials(path)
+                    problems = hdf5.verify_file(path, names[2])[0]
+                    if problems:
+                        raise hdf5.CorruptStore(problems[0])
                 except hdf5.CorruptStore as exc:
-                    why = f"{path.name} is damaged: it does not read ({str(exc).removeprefix(f'{path}: ')})"
+                    why = f"{path.name} is damaged: it does not read or verify ({str(exc).removeprefix(f'{path}: ')})"
                 else:
                     m = len(rows["trial"])
                     if m == 0 or not np.array_equal(rows["trial"], np.arange(n, n + m)):
@@ -306,12 +425,14 @@ class RunStore:
                 links += [("models", str(t), f"{SHARDS}/{path.name}", f"/models/{t}") for t in models]
                 n += m
             rows_all = {c: np.concatenate([p[c] for p in parts]) for c in parts[0]} if parts else None
+            self._attrs_only = attrs
             steps = self._rebuild_records(old_links, links, notes, to_move)
             links += self._rebuild_pending(n, notes, to_move)
             lost_step = set(self.end_steps()) - set(steps)
-            attrs.update({"n_trials": n, END_STEPS: json.dumps(steps)})
+            attrs.update({"n_trials": n, END_STEPS: json.dumps(steps), "schema_version": SCHEMA_VERSION})
             if to_move or lost_step:
                 attrs["status"] = "running"  # trials or end-of-run steps to do again
+            self._write_sidecar(attrs, names)
             hdf5.write_index(self.index_path, attrs, theta_names, term_names, weights, rows_all, links)
             for p in to_move:
                 self._quarantine(p)
@@ -448,14 +569,22 @@ class RunStore:
         with self.lock:
             self._clean_orphans(MODELS, "models")
             hdf5.write_record(self.dir / rel, "model", snapshot)
-            hdf5.add_link(self.index_path, "models", str(trial), rel, "/model", self._step_attrs(step, trial))
+            self._link(("models", str(trial), rel, "/model"), self._step_attrs(step, trial))
         self._index = None
 
     def mark_step(self, step: str, value: Any) -> None:
         """Record an end-of-run step that stored nothing (e.g. a model that could not be fitted)."""
         with self.lock:
-            hdf5.set_attrs(self.index_path, self._step_attrs(step, value))
+            attrs = self._step_attrs(step, value)
+            self._swap_attrs(attrs)
+            hdf5.set_attrs(self.index_path, attrs)
         self._index = None
+
+    def _link(self, link: hdf5.Link, attrs: Mapping[str, Any]) -> None:
+        """Under the index lock: link a record file (and set ``attrs``, run.json first)."""
+        if attrs:
+            self._swap_attrs(attrs)
+        hdf5.add_link(self.index_path, *link, attrs)
 
     def _step_attrs(self, step: str | None, value: Any) -> dict[str, Any]:
         if step is None:
@@ -494,7 +623,9 @@ class RunStore:
                 rel = f"{MODELS}/model_{d:06d}.h5"
                 hdf5.write_record(self.dir / rel, "model", snap)
                 add.append(("models", str(d), rel, "/model"))
-            hdf5.update_links(self.index_path, add, (), {**attrs, "updated": now_iso()})
+            new = {**attrs, "updated": now_iso()}
+            self._swap_attrs(new)
+            hdf5.update_links(self.index_path, add, (), new)
         self._index = None
 
     def answer_pending(self, record: Mapping[str, Any], series: Mapping[str, np.ndarray],
@@ -505,8 +636,9 @@ class RunStore:
         with self.lock:
             self._clean_pending()
             hdf5.write_record(self.dir / rel, "pending", record, {"series": series})
-            hdf5.update_links(self.index_path, [(PENDING, str(trial), rel, "/pending")], (),
-                              {**attrs, "updated": now_iso()})
+            new = {**attrs, "updated": now_iso()}
+            self._swap_attrs(new)
+            hdf5.update_links(self.index_path, [(PENDING, str(trial), rel, "/pending")], (), new)
         self._index = None
 
     def _drop_answered(self, answered: Sequence[int]) -> None:
@@ -558,7 +690,7 @@ class RunStore:
             sid = self._next_id("selections")
             rel = f"{SELECTIONS}/sel_{sid:06d}.h5"
             hdf5.write_record(self.dir / rel, "selection", {"id": sid, "created": now_iso(), **record})
-            hdf5.add_link(self.index_path, "selections", str(sid), rel, "/selection", self._step_attrs(step, sid))
+            self._link(("selections", str(sid), rel, "/selection"), self._step_attrs(step, sid))
         self._index = None
         return sid
 
@@ -589,9 +721,30 @@ class RunStore:
                 eid = self._next_id("evaluations")
             rel = f"{EVALUATIONS}/eval_{eid:06d}.h5"
             hdf5.write_record(self.dir / rel, "evaluation", {"id": eid, "created": now_iso(), **record}, rollouts)
+            new_attrs = {**self._step_attrs(step, eid), **(attrs or {})}
+            if new_attrs:
+                self._swap_attrs(new_attrs)
             hdf5.update_links(self.index_path, [("evaluations", str(eid), rel, "/evaluation")],
-                              [(PENDING, str(int(t))) for t in answered], {**self._step_attrs(step, eid), **(attrs or {})})
+                              [(PENDING, str(int(t))) for t in answered], new_attrs)
             self._drop_answered(answered)
+        self._index = None
+        return eid
+
+    def start_evaluation(self) -> tuple[int, hdf5.RolloutWriter]:
+        """The next evaluation's id and a writer its rollouts go to as they come (bounded memory).
+        The caller holds the run lock, so the id stays free until `finish_evaluation`."""
+        with self.lock:
+            self._clean_orphans(EVALUATIONS, "evaluations")
+            eid = self._next_id("evaluations")
+        return eid, hdf5.RolloutWriter(self.dir / EVALUATIONS / f"eval_{eid:06d}.h5", "evaluation")
+
+    def finish_evaluation(self, eid: int, writer: hdf5.RolloutWriter, record: Mapping[str, Any],
+                          step: str | None = None) -> int:
+        """Write the evaluation's record next to its rollouts, commit the file and link it."""
+        with self.lock:
+            writer.finish({"id": eid, "created": now_iso(), **record})
+            self._link(("evaluations", str(eid), f"{EVALUATIONS}/eval_{eid:06d}.h5", "/evaluation"),
+                       self._step_attrs(step, eid))
         self._index = None
         return eid
 
@@ -600,6 +753,132 @@ class RunStore:
 
     def evaluation(self, eid: int) -> dict[str, Any]:
         return hdf5.read_group(self.index_path, f"evaluations/{eid}")
+
+
+def verify_run(run_dir: Path) -> tuple[list[str], list[str], int, int]:
+    """Check every file of a run: every dataset read (Fletcher-32), every checksum (row CRCs,
+    sha256s of attributes, run.json), cost == Σ w·terms, and the index against the files — every
+    indexed row equals its shard's, every link resolves, every end-of-run step's record exists.
+
+    Returns (problems, notes, files checked, checksums checked). Problems are damage (a
+    mismatch, a missing or unreadable file); notes are states a writer leaves on the way that the
+    next `--resume` or writer settles (a shard not yet indexed, a record never linked, temporary
+    files, quarantined files).
+    """
+    store = RunStore(run_dir)
+    problems: list[str] = []
+    notes: list[str] = []
+    files = 0
+    checks = 0
+    idx: dict[str, Any] | None = None
+    if not store.index_path.is_file():
+        problems.append(f"{store.index_path} is missing (`varisk repair {run_dir}` rebuilds it)")
+    else:
+        found, n = hdf5.verify_file(store.index_path)
+        files, checks = 1, n
+        problems += found
+        if not found:
+            try:
+                idx = hdf5.read_index(store.index_path)
+            except hdf5.CorruptStore as exc:
+                problems.append(str(exc))
+    side = store.read_sidecar()
+    if side is None:
+        if (run_dir / SIDECAR).exists():
+            problems.append(f"{run_dir / SIDECAR} does not read or its checksum does not match")
+        elif idx is not None and int(idx["attrs"].get("schema_version", 1)) < 2:
+            notes.append(f"a schema-1 run: its files carry no checksums and it has no {SIDECAR} (a `--resume` "
+                         "or `varisk repair` adds both to the files it writes)")
+        else:
+            problems.append(f"{run_dir / SIDECAR} is missing (`varisk repair {run_dir}` writes it again)")
+    else:
+        files, checks = files + 1, checks + 1
+        if idx is not None:
+            differ = sorted(k for k in set(side["attrs"]) | set(idx["attrs"])
+                            if k not in ("n_trials", "updated") and side["attrs"].get(k) != _jsonable(idx["attrs"].get(k)))
+            if differ:
+                problems.append(f"{run_dir / SIDECAR} differs from run.h5's root attributes in {', '.join(differ)}")
+    if idx is None:
+        weights = None if side is None else list(side["weights"])
+    else:
+        weights = [float(w) for w in idx["weights"]]
+    shards = dict(store.shard_paths())
+    for _k, path in sorted(shards.items()):
+        found, n = hdf5.verify_file(path, weights)
+        files, checks = files + 1, checks + n
+        problems += found
+    if idx is not None:
+        rows = idx["trials"]
+        targets = hdf5.read_link_targets(store.index_path) or {}
+        if int(idx["attrs"].get("n_trials", -1)) != len(rows["trial"]):
+            problems.append(f"run.h5 says n_trials={idx['attrs'].get('n_trials')} but holds {len(rows['trial'])} rows")
+        for k in sorted(set(int(x) for x in rows["shard"])):
+            path = run_dir / SHARDS / f"shard_{k:06d}.h5"
+            if k not in shards:
+                problems.append(f"{path.name} is missing (run.h5 indexes trials in it; `--resume` runs them again)")
+                continue
+            try:
+                srows = hdf5.read_shard_rows(path)
+            except hdf5.CorruptStore:
+                continue  # reported by verify_file above
+            mine = np.asarray(rows["shard"]) == k
+            for col in srows:
+                a, b = np.asarray(rows[col])[mine], np.asarray(srows[col])
+                same = a.shape == b.shape and (list(a) == list(b) if a.dtype == object else
+                                               bool(np.array_equal(a, b, equal_nan=a.dtype.kind == "f")))
+                if not same:
+                    problems.append(f"run.h5's trials column {col!r} differs from {path.name}'s")
+                    break
+        indexed = set(int(x) for x in rows["shard"])
+        for k in sorted(set(shards) - indexed):
+            if k > max(indexed, default=-1):
+                notes.append(f"{shards[k].name} is not indexed yet (a run in progress, or `--resume` recovers it)")
+            else:
+                problems.append(f"{shards[k].name} is on disk but run.h5 does not index it")
+        for t, shard in zip(rows["trial"], rows["shard"], strict=True):
+            got = targets.get("rollouts", {}).get(str(int(t)))
+            if got is None or got[0] != f"{SHARDS}/shard_{int(shard):06d}.h5":
+                problems.append(f"run.h5's rollouts/{int(t)} does not link trial {int(t)}'s shard")
+                break
+        seen: set[str] = set()
+        for group in ("models", "selections", "evaluations", PENDING):
+            for key, (rel, _obj) in targets.get(group, {}).items():
+                path = run_dir / rel
+                if not path.is_file():
+                    problems.append(f"run.h5's {group}/{key} links {rel}, which is missing")
+                elif rel not in seen and not rel.startswith(SHARDS):
+                    seen.add(rel)
+                    found, n = hdf5.verify_file(path)
+                    files, checks = files + 1, checks + n
+                    problems += found
+        for sub, _group, _root, _prefix in _RECORDS:
+            for p in sorted((run_dir / sub).glob("*.h5")):
+                if f"{sub}/{p.name}" not in seen:
+                    notes.append(f"{sub}/{p.name} is not linked (never committed: the next writer of {sub}/ deletes it)")
+        group_of = {"model": "models", "final": "selections", "selection": "selections", "evaluation": "evaluations"}
+        for step, value in _steps_of(idx["attrs"]).items():
+            if value != "skipped" and str(value) not in targets.get(group_of.get(step, ""), {}):
+                problems.append(f"the end-of-run step {step!r} names {group_of.get(step)}/{value}, which run.h5 does not link")
+    for p in sorted(run_dir.rglob(f"*{TMP_SUFFIX}")):
+        notes.append(f"{p.relative_to(run_dir)} is a temporary file (a writer in progress, or one killed: the next one deletes it)")
+    if (run_dir / QUARANTINE).is_dir() and any((run_dir / QUARANTINE).iterdir()):
+        notes.append(f"{run_dir / QUARANTINE} holds {len(list((run_dir / QUARANTINE).iterdir()))} file(s) moved aside by a repair")
+    return problems, notes, files, checks
+
+
+def _check_version(path: Path, attrs: Mapping[str, Any]) -> None:
+    if attrs.get("schema") != SCHEMA_NAME:
+        raise _not_a_run(path, "run.h5 was not written by varisk")
+    version = attrs.get("schema_version")
+    try:
+        version_ok = float(version) == int(version)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        version_ok = False
+    if not version_ok:
+        raise _not_a_run(path, f"its schema_version {version!r} is not a whole number")
+    if int(version) > SCHEMA_VERSION:  # type: ignore[arg-type]
+        raise UserError("RUN", f"{path} uses run-store schema {version}, newer than this varisk ({SCHEMA_VERSION})",
+                        "upgrade varisk to read it")
 
 
 def _steps_of(attrs: Mapping[str, Any]) -> dict[str, Any]:
@@ -612,3 +891,25 @@ def _steps_of(attrs: Mapping[str, Any]) -> dict[str, Any]:
 
 def is_run(path: Path) -> bool:
     return (path / INDEX).is_file()
+
+
+#: The entries of a run folder that belong to the store (an output path must not replace them).
+_STORE_ENTRIES = (INDEX, SIDECAR, SHARDS, SELECTIONS, EVALUATIONS, MODELS, PENDING, QUARANTINE, ".lock", INDEX_LOCK)
+
+
+def check_output_path(path: Path, field: str) -> None:
+    """Refuse an output file that would replace or sit among a run's own store files (run.h5,
+    run.json, shards/, selections/, ...): writing there, even with --force, destroys the run."""
+    target = Path(os.path.abspath(path))
+    for folder in target.parents:
+        if (folder / INDEX).is_file() or (folder / SIDECAR).is_file():
+            first = target.relative_to(folder).parts[0]
+            if first in _STORE_ENTRIES or first.removesuffix(TMP_SUFFIX) in _STORE_ENTRIES:
+                raise UserError(field, f"{path} is part of the run store of {folder} (writing it would destroy the run)",
+                                f"write it outside the run, or under {folder / 'report'}", str(path))
+            return
+
+
+def is_damaged_run(path: Path) -> bool:
+    """A run folder without a run.h5 that `varisk repair` or `--resume` can rebuild one for."""
+    return path.is_dir() and not is_run(path) and RunStore(path).repairable()

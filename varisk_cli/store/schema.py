@@ -23,12 +23,21 @@
     <run>/.lock                       run lock (flock): pid, host, time, command of the one writer
     <run>/.index.lock                 index lock (flock), held around each change of run.h5
     <run>/quarantine/                 damaged shards and record files moved aside by `--resume`
+    <run>/run.json                    copy of run.h5's root attributes and column names, written
+                                      before each change of them (what a lost run.h5 is rebuilt from)
+
+Checksums (schema 2): every numeric dataset has HDF5's Fletcher-32 filter (any HDF5 reader
+refuses a flipped bit in it); every trials table has a CRC-32 per row (``trials/crc32``, over
+every column, strings included); run.h5's root attributes, shards' and record files' groups of
+attributes carry a sha256 (attribute ``sha256``). varisk checks them on every read.
 """
 
 from __future__ import annotations
 
 SCHEMA_NAME = "varisk-run"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: The oldest schema this varisk reads (schema 1 runs carry no checksums: read, not verified).
+OLDEST_SCHEMA = 1
 INDEX = "run.h5"
 SHARDS = "shards"
 SELECTIONS = "selections"
@@ -39,6 +48,11 @@ LOCK = ".lock"
 INDEX_LOCK = ".index.lock"
 QUARANTINE = "quarantine"
 TMP_SUFFIX = ".tmp"
+SIDECAR = "run.json"
+#: Attribute holding a group's sha256 (its attributes and direct datasets).
+DIGEST = "sha256"
+#: Dataset of a trials table holding one CRC-32 per row.
+ROW_CRC = "crc32"
 #: Root attribute holding the end-of-run steps done so far (JSON: step -> id or "skipped").
 END_STEPS = "end_steps"
 
