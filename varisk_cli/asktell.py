@@ -601,7 +601,7 @@ def request_evaluation(run: ExternalRun, *, sid: int | None = None, thetas: np.n
                        step: str = "") -> tuple[int, list[int]]:
     """Pending evaluation rollouts of a selection's policies (or of ``thetas`` (P, D)), ``repeats``
     each, with the seeds `varisk evaluate` would use; returns (evaluation id, trial ids)."""
-    from varisk_cli.offline import check_thetas, evaluation_seeds, selection_policies
+    from varisk_cli.offline import END_EVALUATION_KEY, check_thetas, evaluation_seeds, selection_policies
     from varisk_cli.store.run import now_iso
 
     store = run.store
@@ -617,7 +617,8 @@ def request_evaluation(run: ExternalRun, *, sid: int | None = None, thetas: np.n
         crit, kappas = [], np.full(len(thetas), np.nan)
     eid = max([*store.evaluation_ids(), *(int(r["evaluation"]) for r in records.values() if "evaluation" in r)],
               default=-1) + 1
-    seeds = evaluation_seeds(run.cfg.seed, eid, len(thetas), repeats)
+    # an end-of-run evaluation's seeds are those of evaluation 0, as the runner's (offline.END_EVALUATION_KEY)
+    seeds = evaluation_seeds(run.cfg.seed, END_EVALUATION_KEY if step else eid, len(thetas), repeats)
     first = run.next_id(records)
     stamp = now_iso()
     recs = []

@@ -95,8 +95,7 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
     if local and center is None:
         center = final_rssgd_policy(store)
     snap = None if (full_w or local) else store.latest_snapshot()
-    sid_next = len(store.selection_ids())
-    rng = selection_rng(cfg.seed if seed is None else seed, sid_next)
+    rng = selection_rng(cfg.seed if seed is None else seed, _selection_key(store, step))
     selections = reselect(history, policy, model_settings=settings, snapshot=None if snap is None else snap[1],
                           criterion=criterion, kappas=list(kappas), weights=full_w, local=local, center=center,
                           radius=radius, starts=starts, rng=rng, alpha=alpha, spread=spread, widen=widen)
@@ -125,6 +124,22 @@ def reselect_run(store: RunStore, *, kappas: Sequence[float], criterion: str = "
 
 #: What an evaluation's progress counts (its messages start with it): rollouts, not trials.
 EVAL_UNIT = "evaluation rollouts"
+
+
+def _selection_key(store: RunStore, step: str | None) -> int:
+    """The spawn key of a selection's multi-start rng. An end-of-run step's comes from the run's
+    own steps alone — the number of selections an undisturbed run has stored before it (the
+    ``final`` pick, when there is one) — so a `varisk reselect` during the run, or before a
+    `--resume`, cannot move it; a user's reselect takes the next id, as it always did."""
+    if step is not None:
+        return 1 if isinstance(store.end_steps().get("final"), int) else 0
+    return len(store.selection_ids())
+
+
+#: The evaluation id whose seeds an end-of-run evaluation uses: an undisturbed run's first (and
+#: only) evaluation, whatever `varisk evaluate` stored before a `--resume` finished it.
+END_EVALUATION_KEY = 0
+
 #: Rollouts per batch of an evaluation: the unit after which Ctrl-C stops and progress moves.
 EVAL_BATCH = 16
 
@@ -138,29 +153,46 @@ def evaluate_thetas(store: RunStore, thetas: np.ndarray, labels: list[str], *, r
     Costs, means, sds and tests are under ``weights`` (a full weight vector, see `check_weights`;
     default the run's own), stored with the evaluation; the rollouts' terms are stored as they are.
 
-    The caller holds the run lock (the evaluation id, from which the rollout seeds derive, must
-    not change before it is stored). Rollouts run in batches of ``EVAL_BATCH`` (at least one per
-    worker); after each batch ``progress(done, total, msg)`` is called and then ``check()``, which
-    may raise KeyboardInterrupt to stop — nothing is stored then, and a rerun gives the same result.
+    The caller holds the run lock (the evaluation id, from which a user's evaluation's rollout
+    seeds derive, must not change before it is stored; an end-of-run ``step`` uses the seeds of
+    evaluation `END_EVALUATION_KEY`, so an earlier `varisk evaluate` cannot move them). Rollouts
+    run in batches of ``EVAL_BATCH`` (at least one per worker); each batch's series are written to
+    the evaluation's temporary file at once, so memory holds one batch of series plus a few
+    scalars per rollout. After each batch ``progress(done, total, msg)`` is called and then
+    ``check()``, which may raise KeyboardInterrupt to stop — the temporary file is deleted then,
+    nothing is stored, and a rerun gives the same result.
     """
     cfg = stored_config(store)
     spec = spec or task_spec(cfg)
     check_thetas(store, thetas)
     root = cfg.seed if seed is None else seed
     store.index(refresh=True)  # the run lock is held now: what another writer stored before counts
-    eid = store.next_evaluation_id()
-    seeds = evaluation_seeds(root, eid, len(thetas), repeats)
+    n_pol = len(thetas)
+    eid, writer = store.start_evaluation()
+    seeds = evaluation_seeds(root, END_EVALUATION_KEY if step is not None else eid, n_pol, repeats)
     batch = np.repeat(np.asarray(thetas, dtype=float), repeats, axis=0)
     size = max(EVAL_BATCH, int(getattr(executor, "workers", 1)))
-    rollouts: list[Rollout] = []
-    for start in range(0, len(seeds), size):
-        rollouts += executor.map(spec, batch[start:start + size], seeds[start:start + size])
-        if progress:
-            progress(len(rollouts), len(seeds), f"{EVAL_UNIT} ({len(thetas)} policies)")
-        if check:
-            check()
-    record, series = evaluation_record(store, thetas, labels, repeats, rollouts, seeds, selection, weights)
-    return store.add_evaluation(record, series if cfg.output.series else {}, step=step)
+    # per rollout only its terms and flag stay in memory; its series go to the file batch by batch
+    terms = np.empty((len(seeds), len(store.term_names)))
+    failed = np.zeros(len(seeds), dtype=bool)
+    try:
+        for start in range(0, len(seeds), size):
+            chunk = executor.map(spec, batch[start:start + size], seeds[start:start + size])
+            for i, r in enumerate(chunk, start):
+                terms[i] = [r.terms.get(t, math.nan) for t in store.term_names]
+                failed[i] = r.failed
+                if cfg.output.series:
+                    writer.add(f"{i // repeats}/{i % repeats}", r.series)
+            del chunk
+            if progress:
+                progress(min(start + size, len(seeds)), len(seeds), f"{EVAL_UNIT} ({n_pol} policies)")
+            if check:
+                check()
+        record = evaluation_summary(store, thetas, labels, repeats, terms, failed, seeds, selection, weights)
+        return store.finish_evaluation(eid, writer, record, step=step)
+    except BaseException:
+        writer.abort()
+        raise
 
 
 def check_thetas(store: RunStore, thetas: np.ndarray) -> None:
@@ -180,25 +212,38 @@ def evaluation_record(store: RunStore, thetas: np.ndarray, labels: list[str], re
                       ) -> tuple[dict[str, Any], dict[str, dict[str, np.ndarray]]]:
     """The stored record of an evaluation (per-policy costs, terms, stats, Welch and F tests) and its
     rollouts' series keyed ``p/j``, from the rollouts in `evaluation_seeds` order."""
+    terms = np.array([[r.terms.get(t, math.nan) for t in store.term_names] for r in rollouts]).reshape(len(rollouts), -1)
+    failed = np.array([r.failed for r in rollouts], dtype=bool)
+    record = evaluation_summary(store, thetas, labels, repeats, terms, failed, seeds, selection, weights)
+    series = {f"{p}/{j}": rollouts[p * repeats + j].series for p in range(len(thetas)) for j in range(repeats)}
+    return record, series
+
+
+def evaluation_summary(store: RunStore, thetas: np.ndarray, labels: list[str], repeats: int, terms: np.ndarray,
+                       failed: np.ndarray, seeds: Sequence[int], selection: int | None,
+                       weights: Mapping[str, float] | None) -> dict[str, Any]:
+    """The stored record of an evaluation from its rollouts' term integrals ``terms`` (P·repeats, K)
+    and failure flags (P·repeats,), in `evaluation_seeds` order: per-policy costs under ``weights``
+    (default the run's), terms, stats, Welch and F tests."""
     from varisk_cli.evaluation import compare
 
     weights = dict(weights) if weights else store.weights
-    costs = np.array([total_cost(r.terms, weights) for r in rollouts]).reshape(len(thetas), repeats)
-    failed = np.array([r.failed for r in rollouts], dtype=bool).reshape(len(thetas), repeats)
-    terms = np.array([[r.terms.get(t, math.nan) for t in store.term_names] for r in rollouts]).reshape(len(thetas), repeats, -1)
+    n_pol = len(thetas)
+    costs = np.array([total_cost(dict(zip(store.term_names, row, strict=True)), weights) for row in terms]).reshape(n_pol, repeats)
+    failed = np.asarray(failed, dtype=bool).reshape(n_pol, repeats)
     summaries, pairs = compare(dict(zip(labels, costs, strict=True)), dict(zip(labels, failed, strict=True)))
-    record: dict[str, Any] = {
+    return {
         "labels": json.dumps(labels), "selection": -1 if selection is None else int(selection), "repeats": repeats,
-        "theta": np.asarray(thetas, dtype=float), "costs": costs, "failed": failed.astype(np.uint8), "terms": terms,
-        "term_names": json.dumps(store.term_names), "weights": json.dumps(weights), "seeds": np.array(seeds, dtype=np.uint64).reshape(len(thetas), repeats),
+        "theta": np.asarray(thetas, dtype=float), "costs": costs, "failed": failed.astype(np.uint8),
+        "terms": np.asarray(terms, dtype=float).reshape(n_pol, repeats, -1),
+        "term_names": json.dumps(store.term_names), "weights": json.dumps(weights),
+        "seeds": np.array(seeds, dtype=np.uint64).reshape(n_pol, repeats),
         "mean": np.array([s.mean for s in summaries]), "sd": np.array([s.sd for s in summaries]),
         "n_failed": np.array([s.n_failed for s in summaries]),
         "tests": json.dumps([{"a": c.a, "b": c.b, "welch_t": c.welch.statistic, "welch_df": c.welch.df,
                               "welch_p": c.welch.p_value, "f": c.f.statistic, "f_df1": c.f.df, "f_df2": c.f.df2,
                               "f_p": c.f.p_value} for c in pairs]),
     }
-    series = {f"{p}/{j}": rollouts[p * repeats + j].series for p in range(len(thetas)) for j in range(repeats)}
-    return record, series
 
 
 def selection_policies(store: RunStore, sid: int, weights: Mapping[str, float] | None = None

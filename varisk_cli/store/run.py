@@ -703,12 +703,6 @@ class RunStore:
             raise UserError("--selection", f"run has no selection {sid}", f"known selections: {known}", sid)
         return hdf5.read_group(self.index_path, f"selections/{sid}")
 
-    def next_evaluation_id(self) -> int:
-        """The id the next evaluation will get (its rollout seeds derive from it); evaluations are
-        written under the run lock, so it does not change until that one is stored."""
-        ids = self.evaluation_ids()
-        return max(ids) + 1 if ids else 0
-
     def add_evaluation(self, record: Mapping[str, Any], rollouts: Mapping[str, Mapping[str, np.ndarray]],
                        step: str | None = None, eid: int | None = None, answered: Sequence[int] = (),
                        attrs: Mapping[str, Any] | None = None) -> int:
