@@ -59,6 +59,7 @@ class _Sink(io.RawIOBase):
 
     def __init__(self, path: Path, mode: str) -> None:
         super().__init__()
+        self.path = path
         self._fh: io.BufferedRandom = open(path, mode)  # type: ignore[assignment]  # closed in close()
         self.error: OSError | None = None
 
