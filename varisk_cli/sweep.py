@@ -22,6 +22,9 @@ from typing import Any
 from varisk_cli.errors import UserError
 
 SWEEP_FILE = "sweep.json"
+#: Members a sweep may have unless ``--max-members`` raises it: each member is a run folder and a
+#: config in memory, so a typo (``seed=0:100000000``) must be refused before anything is built.
+MAX_MEMBERS = 1000
 SWEEP_SCHEMA = "varisk-sweep"
 SWEEP_VERSION = 1
 
@@ -69,8 +72,33 @@ def split_choices(raw: str) -> list[str]:
     return [c.strip() for c in out] if len(out) > 1 else [raw]
 
 
-def axes(overrides: Sequence[str]) -> tuple[list[str], list[tuple[str, list[str]]]]:
-    """Split overrides into fixed ones (``key=value``) and sweep axes ``(key, choices)``."""
+def count_choices(raw: str) -> int:
+    """How many choices `split_choices` would return, without building them (a range's length is
+    arithmetic, so ``0:100000000`` costs nothing)."""
+    m = _RANGE_RE.match(raw.strip())
+    if m:
+        start, stop, step = int(m.group(1)), int(m.group(2)), int(m.group(3) or 1)
+        return len(range(start, stop, step)) if step else 0
+    return len(split_choices(raw))
+
+
+def check_size(overrides: Sequence[str], max_members: int = MAX_MEMBERS) -> int:
+    """The number of members the overrides sweep, refused above ``max_members`` before any
+    choice list is built."""
+    total = 1
+    for item in overrides:
+        if "=" in item:
+            total *= max(1, count_choices(item.split("=", 1)[1]))
+    if total > max_members:
+        raise UserError("-m", f"the sweep has {total:,} members, more than the limit of {max_members:,} (each is a run)",
+                        f"narrow the ranges, or raise the limit with --max-members {total}", " ".join(overrides))
+    return total
+
+
+def axes(overrides: Sequence[str], max_members: int = MAX_MEMBERS) -> tuple[list[str], list[tuple[str, list[str]]]]:
+    """Split overrides into fixed ones (``key=value``) and sweep axes ``(key, choices)`` (at most
+    ``max_members`` members in all, counted before any choice is built)."""
+    check_size(overrides, max_members)
     fixed: list[str] = []
     found: list[tuple[str, list[str]]] = []
     for item in overrides:
@@ -122,13 +150,14 @@ def render_name(template: str, name: str, values: dict[str, str]) -> str:
     return out
 
 
-def members(name: str, overrides: Sequence[str], template: str | None = None) -> tuple[list[Member], list[tuple[str, list[str]]]]:
+def members(name: str, overrides: Sequence[str], template: str | None = None,
+            max_members: int = MAX_MEMBERS) -> tuple[list[Member], list[tuple[str, list[str]]]]:
     """The sweep's members in product order (the last axis varies fastest) and its axes.
 
     ``name`` is the config's name after the fixed overrides. Raises UserError when there is no
     axis, or when two members would get the same name.
     """
-    fixed, found = axes(overrides)
+    fixed, found = axes(overrides, max_members)
     if not found:
         raise UserError("-m", "-m needs at least one override with several values",
                         "e.g. varisk run CFG -m seed=0:5 or algorithm.model.kind=gp,vhgp")

@@ -120,3 +120,27 @@ def test_report_of_a_sweep_aggregates_seeds(swept: Path) -> None:
     assert picks[1.0]["rollouts"] == 12
     html = Path(rep["html"]).read_text()
     assert "across seeds" in html and Path(rep["html"]).parent == swept / "report"
+
+
+def test_a_huge_sweep_is_refused_before_any_member_is_built(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """10⁸ members (issue 26, item 5): counted arithmetically and refused with exit 2 before a
+    single choice list, config or folder is made."""
+    built: list[str] = []
+    real = sweep.split_choices
+
+    def spy(raw: str) -> list[str]:
+        built.append(raw)
+        return real(raw)
+
+    monkeypatch.setattr(sweep, "split_choices", spy)
+    cfg = write_config(tmp_path)
+    for args in (["seed=0:100000000"], ["seed=0:3000", "algorithm.phases.0.trials=1:3000"]):
+        res = runner.invoke(app, ["run", str(cfg), "-m", *args])
+        assert res.exit_code == 2 and "more than the limit of 1,000" in res.output and "--max-members" in res.output, res.output
+    assert not any(":" in raw for raw in built), built  # no range was expanded
+    assert not (tmp_path / "results").exists()
+    assert sweep.check_size(["seed=0:100000000"], max_members=10**8) == 10**8
+    res = runner.invoke(app, ["run", str(cfg), "-m", "seed=0:3", "--max-members", "2"])
+    assert res.exit_code == 2 and "3 members" in res.output, res.output
+    res = runner.invoke(app, ["run", str(cfg), "-q", "-m", "seed=0:3", "--max-members", "3"])
+    assert res.exit_code == 0, res.output

@@ -28,6 +28,7 @@ def command(
     out: Annotated[Path | None, typer.Option("--out", help="Run folder (default: output.dir/name); with -m, the sweep folder.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
     wait: Annotated[float, typer.Option("--wait", min=0, help="Seconds to wait for another writer of the run to finish.")] = 0.0,
+    max_members: Annotated[int, typer.Option("--max-members", min=1, help="With -m: the most members a sweep may have (default 1000).")] = 1000,
     from_: Annotated[str | None, typer.Option("--from", help="Start from a policy another run selected: RUN:SELECTION[:ROW] (sets algorithm.start; rssgd, cmaes).")] = None,
 ) -> None:
     """Run the experiment of CONFIG; every rollout is stored in the run folder's HDF5 files."""
@@ -48,14 +49,15 @@ def command(
     resume_cmd = shlex.join(["varisk", "run", str(config), *given, *_options(workers, executor, address, seed, out),
                              *(["-m"] if multirun else []), *(["--name-template", name_template] if name_template else []),
                              *(["--sweep-name", sweep_name] if sweep_name else []),
-                             *(["--wait", f"{wait:g}"] if wait else []), *(["--from", from_] if from_ else []), "--resume"])
+                             *(["--wait", f"{wait:g}"] if wait else []), *(["--from", from_] if from_ else []),
+                             *(["--max-members", str(max_members)] if max_members != 1000 else []), "--resume"])
     if not multirun and (name_template or sweep_name):
         raise UserError("--name-template/--sweep-name", "these options name the members of a sweep", "add -m, or drop them")
     if multirun and from_:
         raise UserError("--from", "a sweep cannot start from a stored selection", "set algorithm.start in the config instead")
     try:
         if multirun:
-            _sweep(config, extra, name_template, sweep_name, resume, force, out, quiet, wait)
+            _sweep(config, extra, name_template, sweep_name, resume, force, out, quiet, wait, max_members)
         else:
             _single(config, extra, resume, force, out, quiet, wait, from_)
     except KeyboardInterrupt:
@@ -120,7 +122,7 @@ def _done(result: Any, resume: bool, hint: bool = True) -> None:
 
 
 def _sweep(config: Path, extra: list[str], template: str | None, sweep_name: str | None, resume: bool, force: bool,
-           out: Path | None, quiet: bool, wait: float) -> None:
+           out: Path | None, quiet: bool, wait: float, max_members: int = 1000) -> None:
     """Validate every member first (nothing is written when one is wrong), record the sweep, then
     run the members one after another, each through its configured executor."""
     from varisk_cli import sweep
@@ -130,9 +132,9 @@ def _sweep(config: Path, extra: list[str], template: str | None, sweep_name: str
     from varisk_cli.runner import check_target, execute
     from varisk_cli.store.run import is_run
 
-    fixed, found = sweep.axes(extra)
+    fixed, found = sweep.axes(extra, max_members)  # counts the members before building any
     base = load_config(config, fixed)
-    members, found = sweep.members(base.name, extra, template)
+    members, found = sweep.members(base.name, extra, template, max_members)
     if sweep_name is not None and not slug_ok(sweep_name):
         raise UserError("--sweep-name", "a sweep name may hold letters, digits and _ . - only", "e.g. --sweep-name pendulum-seeds", sweep_name)
     folder = out or Path(base.output.dir) / (sweep_name or f"{base.name}-sweep")
