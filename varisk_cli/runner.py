@@ -233,7 +233,7 @@ def _check_batch_extension(old: dict[str, Any]) -> None:
 
 def _first_difference(a: Any, b: Any, path: str = "") -> str:
     if isinstance(a, dict) and isinstance(b, dict):
-        for k in sorted(set(a) | set(b)):
+        for k in [*a, *(k for k in b if k not in a)]:  # the config's own order: task before algorithm
             if a.get(k) != b.get(k):
                 return _first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else k)
     if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):

@@ -236,3 +236,15 @@ def test_an_old_schema_1_run_still_reads(reference: tuple[Path, dict], tmp_path:
     assert code == 0 and "schema-1 run" in out, out
     with pytest.raises(UserError):
         RunStore.open(run / "nope")
+
+
+def test_a_deleted_last_shard_or_evaluation_is_redone_with_a_note(reference: tuple[Path, dict], tmp_path: Path) -> None:
+    run, cfg = _copy(reference, tmp_path)
+    (run / "shards" / "shard_000002.h5").unlink()
+    (run / "evaluations" / "eval_000000.h5").unlink()
+    notes: list[str] = []
+    execute(cfg, run, resume=True, note=notes.append)
+    assert any("shards hold 4" in n and "trials 4 to 5 will be run again" in n for n in notes), notes
+    assert any("eval_000000.h5 is missing" in n for n in notes), notes
+    assert store_snapshot(run)["trials"] == reference[1]["trials"]
+    assert store_snapshot(run)["evaluations"] == reference[1]["evaluations"]

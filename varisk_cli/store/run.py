@@ -425,6 +425,10 @@ class RunStore:
                 links += [("models", str(t), f"{SHARDS}/{path.name}", f"/models/{t}") for t in models]
                 n += m
             rows_all = {c: np.concatenate([p[c] for p in parts]) for c in parts[0]} if parts else None
+            indexed = len((old_links or {}).get("rollouts", []))
+            if n < indexed and not to_move:  # e.g. the last shard deleted: say so before running them again
+                notes.append(f"run.h5 indexed {indexed} trials but the shards hold {n}: a shard file is missing; "
+                             f"trials {n} to {indexed - 1} will be run again")
             self._attrs_only = attrs
             steps = self._rebuild_records(old_links, links, notes, to_move)
             links += self._rebuild_pending(n, notes, to_move)
@@ -444,10 +448,14 @@ class RunStore:
         """Links of the record files to keep (appended to ``links``); returns the end-step markers
         whose records survived."""
         kept: dict[str, set[str]] = {}
-        for sub, group, root, _prefix in _RECORDS:
+        for sub, group, root, prefix in _RECORDS:
             kept[group] = set()
             linked = set((old_links or {}).get(group, []))
             from_shards = {key for g, key, _rel, _obj in links if g == group}
+            on_disk = {p.stem.split("_")[-1].lstrip("0") or "0" for p in (self.dir / sub).glob("*.h5")}
+            for key in sorted(linked - on_disk - from_shards, key=_natural_key):
+                notes.append(f"{sub}/{prefix}_{int(key):06d}.h5 is missing (run.h5 linked it as {group}/{key}): its "
+                             "record is lost, and an end-of-run step it held is done again")
             for p in sorted((self.dir / sub).glob("*.h5")):
                 key = p.stem.split("_")[-1].lstrip("0") or "0"
                 if key in from_shards:
@@ -858,6 +866,10 @@ def verify_run(run_dir: Path) -> tuple[list[str], list[str], int, int]:
     if (run_dir / QUARANTINE).is_dir() and any((run_dir / QUARANTINE).iterdir()):
         notes.append(f"{run_dir / QUARANTINE} holds {len(list((run_dir / QUARANTINE).iterdir()))} file(s) moved aside by a repair")
     return problems, notes, files, checks
+
+
+def _natural_key(key: str) -> tuple[int, str]:
+    return (int(key), "") if key.isdigit() else (1 << 62, key)
 
 
 def _check_version(path: Path, attrs: Mapping[str, Any]) -> None:
