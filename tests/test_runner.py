@@ -15,6 +15,7 @@ from varisk_cli.executors import ProcessExecutor, SerialExecutor
 from varisk_cli.runner import execute, run_dir_for
 from varisk_cli.seeding import rng_from_seed
 from varisk_cli.store.run import RunStore
+from varisk_cli.store.schema import SCHEMA_VERSION
 
 from helpers import assert_same_table, trials_table, write_config
 
@@ -24,7 +25,7 @@ def test_run_stores_every_rollout_readable_with_plain_h5py(tmp_path: Path) -> No
     res = execute(cfg, run_dir_for(cfg))
     assert res.n_trials == 6
     with h5py.File(res.run_dir / "run.h5", "r") as f:
-        assert f.attrs["schema"] == "varisk-run" and f.attrs["schema_version"] == 1
+        assert f.attrs["schema"] == "varisk-run" and f.attrs["schema_version"] == SCHEMA_VERSION
         assert f.attrs["status"] == "complete" and "git_commit" in json.loads(f.attrs["provenance"])
         assert f["trials/theta"].shape == (6, 1) and list(f["trials/terms"].attrs["names"]) == ["cost"]
         assert sorted(f["rollouts"], key=int) == [str(i) for i in range(6)]
@@ -95,7 +96,8 @@ def test_resume_after_losing_the_last_shards_gives_the_same_table(tmp_path: Path
     for p in shards[3:]:  # a crash in the middle of the first phase's batch
         p.unlink()
     (run / "shards" / "shard_000009.h5.tmp").write_bytes(b"half-written")
-    assert RunStore.open(run).rebuild_index() == (6, [])
+    n, notes = RunStore.open(run).rebuild_index()  # deleted last shards: said, then run again (issue 26)
+    assert n == 6 and len(notes) == 1 and "the shards hold 6" in notes[0] and "trials 6 to 11 will be run again" in notes[0]
     execute(cfg, run, resume=True)
     assert_same_table(full, trials_table(run))
     assert not list((run / "shards").glob("*.tmp"))

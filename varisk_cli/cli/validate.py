@@ -25,7 +25,8 @@ def command(
     if cfg.task.name == "external":
         note("task `external`: varisk does not run these trials; `varisk ask CONFIG` hands out each trial and "
              "`varisk tell RUN TRIAL --term NAME=VALUE ...` records it (`varisk run` refuses this config)")
-    note(store_size(cfg))
+    if not as_json:
+        note(store_size(cfg))
     if as_json:
         print_json(cfg.to_dict())
     else:
