@@ -213,9 +213,12 @@ class ExperimentConfig(_Strict):
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
 
     def comparable(self) -> dict[str, Any]:
-        """The part of the config that must match for `--resume` (the executor may change)."""
+        """The part of the config that must match for `--resume`: the executor may change, and so
+        may ``output.dir`` (where the run lives does not change what it computes: a moved run is
+        resumed with ``output.dir=NEW`` or ``--out``)."""
         d = self.to_dict()
         d.pop("executor", None)
+        d.get("output", {}).pop("dir", None)
         return d
 
 

@@ -248,3 +248,11 @@ def test_a_deleted_last_shard_or_evaluation_is_redone_with_a_note(reference: tup
     assert any("eval_000000.h5 is missing" in n for n in notes), notes
     assert store_snapshot(run)["trials"] == reference[1]["trials"]
     assert store_snapshot(run)["evaluations"] == reference[1]["evaluations"]
+
+
+def test_a_moved_run_resumes_with_its_new_output_dir(reference: tuple[Path, dict], tmp_path: Path) -> None:
+    moved = tmp_path / "elsewhere" / "ck"
+    shutil.copytree(reference[0], moved)
+    cfg = load_config(_config(reference[0].parent.parent), [f"output.dir={tmp_path / 'elsewhere'}"])
+    execute(cfg, moved, resume=True)
+    assert store_snapshot(moved) == reference[1]
