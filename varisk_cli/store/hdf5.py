@@ -48,6 +48,13 @@ LINK_GROUPS = ("rollouts", "models", "selections", "evaluations", "pending")
 H5_ERRORS = (OSError, KeyError, ValueError, TypeError, RuntimeError)
 
 
+#: HDF5 file format: 1.10's (read by HDF5 >= 1.10, 2017). Its single-chunk index makes a small
+#: chunked dataset — and Fletcher-32 needs chunks — no larger than a contiguous one (with 1.8's
+#: B-tree index a pendulum rollout's 5 series took 27 KB instead of 16.5), and its object headers
+#: carry their own checksums.
+LIBVER = ("v110", "latest")
+
+
 class CorruptStore(Exception):
     """A file that is not a readable varisk HDF5 file, or whose checksums do not match."""
 
@@ -129,7 +136,7 @@ def _writing(tmp: Path, mode: str = "w") -> Iterator[h5py.File]:
     sink = _Sink(tmp, "wb+" if mode == "w" else "rb+")
     try:
         try:
-            with h5py.File(sink, mode) as f:
+            with h5py.File(sink, mode, libver=LIBVER) as f:
                 yield f
         finally:
             sink.close()
