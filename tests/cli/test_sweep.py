@@ -144,3 +144,17 @@ def test_a_huge_sweep_is_refused_before_any_member_is_built(tmp_path: Path, monk
     assert res.exit_code == 2 and "3 members" in res.output, res.output
     res = runner.invoke(app, ["run", str(cfg), "-q", "-m", "seed=0:3", "--max-members", "3"])
     assert res.exit_code == 0, res.output
+
+
+def test_resume_gives_a_sweep_more_members_and_more_trials(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path)
+    assert runner.invoke(app, ["run", str(cfg), "-q", "-m", "seed=0:2"]).exit_code == 0
+    folder = tmp_path / "results" / "t-sweep"
+    res = runner.invoke(app, ["run", str(cfg), "-q", "-m", "seed=0:3"])
+    assert res.exit_code == 2 and "--resume to extend it" in res.output, res.output
+    res = runner.invoke(app, ["run", str(cfg), "-q", "-m", "seed=0:3", "--resume"])
+    assert res.exit_code == 0, res.output
+    assert [m["name"] for m in sweep.read_record(folder)["members"]] == ["t-seed0", "t-seed1", "t-seed2"]
+    res = runner.invoke(app, ["run", str(cfg), "-q", "-m", "seed=0:3", "algorithm.phases.0.trials=8", "--resume"])
+    assert res.exit_code == 0, res.output
+    assert [RunStore.open(folder / f"t-seed{s}").n_trials for s in range(3)] == [8, 8, 8]

@@ -143,9 +143,13 @@ def _sweep(config: Path, extra: list[str], template: str | None, sweep_name: str
                         fixed=fixed, found=found, members_=members)
     if sweep.is_sweep(folder):
         old = sweep.read_record(folder)
-        if [m["overrides"] for m in old["members"]] != [m["overrides"] for m in data["members"]] and not force:
+        # --resume may give a sweep more members (every old one kept, by name) or more trials in the
+        # last phase (each member is then extended, as a run's --resume extends it)
+        grows = resume and {m["name"] for m in old["members"]} <= {m.name for m in members}
+        if [m["overrides"] for m in old["members"]] != [m["overrides"] for m in data["members"]] and not force and not grows:
             raise UserError("-m", f"{folder} holds a sweep with other members",
-                            "give --sweep-name for a new sweep, or --force to replace the members it shares with this one")
+                            "give --sweep-name for a new sweep, --resume to extend it (every member it has kept, by "
+                            "name), or --force to replace the members it shares with this one")
     elif folder.exists() and any(folder.iterdir()) and not force:
         raise UserError("--sweep-name", f"{folder} already exists and is not a sweep folder", "give another --sweep-name or --out")
     # with --resume, a member the interrupted sweep had not reached yet starts from scratch
