@@ -7,6 +7,10 @@ Prints one JSON line: repeats, peak RSS (MiB, ru_maxrss) before and after the ev
 evaluation file's size, CPU seconds.
 
     OMP_NUM_THREADS=1 nice -n 10 python experiments/bench_eval_memory.py --repeats 100000
+
+Measured (2 shared cores): 100 000 repeats → peak RSS 242 MiB (190 MiB before the evaluation:
+the imports and the tiny run), a 1.42 GiB file, 202 s CPU. 10 000 repeats: 228 MiB here, 341 MiB
+with the code before (all rollouts held), which grows ~15 KB per rollout.
 """
 
 from __future__ import annotations
