@@ -137,6 +137,31 @@ def test_pending_trials_are_fantasies_of_a_later_decision(tmp_path: Path) -> Non
     assert store.pending(4)["batch_size"] == 1
 
 
+def _spread(trials: list[dict[str, Any]]) -> float:
+    """The smallest distance between two trials' θ (max over parameters)."""
+    th = np.array([list(t["theta"].values()) for t in trials])
+    return float(min(np.abs(th[i] - th[j]).max() for i in range(len(th)) for j in range(i)))
+
+
+def test_ask_n_and_pending_fantasies_hand_out_distinct_thetas(tmp_path: Path) -> None:
+    """`ask -n 2` on a config with the default lie (`batch_lie: mean`) hands out two different θ,
+    and so does a decision made while an earlier trial is pending: ask's own fantasies are told
+    with the constant liar (the kriging believer re-proposed the pending θ)."""
+    run = external_run(_config(tmp_path))
+    _drive_learning(run, 3)
+    assert _spread(run.ask(n=2)) > 1e-3
+    for t in run.ask(n=2):
+        run.tell(t["trial"], terms=_answer(t))
+    assert json.loads(RunStore.open(run.path).trials()["info"][4])["batch_lie"] == "max"
+    (tmp_path / "b").mkdir()
+    other = external_run(_config(tmp_path / "b", algorithm={
+        "name": "vbo", "model": {"kind": "vhgp", "restarts": 1}, "starts": 4,
+        "phases": [{"criterion": "random", "trials": 3}, {"criterion": "ei", "trials": 3, "epsilon": 0.0}]}))
+    _drive_learning(other, 3)
+    assert len(other.ask()) == 1
+    assert _spread(other.ask(n=2)) > 1e-3  # trial 3 pending, trial 4 proposed beside it
+
+
 def _drive_learning(run: Any, n: int) -> None:
     for _ in range(n):
         (t,) = run.ask()
