@@ -19,6 +19,7 @@ from typer.testing import CliRunner
 from varisk_cli.api import external_run, open_run
 from varisk_cli.cli.app import app
 from varisk_cli.config import load_config
+from varisk_cli.errors import UserError
 from varisk_cli.runner import execute
 from varisk_cli.seeding import rng_from_seed
 from varisk_cli.store.run import RunStore
@@ -258,6 +259,17 @@ def test_series_from_csv_and_npz(tmp_path: Path) -> None:
     rd = str(run.path)
     code, out = _invoke("tell", rd, "0", "--term", "cost=1", "--term", "energy=1", "--series", str(bad))
     assert code == 2 and "voltage" in out
+    twice = tmp_path / "twice.csv"
+    twice.write_text("t,t,current\n0,1,2\n")
+    uneven = tmp_path / "uneven.npz"
+    np.savez(uneven, t=np.arange(3.0), current=np.ones(2))
+    scalar = tmp_path / "scalar.npz"
+    np.savez(scalar, t=np.float64(1.0), current=np.ones(1))
+    for f, says in ((twice, "more than once"), (uneven, "different lengths"), (scalar, "not an array of numbers")):
+        code, out = _invoke("tell", rd, "0", "--term", "cost=1", "--term", "energy=1", "--series", str(f))
+        assert code == 2 and says in out, out
+    with pytest.raises(UserError, match="not an array of numbers"):
+        run.tell(0, terms={"cost": 1.0, "energy": 1.0}, series={"t": ["a", "b"], "current": [1.0, 2.0]})
     for trial, f in (("0", csv), ("1", npz)):
         code, out = _invoke("tell", rd, trial, "--term", "cost=1", "--term", "energy=1", "--series", str(f))
         assert code == 0, out

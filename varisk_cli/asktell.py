@@ -448,11 +448,18 @@ def _check_series(run: ExternalRun, series: Mapping[str, np.ndarray]) -> dict[st
         if declared and k not in declared:
             raise UserError("--series", f"column {k!r} is not a declared series", f"task.params.series: {', '.join(declared)}")
         out[k] = np.asarray(v)
+        if out[k].dtype.kind not in "biuf" or out[k].ndim < 1:
+            raise UserError("--series", f"column {k!r} is not an array of numbers (dtype {out[k].dtype}, shape "
+                            f"{out[k].shape})", "give each column as a 1-D array of numbers, one per sample")
     if series:
         for k in declared:
             if k not in out:
                 raise UserError("--series", f"series {k!r} (declared in task.params.series) is missing from the file",
                                 f"give every column: {', '.join(declared)}")
+    lengths = {k: len(v) for k, v in out.items()}
+    if len(set(lengths.values())) > 1:  # columns of one log: one value per sample each
+        raise UserError("--series", "the columns have different lengths (" + ", ".join(f"{k}: {n}" for k, n in
+                        lengths.items()) + ")", "give every column one value per sample of the trial's log")
     return out
 
 
@@ -477,6 +484,10 @@ def read_series(path: Path) -> dict[str, np.ndarray]:
         if not rows or not rows[0]:
             raise UserError("--series", f"{path} has no header row", "the first row names the columns, e.g. t,current")
         header = [h.strip() for h in rows[0]]
+        twice = sorted({h for h in header if header.count(h) > 1})
+        if twice:
+            raise UserError("--series", f"{path}: the header names {', '.join(map(repr, twice))} more than once",
+                            "name every column once")
         try:
             data = np.array([[float(x) for x in r] for r in rows[1:] if r], dtype=float).reshape(-1, len(header))
         except ValueError as exc:
