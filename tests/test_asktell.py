@@ -376,6 +376,12 @@ def test_rebuild_index_keeps_the_pending_records(tmp_path: Path) -> None:
     assert RunStore.open(run.path).n_trials == 3
 
 
+def test_ask_names_a_target_that_does_not_exist(tmp_path: Path) -> None:
+    code, out = _invoke("ask", str(tmp_path / "robot.yml"))
+    assert code == 2 and "does not exist" in out and "Traceback" not in out
+    assert not (tmp_path / "robot.yml").exists()
+
+
 def test_cost_for_a_task_with_one_term_and_abandon_takes_no_terms(tmp_path: Path) -> None:
     cfg = write_config(tmp_path, name="one", seed=0, task={"name": "external", "params": {"terms": ["cost"]}},
                        output={"dir": str(tmp_path / "results")})

@@ -31,6 +31,9 @@ def command(
 
     cfg = None
     run_dir = target
+    if not target.exists():
+        raise UserError("TARGET", f"{target} does not exist", "give a config file (YAML) with task `external`, or the "
+                        "folder of a run it started (`varisk ls` lists runs)")
     if target.is_file() and target.name != "run.h5":
         from varisk_cli.cli.run import _invocation
         from varisk_cli.config import load_config
