@@ -23,7 +23,8 @@ Ginsbourger's CL-max: the mean also rises near pending points, which pushes the 
 away. The log-noise posterior (μ*, σ*²) is left as it is: a lie says nothing about the noise.
 
 What this means per criterion (documented in the README): EI and ERI lose improvement near
-pending points under either lie; CB(κ) with κ >= 0 rewards a smaller c*², so under ``mean`` it
+pending points under ``max``; under ``mean`` only through c*², which a noisy model's v*² = c*² + e^g
+barely feels, so EI may propose the pending θ again; CB(κ) with κ >= 0 rewards a smaller c*², so under ``mean`` it
 proposes (nearly) the same θ again — use ``max`` for ``cb``/``var``/``cvar`` phases; ``rcb``
 draws a new κ for every member. Gradients (for the criterion optimiser) follow from
 ∂C(x, F)/∂x = ∂k(x, F)/∂x − ∂k(x, X)/∂x · A⁻¹ k(X, F) with `se_input_grad` (eqs. 4.29-4.30).
