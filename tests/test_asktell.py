@@ -278,6 +278,19 @@ def test_series_from_csv_and_npz(tmp_path: Path) -> None:
     np.testing.assert_array_equal(store.rollout(1)["t"], [0.0, 1.0, 2.0])
 
 
+def test_series_names_that_cannot_be_stored_are_refused(tmp_path: Path) -> None:
+    """Without declared series any column names come in: 'a/b' was silently lost (it nests
+    groups), '' and '.' failed with exit 1 after the lock was taken."""
+    run = external_run(_config(tmp_path))
+    run.ask()
+    for i, header in enumerate(("t,a/b", ",current", ".,current")):
+        f = tmp_path / f"log{i}.csv"
+        f.write_text(f"{header}\n0,1\n")
+        code, out = _invoke("tell", str(run.path), "0", "--term", "cost=1", "--term", "energy=1", "--series", str(f))
+        assert code == 2 and "cannot name a stored series" in out, out
+    assert RunStore.open(run.path).n_trials == 0
+
+
 def test_evaluate_reselect_and_report_on_a_complete_external_run(tmp_path: Path) -> None:
     run = external_run(_config(tmp_path))
     code, out = _invoke("evaluate", str(run.path), "--selection", "0", "--repeats", "2")

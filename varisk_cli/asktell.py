@@ -445,6 +445,10 @@ def _check_series(run: ExternalRun, series: Mapping[str, np.ndarray]) -> dict[st
     declared = list(run.params.get("series") or [])
     out: dict[str, np.ndarray] = {}
     for k, v in series.items():
+        if not isinstance(k, str) or not k.strip() or "/" in k or k.strip(".") == "":
+            # each column is a dataset rollouts/<trial>/<name>: '/' would nest groups, '' and '.' fail
+            raise UserError("--series", f"column name {k!r} cannot name a stored series",
+                            "name every column with letters, digits, '_', '-' or '.' (no '/'), e.g. t,current")
         if declared and k not in declared:
             raise UserError("--series", f"column {k!r} is not a declared series", f"task.params.series: {', '.join(declared)}")
         out[k] = np.asarray(v)
