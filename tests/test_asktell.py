@@ -403,6 +403,8 @@ def test_cost_for_a_task_with_one_term_and_abandon_takes_no_terms(tmp_path: Path
     rd = str(tmp_path / "results" / "one")
     code, out = _invoke("tell", rd, "0", "--abandon", "--cost", "1")
     assert code == 2 and "--abandon" in out
+    code, out = _invoke("tell", rd, "0", "--cost", "nan")
+    assert code == 2 and out.startswith("error: --cost:"), out  # the option the user gave, not --term
     code, out = _invoke("tell", rd, "0", "--cost", "1.5", "--json")
     assert code == 0 and json.loads(out) == {"trial": 0, "status": "told", "kind": "learning", "failed": False,
                                              "run_status": "waiting", "terms": {"cost": 1.5}, "cost": 1.5}

@@ -436,7 +436,7 @@ def _check_terms(run: ExternalRun, terms: Mapping[str, float] | None, cost: floa
             raise UserError(f"--term {k}", f"term {k!r} is missing", "give every term: " + " ".join(f"--term {t}=VALUE" for t in names))
         v = terms[k]
         if not isinstance(v, numbers.Real) or isinstance(v, (bool, np.bool_)) or not math.isfinite(float(v)):
-            raise UserError(f"--term {k}", f"the value of {k!r} must be a finite number, not {v!r}",
+            raise UserError("--cost" if cost is not None else f"--term {k}", f"the value of {k!r} must be a finite number, not {v!r}",
                             "a trial that gave no cost is told with --abandon; a failed episode with its terms and --failed")
     return {k: float(terms[k]) for k in names}
 
