@@ -142,7 +142,9 @@ def test_sigkill_of_ask_and_tell_processes_at_random_instants(tmp_path: Path) ->
     run = work / "results" / "ext"
     rng = np.random.default_rng(3)
     kills = tries = 0
+    start = time.monotonic()
     _reply(_varisk("ask", str(cfg), "--json"))
+    life = time.monotonic() - start  # how long one varisk process lives on this machine, now
     while True:
         reply = json.loads(_reply(_varisk("ask", str(run), "--json")))
         if reply.get("status") == "complete":
@@ -150,14 +152,15 @@ def test_sigkill_of_ask_and_tell_processes_at_random_instants(tmp_path: Path) ->
         assert (reply["theta"]["x"], reply["seed"]) == (handed_ref[reply["trial"]][0][0], handed_ref[reply["trial"]][1])
         terms = userfuncs.quadratic(reply["theta"], rng_from_seed(reply["seed"]))
         args = ["tell", str(run), str(reply["trial"]), *(f"--term={k}={v!r}" for k, v in terms.items())]
-        if kills < 4 and rng.random() < 0.6:  # kill this tell (or the ask after it) somewhere in its life
+        # kill this tell (or the ask after it) somewhere in its life: at least 3 kills that landed
+        if kills < 3 or (kills < 4 and rng.random() < 0.6):
             victim = _varisk(*args) if rng.random() < 0.7 else _varisk("ask", str(run), "-n", "2")
-            time.sleep(float(rng.uniform(0.3, 2.5)))
+            time.sleep(float(rng.uniform(0.05, 0.9)) * life)
             victim.send_signal(signal.SIGKILL)
             victim.communicate()
             kills += victim.returncode == -signal.SIGKILL
             tries += 1
-            assert tries < 12, "the processes finish before they can be killed"
+            assert tries < 40, "the processes finish before they can be killed"
             RunStore.open(run)  # readable after the kill
             continue  # a script that lost its tell asks again: the same trial if it was not stored
         _reply(_varisk(*args))
