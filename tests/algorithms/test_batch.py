@@ -222,7 +222,9 @@ def test_a_run_cut_inside_a_batch_resumes_to_the_uninterrupted_table(tmp_path: P
     for p in shards[3:]:  # as a kill after the first half of the ei phase's first batch leaves it
         p.unlink()
     (run / "shards" / "shard_000003.h5.tmp").write_bytes(b"half-written")
-    assert RunStore.open(run).rebuild_index() == (6, [])
+    n, notes = RunStore.open(run).rebuild_index()  # the full run's index still links the lost shards
+    assert (n, notes) == (6, ["run.h5 indexed 16 trials but the shards hold 6: a shard file is missing; "
+                              "trials 6 to 15 will be run again"])
     execute(cfg, run, resume=True)
     assert_same_table(full, trials_table(run))
 

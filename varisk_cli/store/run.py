@@ -453,7 +453,10 @@ class RunStore:
             linked = set((old_links or {}).get(group, []))
             from_shards = {key for g, key, _rel, _obj in links if g == group}
             on_disk = {p.stem.split("_")[-1].lstrip("0") or "0" for p in (self.dir / sub).glob("*.h5")}
-            for key in sorted(linked - on_disk - from_shards, key=_natural_key):
+            # a model snapshot that lived in a lost shard is the shard's loss, noted with its trials
+            in_shards = {k for k, f in hdf5.link_targets(self.index_path, group).items()
+                         if Path(f).parts[:1] == (SHARDS,)}
+            for key in sorted(linked - on_disk - from_shards - in_shards, key=_natural_key):
                 notes.append(f"{sub}/{prefix}_{int(key):06d}.h5 is missing (run.h5 linked it as {group}/{key}): its "
                              "record is lost, and an end-of-run step it held is done again")
             for p in sorted((self.dir / sub).glob("*.h5")):
