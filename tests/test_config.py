@@ -137,3 +137,20 @@ def test_bad_model_block_is_reported_at_validation(tmp_path: Path) -> None:
     alg = {"name": "vbo", "model": {"kind": "vhgp", "optimizer": "bfgs"},
            "phases": [{"criterion": "random", "trials": 2}]}
     assert "algorithm.model" in _err(write_config(tmp_path, algorithm=alg))
+
+
+def test_an_override_replaces_a_function_that_does_not_import_before_it_is_checked(tmp_path: Path) -> None:
+    """issue 28: the file's own task.params.function is never imported when an override replaces it;
+    without the override it still is, and is reported."""
+    path = write_config(tmp_path, task={"name": "python", "params": {"function": "no_such_pkg.mod:cost"}})
+    assert "cannot import module 'no_such_pkg.mod'" in _err(path)
+    cfg = load_config(path, ["task.params.function=userfuncs:flaky"])
+    assert cfg.task.params["function"] == "userfuncs:flaky"
+    assert "cannot import module 'still_missing'" in _err(path, ("task.params.function=still_missing:fn",))
+
+
+def test_user_template_takes_function_and_bounds_from_overrides() -> None:
+    path = Path(__file__).resolve().parents[1] / "configs" / "user_template.yaml"
+    cfg = load_config(path, ["task.params.function=userfuncs:flaky", "policy.bounds={x: [0, 2], y: [0, 1]}"])
+    assert cfg.to_dict()["policy"]["bounds"] == {"x": [0.0, 2.0], "y": [0.0, 1.0]}
+    assert "cannot import module 'mypackage.mymodule'" in _err(path)

@@ -11,6 +11,8 @@ from varisk_cli.runner import execute
 from varisk_cli.store.run import RunStore
 
 CONFIGS = sorted((Path(__file__).resolve().parent.parent / "configs").glob("*.yaml"))
+#: Configs whose task function is a placeholder that the user replaces by an override.
+USER_FUNCTION = {"user_template": "userfuncs:bowl2"}
 
 
 #: Budgets of `python`-task functions that are experiments themselves: the calibration objective
@@ -48,8 +50,10 @@ def test_there_are_configs() -> None:
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
 def test_config_runs_on_a_tiny_budget(path: Path, tmp_path: Path) -> None:
-    full = resolve(parse(read_yaml(path)))
-    cfg = resolve(parse(tiny(full.to_dict(), tmp_path)))
+    full = resolve(parse(read_yaml(path)), construct=path.stem not in USER_FUNCTION).to_dict()
+    if path.stem in USER_FUNCTION:
+        full["task"]["params"]["function"] = USER_FUNCTION[path.stem]
+    cfg = resolve(parse(tiny(full, tmp_path)))
     res = execute(cfg, tmp_path / cfg.name)
     store = RunStore.open(res.run_dir)
     assert store.n_trials == sum(p.trials for p in cfg.algorithm.phases)

@@ -51,3 +51,9 @@ def always_fails(theta: dict, rng: np.random.Generator) -> float:
 def named_like_columns(theta: dict, rng: np.random.Generator) -> dict:
     """Terms named like the trials table's own columns (`cost`, `diverged`), as a uBot run has."""
     return {"cost": theta["x"] + 0.1 * rng.standard_normal(), "diverged": 0.5 * theta["x"]}
+
+
+def bowl2(theta: dict, rng: np.random.Generator) -> float:
+    """A 2-D bowl whose noise grows with x (configs/user_template.yaml's smoke test)."""
+    x, y = theta["x"], theta["y"]
+    return float((x - 0.3) ** 2 + (y - 0.6) ** 2 + (0.01 + 0.3 * x) * rng.standard_normal())

@@ -432,8 +432,13 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
 
 
 def load_config(path: str | Path, overrides: Sequence[str] = ()) -> ExperimentConfig:
-    """Read, validate and resolve a config file, then apply overrides and validate again."""
-    cfg = resolve(parse(read_yaml(path)))
+    """Read, validate and resolve a config file, then apply overrides and validate again.
+
+    With overrides, the file's own config is only resolved (names, defaults), not built: its
+    task, policy and algorithm are constructed once, after the overrides, so a placeholder an
+    override replaces (``task.params.function`` of configs/user_template.yaml) is never imported.
+    """
+    cfg = resolve(parse(read_yaml(path)), construct=not overrides)
     if overrides:
         cfg = resolve(parse(apply_overrides(cfg.to_dict(), overrides)))
     return cfg
@@ -552,8 +557,12 @@ def _plain(v: Any) -> Any:
     return v
 
 
-def resolve(cfg: ExperimentConfig) -> ExperimentConfig:
-    """Check every name against the registries and fill in all defaults (see module docstring)."""
+def resolve(cfg: ExperimentConfig, *, construct: bool = True) -> ExperimentConfig:
+    """Check every name against the registries and fill in all defaults (see module docstring).
+
+    ``construct``: also build the policy, task and algorithm once (`_construct`), so that their own
+    checks are reported; `load_config` skips it for a file whose overrides come next.
+    """
     from varisk_cli.algorithms.registry import algorithm_names, get_algorithm_class
     from varisk_cli.policies.registry import get_policy_class, policy_kinds
     from varisk_cli.tasks.registry import get_task_class, task_names
@@ -649,7 +658,8 @@ def resolve(cfg: ExperimentConfig) -> ExperimentConfig:
         resolved = ExperimentConfig.model_validate(data)
     except ValidationError as err:
         raise ConfigError(_problems_from(err)) from None
-    _construct(resolved)
+    if construct:
+        _construct(resolved)
     return resolved
 
 
