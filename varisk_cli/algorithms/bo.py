@@ -8,7 +8,8 @@ points and the data). After the last trial, `finalize` returns the
 greedy policy maximising the probability of improvement (eq. 3.11),
 PI(θ) = Φ((μ_best − E[Ĵ(θ)]) / s(θ)), μ_best = min_i E[Ĵ(θ_i)] over the data.
 ``batch: q`` proposes q EI trials per decision as VBO does (kriging believer / constant liar on
-the GP, `varisk_cli.algorithms.fantasies`).
+the GP, `varisk_cli.algorithms.fantasies`). A ``vrts`` phase (issue 28) is Thompson sampling on
+the GP: its g is the constant log σ_n², so κ only shifts every candidate's score alike.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from varisk_cli.algorithms.base import History
 from varisk_cli.algorithms.registry import register_algorithm
-from varisk_cli.algorithms.vbo import BATCH_DOC, LIE_DOC, MIN_DATA, STARTS_DOC, ModelBased
+from varisk_cli.algorithms.vbo import BATCH_DOC, LIE_DOC, MIN_DATA, STARTS_DOC, VRTS_DOC, ModelBased
 from varisk_cli.modelling import (
     LOCAL_STARTS,
     criterion_params,
@@ -50,6 +51,7 @@ class BO(ModelBased):
             "xi": (0.1, "exploration ξ, multiplied by the signal sd σ_f (ξ = 0.1·σ_f in 3.3.3)"),
             "epsilon": (0.0, "probability of a uniform random trial instead (ε-random EI)"),
         },
+        "vrts": VRTS_DOC,
     }
 
     def finalize(self, history: History, rng: np.random.Generator) -> list[dict[str, Any]]:

@@ -11,7 +11,10 @@ vectorised valuation of 512 quasi-random points and the data, SLSQP from the bes
 * ``rcb``: the same with κ ~ N(kappa_mean, kappa_sd²) drawn per trial (4.3.4.2);
 * ``eri``: maximise ERI(θ, κ, μ_best, s_best) (eq. 4.39), (μ_best, s_best) of the data point
   minimising E_q + κ√V_q (eq. 4.36-4.38), ξ·σ_f;
-* ``random``: N0 uniform initial trials.
+* ``random``: N0 uniform initial trials;
+* ``vrts``, ``noise_info``, ``replicate``: exploration of the cost distribution for risk-seeking
+  selection (issue 28, `varisk_cli.algorithms.exploration`): variable-risk Thompson sampling, the
+  most uncertain log noise among policies CB(κ) could still pick, and replicates of such a θ.
 
 ε-random sampling (4.3.4.2): with probability ``epsilon`` an ``ei``/``eri`` trial is drawn
 uniformly instead (recorded as criterion ``random`` with ``info.epsilon_random``). So is a
@@ -31,6 +34,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal, check_batch
+from varisk_cli.algorithms.exploration import EXPLORERS, propose_unit
 from varisk_cli.algorithms.fantasies import LIES, Fantasised
 from varisk_cli.algorithms.random import random_proposals
 from varisk_cli.algorithms.registry import register_algorithm
@@ -69,6 +73,7 @@ class ModelBased(Algorithm):
     def __init__(self, policy: Policy, settings: Mapping[str, Any], phases: list[PhaseSpec]) -> None:
         super().__init__(policy, settings, phases)
         self._state: dict[str, Any] | None = None
+        self._data_theta = np.zeros((0, policy.dim))  # θ of the last fit's data, physical units
         self.model_settings = {**self.default_model, **dict(self.settings.get("model") or {})}
         build_model(self.model_settings)
         self.starts = int(self.settings.get("starts", self.default_starts))
@@ -103,6 +108,7 @@ class ModelBased(Algorithm):
     def fit(self, history: History, rng: np.random.Generator) -> tuple[Any, np.ndarray]:
         """Fit the model on the usable trials (warm start: the last state); returns (model, X_unit)."""
         theta, y, _ = usable_data(history)
+        self._data_theta = theta
         X = unit_box(self.policy).to_unit(theta)
         model = fit_model(X, y, self.model_settings, rng=rng, warm_start=self._state)
         self._state = model.state()
@@ -159,6 +165,8 @@ class ModelBased(Algorithm):
             prop.info = {"too_few_data": True, "phase_criterion": phase.criterion}
             return prop
         crit, kappa = phase.criterion, float("nan")
+        if crit in EXPLORERS:
+            return self._explore(phase, settings, kappa_draw, r_opt, fit_once, pending)
         if crit == "rcb":
             kappa = float(settings.get("kappa_mean", 0.0)) + float(settings["kappa_sd"]) * kappa_draw
             crit = "cb"
@@ -183,6 +191,26 @@ class ModelBased(Algorithm):
         info.update({k: v if isinstance(v, str) else float(v) for k, v in params.items()})
         return Proposal(theta=theta, criterion=phase.criterion, kappa=kappa, info=info)
 
+    def _explore(self, phase: PhaseSpec, settings: Mapping[str, Any], kappa_draw: float, r_opt: np.random.Generator,
+                 fit_once: Any, pending: np.ndarray | None) -> Proposal:
+        """A ``vrts`` / ``noise_info`` / ``replicate`` proposal on the decision's fit (no fantasies:
+        see `varisk_cli.algorithms.exploration` for what a batch member does instead)."""
+        model, X = fit_once()
+        box = unit_box(self.policy)
+        kappa = float("nan")
+        if phase.criterion == "vrts":
+            kappa = float(settings.get("kappa_mean", 0.0)) + float(settings["kappa_sd"]) * kappa_draw
+        u, record = propose_unit(phase.criterion, model, X, self.policy, settings, 0.0 if np.isnan(kappa) else kappa,
+                                 r_opt, None if pending is None else box.to_unit(pending))
+        if phase.criterion == "replicate":  # exactly the evaluated θ, not a round trip through the unit box
+            theta = self._data_theta[int(np.argmin(np.linalg.norm(X - u[None], axis=1)))].copy()
+        else:
+            theta = to_feasible_theta(self.policy, u)
+        mean, sd = predictive(model, box.to_unit(theta)[None])
+        info: dict[str, Any] = {"pred_mean": float(mean[0]), "pred_sd": float(sd[0]), "n_data": int(X.shape[0]),
+                                **record}
+        return Proposal(theta=theta, criterion=phase.criterion, kappa=kappa, info=info)
+
 
 STARTS_DOC = ("local SLSQP runs of the criterion search, from the best of 512 quasi-random points, the data "
               "and points near the best of them, all valued in one vectorised call (the thesis ran 25 random "
@@ -195,6 +223,25 @@ BATCH_DOC = ("q: proposals per decision of a model-based phase, dispatched toget
              "constant liar, algorithms/fantasies.py); 1: one at a time (Alg. 1/2)")
 LIE_DOC = ("fantasy cost of a batch's pending trials: mean (kriging believer) or max (constant liar at the "
            "largest observed cost; use it for cb/var/cvar phases)")
+
+
+_CANDIDATES_DOC = ("scrambled Sobol points of the candidate set (plus the data and 4 points around each datum, "
+                   "algorithms/exploration.py)")
+#: Settings of variable-risk Thompson sampling (issue 28; also a BO phase).
+VRTS_DOC: dict[str, tuple[Any, str]] = {
+    "kappa_sd": (1.5, "κ ~ N(kappa_mean, kappa_sd²) drawn per trial; θ = argmin f + κ e^{g/2} of one joint "
+                      "posterior draw (f, g) on the candidate set"),
+    "kappa_mean": (0.0, "mean of the drawn κ"),
+    "candidates": (512, _CANDIDATES_DOC),
+    "epsilon": (0.0, "probability of a uniform random trial instead"),
+}
+INFO_DOC: dict[str, tuple[Any, str]] = {
+    "kappa_min": (-2.0, "smallest κ the run's selections will use"),
+    "kappa_max": (2.0, "largest κ the run's selections will use"),
+    "beta": (2.0, "width of the bounds (a* ± β c*, μ* ± β σ*) that decide which policies CB(κ) could still pick"),
+    "candidates": (512, _CANDIDATES_DOC + "; replicate: the evaluated θ only"),
+    "epsilon": (0.0, "probability of a uniform random trial instead"),
+}
 
 
 @register_algorithm
@@ -230,4 +277,7 @@ class VBO(ModelBased):
             "xi": (0.0, "exploration ξ, multiplied by σ_f"),
             "epsilon": (0.0, "probability of a uniform random trial instead"),
         },
+        "vrts": VRTS_DOC,
+        "noise_info": INFO_DOC,
+        "replicate": INFO_DOC,
     }
