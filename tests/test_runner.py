@@ -162,3 +162,16 @@ def test_serial_process_and_dask_give_identical_tables(tmp_path: Path) -> None:
         dask.close()
     assert_same_table(trials_table(r_serial), trials_table(r_pool))
     assert_same_table(trials_table(r_serial), trials_table(r_dask))
+
+
+def test_evaluation_spread_reaches_the_end_of_run_selection(tmp_path: Path) -> None:
+    """`evaluation.spread: supported` (configs/user_template.yaml) is the spread of the stored end-of-run
+    selection; the default stores none (the thesis' total), as before."""
+    path = write_config(tmp_path, evaluation={"kappas": [-2.0, 2.0], "spread": "supported"},
+                        algorithm={"name": "vbo", "model": {"kind": "gp", "restarts": 1}, "starts": 3,
+                                   "phases": [{"criterion": "random", "trials": 6}]})
+    store = RunStore.open(execute(load_config(path), tmp_path / "sup").run_dir)
+    sel = store.selection(store.selection_ids()[0])
+    assert json.loads(sel["criterion_options"]) == {"spread": "supported"}
+    plain = RunStore.open(execute(load_config(path, ["evaluation.spread=total"]), tmp_path / "tot").run_dir)
+    assert json.loads(plain.selection(plain.selection_ids()[0])["criterion_options"]) == {}

@@ -140,6 +140,7 @@ class EvaluationConfig(_Strict):
 
     kappas: list[float] = Field(default_factory=list, description="Risk factors κ for which a policy is selected at the end (criterion below).")
     criterion: str = Field(default="cb", description="Selection criterion for the end-of-run selections.")
+    spread: Literal["total", "noise", "supported"] = Field(default="total", description="What the selection's spread prices (cb, var, cvar): total (thesis, V_q), noise (outcomes only) or supported (the outcomes' spread the data support: a risk-seeking pick gains nothing from extrapolating; criteria.SPREADS).")
     repeats: int = Field(default=0, ge=0, le=MAX_REPEATS, description="New rollouts of each selected policy (0: select only).")
 
     @field_validator("kappas")

@@ -558,7 +558,8 @@ def finish(cfg: ExperimentConfig, store: RunStore, algorithm: Algorithm, ex: Exe
     if cfg.evaluation.kappas:
         if "selection" not in steps:
             reselect_run(store, kappas=list(cfg.evaluation.kappas), criterion=cfg.evaluation.criterion,
-                         label="evaluation", seed=cfg.seed, step="selection")
+                         label="evaluation", seed=cfg.seed, step="selection",
+                         spread=None if cfg.evaluation.spread == "total" else cfg.evaluation.spread)
             _STOP.check()
         sid = int(store.end_steps()["selection"])
         if cfg.evaluation.repeats > 0 and "evaluation" not in steps:
