@@ -13,11 +13,18 @@ task:
   name: python
   params: {function: "mypackage.mymodule:cost", terms: [cost]}
 policy: {kind: scalar, bounds: {x: [0.0, 1.0], y: [0.0, 1.0]}}
+# Phases (experiments/risk_seeking/README.md): uniform trials, a few EI trials for the mean, then
+# variable-risk Thompson sampling (vrts: kappa ~ N(0, 1.5^2) and one joint posterior draw of the
+# mean and the log noise per trial) and replicates of the policies whose spread is least known.
+# The noise GP's amplitude has a prior log sigma_g ~ N(0, 0.5^2) so that it cannot collapse to a
+# flat noise that the exploration would then trust. The end-of-run picks price the supported
+# spread: a risk-seeking pick gains nothing from going where the model extrapolates.
 algorithm:
   name: vbo
-  model: {kind: vhgp, restarts: 10}
+  model: {kind: vhgp, restarts: 10, log_sg_prior: [0.0, 0.5]}
   phases:
     - {criterion: random, trials: 20}
-    - {criterion: ei, trials: 15, xi: 1.0, epsilon: 0.2}
-    - {criterion: rcb, trials: 15, kappa_sd: 1.0}
-evaluation: {kappas: [-2.0, 2.0], repeats: 10}
+    - {criterion: ei, trials: 10, xi: 1.0, epsilon: 0.2}
+    - {criterion: vrts, trials: 15, kappa_sd: 1.5}
+    - {criterion: replicate, trials: 5, kappa_min: -2.0, kappa_max: 2.0}
+evaluation: {kappas: [-2.0, 2.0], repeats: 10, spread: supported}

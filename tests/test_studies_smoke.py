@@ -107,3 +107,22 @@ def test_heavy_lifting_study_end_to_end_on_a_tiny_budget(tmp_path: Path) -> None
     text = hl.tables(results)
     assert "after 5 κ=2 episodes" in text and "| 0 | " in text.split("What RSSGD descends")[1]
     assert hl.claims(results)["learning_lowered_perturbed_cost"] in (0, 1)
+
+
+def test_risk_seeking_two_basin_study_measures_a_template_run(tmp_path: Path) -> None:
+    """experiments/risk_seeking/run.py on the user template with a tiny budget: trials per basin add up,
+    the fitted noise sd and the κ = ±2 picks with their true CB are reported."""
+    rs = study("risk_seeking")
+    tiny = ("algorithm.phases=[{criterion: random, trials: 6}, {criterion: vrts, trials: 2}, "
+            "{criterion: replicate, trials: 1}]", "algorithm.model={kind: vhgp, restarts: 1, log_sg_prior: [0.0, 0.5]}")
+    row = rs.run_seed("template", 0, tmp_path, ("supported",), (0.0, 0.0), tiny)
+    assert "error" not in row, row
+    assert sum(row["trials"].values()) == 9
+    assert row["true_sd"] == {"quiet": pytest.approx(0.02, abs=1e-4), "noisy": pytest.approx(0.3)}
+    picks = row["picks"]["supported"]
+    assert [p["kappa"] for p in picks] == [2.0, -2.0]
+    tb = rs.two_basins()
+    for p in picks:
+        mean, sd = tb.truth(np.array([p["theta"]]))
+        assert p["true_cb"] == pytest.approx(float(mean[0] + p["kappa"] * sd[0]))
+    assert "| template | 0 |" in rs.format_rows([row], ("supported",))

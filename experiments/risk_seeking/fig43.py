@@ -25,11 +25,17 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 R10 = "{criterion: random, trials: 10}"
-VARIANTS = {
-    "thesis": "",
-    "vrts": f"algorithm.phases=[{R10}, {{criterion: vrts, trials: 10}}]",
-    "vrts+rep": f"algorithm.phases=[{R10}, {{criterion: vrts, trials: 7}}, {{criterion: replicate, trials: 3}}]",
-    "ei+vrts": f"algorithm.phases=[{R10}, {{criterion: ei, trials: 4, xi: 1.0, epsilon: 0.25}}, {{criterion: vrts, trials: 6}}]",
+SG = "algorithm.model={kind: vhgp, restarts: 10, log_sg_prior: [0.0, 0.5]}"
+VARIANTS: dict[str, tuple[str, ...]] = {
+    "thesis": (),
+    "vrts": (f"algorithm.phases=[{R10}, {{criterion: vrts, trials: 10}}]",),
+    "vrts+rep": (f"algorithm.phases=[{R10}, {{criterion: vrts, trials: 7}}, {{criterion: replicate, trials: 3}}]",),
+    "ei+vrts": (f"algorithm.phases=[{R10}, {{criterion: ei, trials: 4, xi: 1.0, epsilon: 0.25}}, "
+                "{criterion: vrts, trials: 6}]",),
+    "vrts+rep/sg": (f"algorithm.phases=[{R10}, {{criterion: vrts, trials: 7}}, {{criterion: replicate, trials: 3}}]", SG),
+    # the user template's proportions (40 % random, 20 % EI, 30 % vrts, 10 % replicate) at N = 20
+    "template/sg": ("algorithm.phases=[{criterion: random, trials: 8}, {criterion: ei, trials: 4, xi: 1.0, epsilon: 0.2}, "
+                    "{criterion: vrts, trials: 6, kappa_sd: 1.5}, {criterion: replicate, trials: 2}]", SG),
 }
 SPREADS = ("total", "supported")
 
@@ -44,9 +50,9 @@ def fig43() -> ModuleType:
 
 def _job(args: tuple[str, int, str]) -> dict[str, Any]:
     variant, seed, out = args
-    ov = (VARIANTS[variant],) if VARIANTS[variant] else ()
     try:
-        row = fig43().run_seed("vbo", seed, Path(out) / variant.replace("+", "_"), ov, SPREADS)
+        row = fig43().run_seed("vbo", seed, Path(out) / variant.replace("+", "_").replace("/", "-"), VARIANTS[variant],
+                               SPREADS)
     except Exception as err:  # reported, the study goes on
         return {"variant": variant, "seed": seed, "error": f"{type(err).__name__}: {err}"}
     row["variant"] = variant

@@ -32,11 +32,19 @@ from varisk_cli.store.run import RunStore
 ROOT = Path(__file__).resolve().parents[2]
 R15 = "{criterion: random, trials: 15}"
 EI10 = "{criterion: ei, trials: 10, xi: 1.0, epsilon: 0.2}"
-VARIANTS = {
-    "ei+vrts": f"algorithm.phases=[{R15}, {EI10}, {{criterion: vrts, trials: 15}}]",
-    "ei+vrts+rep": f"algorithm.phases=[{R15}, {EI10}, {{criterion: vrts, trials: 11}}, {{criterion: replicate, trials: 4}}]",
-    "ei+vrts+info": f"algorithm.phases=[{R15}, {EI10}, {{criterion: vrts, trials: 11}}, {{criterion: noise_info, trials: 4}}]",
+SG = "algorithm.model={kind: vhgp, restarts: 10, log_sg_prior: [0.0, 0.5]}"
+VARIANTS: dict[str, tuple[str, ...]] = {
+    "ei+vrts": (f"algorithm.phases=[{R15}, {EI10}, {{criterion: vrts, trials: 15}}]",),
+    "ei+vrts+rep": (f"algorithm.phases=[{R15}, {EI10}, {{criterion: vrts, trials: 11}}, {{criterion: replicate, trials: 4}}]",),
+    "ei+vrts+info": (f"algorithm.phases=[{R15}, {EI10}, {{criterion: vrts, trials: 11}}, {{criterion: noise_info, trials: 4}}]",),
+    "ei+vrts/sg": (f"algorithm.phases=[{R15}, {EI10}, {{criterion: vrts, trials: 15}}]", SG),
+    "ei+vrts+rep/sg": (f"algorithm.phases=[{R15}, {EI10}, {{criterion: vrts, trials: 11}}, {{criterion: replicate, trials: 4}}]",
+                       SG),
 }
+
+
+def _dir(variant: str) -> str:
+    return variant.replace("+", "_").replace("/", "-")
 SPREADS = ("total", "supported")
 
 
@@ -54,7 +62,7 @@ def comparison() -> ModuleType:
 
 def _job(args: tuple[str, int, str]) -> tuple[str, int, list[dict[str, Any]]]:
     variant, seed, out = args
-    rows = comparison().run_seed("vbo", seed, Path(out) / variant.replace("+", "_"), (VARIANTS[variant],), SPREADS)
+    rows = comparison().run_seed("vbo", seed, Path(out) / _dir(variant), VARIANTS[variant], SPREADS)
     return variant, seed, rows
 
 
@@ -78,7 +86,7 @@ def main(seeds: int, out: Path, workers: int, reference_json: Path | None, varia
             r["algorithm"] = r["algorithm"].replace("vbo", f"vbo[{variant}]", 1)
         rows += rs
         if "error" not in rs[0]:
-            hist = RunStore.open(out / variant.replace("+", "_") / "vbo" / f"seed_{seed}").history()
+            hist = RunStore.open(out / _dir(variant) / "vbo" / f"seed_{seed}").history()
             in_region.setdefault(variant, []).append(int(sampling.in_region(hist.theta, optimum, 0.005).sum()))
     stored = json.loads((ROOT / "experiments" / "pendulum_comparison" / "results.json").read_text())
     rows_all = rows + [r for r in stored["runs"] if r.get("seed", 99) < seeds]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -34,6 +35,8 @@ from varisk_cli.selection import refit_or_rebuild, reselect
 from varisk_cli.store.run import RunStore
 
 ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:  # the task function is imported by path `experiments.risk_seeking.two_basins`
+    sys.path.insert(0, str(ROOT))
 TEMPLATE = ROOT / "configs" / "user_template.yaml"
 FUNCTION = "experiments.risk_seeking.two_basins:cost"
 KAPPAS = (2.0, -2.0)
@@ -50,6 +53,10 @@ PHASE_SETS = {
     "ei+vrts+rep": (f"[{R20}, {{criterion: ei, trials: 10, xi: 1.0, epsilon: 0.2}}, {{criterion: vrts, trials: 15}}, "
                     "{criterion: replicate, trials: 5}]"),
 }
+#: A phase set name ending in /sg also sets the noise GP's amplitude prior log σ_g ~ N(0, 0.5²)
+#: (the template's model); without it the VHGP's default N(0, 3²).
+SG = "algorithm.model={kind: vhgp, restarts: 10, log_sg_prior: [0.0, 0.5]}"
+DEFAULT_MODEL = "algorithm.model={kind: vhgp, restarts: 10}"
 
 
 def two_basins() -> Any:
@@ -58,16 +65,20 @@ def two_basins() -> Any:
     return tb
 
 
-def run_seed(phases: str, seed: int, out: Path, spreads: tuple[str, ...], shift: tuple[float, float]) -> dict[str, Any]:
-    """One VBO run of phase set ``phases`` into out/phases/seed_k and its measurements (module docstring)."""
+def run_seed(phases: str, seed: int, out: Path, spreads: tuple[str, ...], shift: tuple[float, float],
+             extra: tuple[str, ...] = ()) -> dict[str, Any]:
+    """One VBO run of phase set ``phases`` into out/phases/seed_k and its measurements (module docstring);
+    ``extra``: overrides applied last (the smoke test's tiny budget)."""
     tb = two_basins()
     overrides = [f"task.params.function={FUNCTION}", "policy.bounds={x: [0, 1], y: [0, 1]}", f"seed={seed}",
                  "evaluation.kappas=[]", "evaluation.repeats=0", f"task.params.kwargs={{shift: {list(shift)}}}",
-                 f"name=tb-{phases.replace('+', '_')}-{seed}"]
-    if PHASE_SETS[phases]:
-        overrides.append(f"algorithm.phases={PHASE_SETS[phases]}")
+                 f"name=tb-{phases.replace('+', '_').replace('/', '-')}-{seed}"]
+    base, _, model = phases.partition("/")
+    if PHASE_SETS[base]:
+        overrides += [f"algorithm.phases={PHASE_SETS[base]}", SG if model == "sg" else DEFAULT_MODEL]
+    overrides += list(extra)
     cfg = load_config(TEMPLATE, overrides)
-    run_dir = out / phases / f"seed_{seed}"
+    run_dir = out / phases.replace("/", "-") / f"seed_{seed}"
     t0 = time.time()
     try:
         execute(cfg, run_dir, force=run_dir.exists())
@@ -183,7 +194,7 @@ if __name__ == "__main__":
     ap.add_argument("--workers", type=int, default=1)
     a = ap.parse_args()
     names = [p.strip() for p in a.phases.split(",") if p.strip()]
-    if any(p not in PHASE_SETS for p in names):
+    if any(p.partition("/")[0] not in PHASE_SETS or p.partition("/")[2] not in ("", "sg") for p in names):
         ap.error(f"--phases: choose from {list(PHASE_SETS)}")
     dx, dy = (float(v) for v in a.shift.split(","))
     main(a.seeds, names, a.out, a.workers, tuple(a.spreads.split(",")), (dx, dy), a.first_seed)
