@@ -8,6 +8,10 @@ each basin's centre against the truth, and the CB(κ = +2 / −2) picks (`select
 starts, spreads ``--spreads``) with their basin and true CB = E + κ·sd.
 
     python experiments/risk_seeking/run.py --seeds 3 --phases ei,thesis --out /tmp/risk_seeking
+    python experiments/risk_seeking/run.py --seeds 10 --phases template --dim 4 --trials 80 --out ...
+
+``--shift dx,dy`` moves both basins, ``--dim`` adds parameters (`two_basins`), ``--trials`` scales
+the template's phases.
 """
 
 from __future__ import annotations
@@ -65,12 +69,16 @@ def two_basins() -> Any:
     return tb
 
 
+NAMES = ("x", "y", "z", "w", "v", "u")
+
+
 def run_seed(phases: str, seed: int, out: Path, spreads: tuple[str, ...], shift: tuple[float, float],
-             extra: tuple[str, ...] = ()) -> dict[str, Any]:
+             extra: tuple[str, ...] = (), dim: int = 2) -> dict[str, Any]:
     """One VBO run of phase set ``phases`` into out/phases/seed_k and its measurements (module docstring);
     ``extra``: overrides applied last (the smoke test's tiny budget)."""
     tb = two_basins()
-    overrides = [f"task.params.function={FUNCTION}", "policy.bounds={x: [0, 1], y: [0, 1]}", f"seed={seed}",
+    bounds = ", ".join(f"{n}: [0, 1]" for n in NAMES[:dim])
+    overrides = [f"task.params.function={FUNCTION}", f"policy.bounds={{{bounds}}}", f"seed={seed}",
                  "evaluation.kappas=[]", "evaluation.repeats=0", f"task.params.kwargs={{shift: {list(shift)}}}",
                  f"name=tb-{phases.replace('+', '_').replace('/', '-')}-{seed}"]
     base, _, model = phases.partition("/")
@@ -92,13 +100,13 @@ def run_seed(phases: str, seed: int, out: Path, spreads: tuple[str, ...], shift:
     snap = store.latest_snapshot()
     snapshot = snap[1] if snap is not None else None
     model = refit_or_rebuild(hist, policy, settings, snapshot, rng=selection_rng(seed, 0))
-    centres = np.array([np.add(tb.QUIET, shift), np.add(tb.NOISY, shift)])
+    centres = np.array(tb._centres(shift, dim))
     m = model.moments(unit_box(policy).to_unit(centres))
     noise_sd = np.sqrt(np.exp(m.mu + 0.5 * m.s2))
     true_mean, true_sd = tb.truth(centres, shift)
     labels = tb.basin(hist.theta, shift)
     row: dict[str, Any] = {
-        "phases": phases, "seed": seed, "run_s": run_s,
+        "phases": phases, "seed": seed, "dim": dim, "run_s": run_s,
         "trials": {b: int(np.sum(labels == b)) for b in ("quiet", "noisy", "other")},
         "noise_sd": {"quiet": float(noise_sd[0]), "noisy": float(noise_sd[1])},
         "true_sd": {"quiet": float(true_sd[0]), "noisy": float(true_sd[1])},
@@ -120,9 +128,17 @@ def run_seed(phases: str, seed: int, out: Path, spreads: tuple[str, ...], shift:
     return row
 
 
-def _job(args: tuple[str, int, str, tuple[str, ...], tuple[float, float]]) -> dict[str, Any]:
-    phases, seed, out, spreads, shift = args
-    return run_seed(phases, seed, Path(out), spreads, shift)
+def template_budget(trials: int) -> tuple[str, ...]:
+    """Overrides scaling the template's four phases (20/10/15/5 of 50) to ``trials`` in all."""
+    n = [round(trials * f) for f in (0.4, 0.2, 0.3)]
+    n.append(trials - sum(n))
+    return tuple(f"algorithm.phases.{i}.trials={k}" for i, k in enumerate(n))
+
+
+def _job(args: tuple[str, int, str, tuple[str, ...], tuple[float, float], int, int]) -> dict[str, Any]:
+    phases, seed, out, spreads, shift, dim, trials = args
+    extra = template_budget(trials) if trials and phases == "template" else ()
+    return run_seed(phases, seed, Path(out), spreads, shift, extra, dim)
 
 
 def format_rows(rows: list[dict[str, Any]], spreads: tuple[str, ...]) -> str:
@@ -166,9 +182,10 @@ def summary(rows: list[dict[str, Any]], spreads: tuple[str, ...]) -> str:
 
 
 def main(seeds: int, phases: list[str], out: Path, workers: int, spreads: tuple[str, ...],
-         shift: tuple[float, float], first_seed: int) -> None:
+         shift: tuple[float, float], first_seed: int, dim: int = 2, trials: int = 0) -> None:
     t0 = time.time()
-    jobs = [(ph, s, str(out), spreads, shift) for ph in phases for s in range(first_seed, first_seed + seeds)]
+    jobs = [(ph, s, str(out), spreads, shift, dim, trials) for ph in phases
+            for s in range(first_seed, first_seed + seeds)]
     if workers <= 1:
         rows = [_job(j) for j in jobs]
     else:
@@ -177,9 +194,9 @@ def main(seeds: int, phases: list[str], out: Path, workers: int, spreads: tuple[
     print(format_rows(rows, spreads))
     print()
     print(summary(rows, spreads))
-    print(f"\n{len(rows)} runs, shift {list(shift)}, {workers} workers: {time.time() - t0:.0f} s wall")
+    print(f"\n{len(rows)} runs, D = {dim}, shift {list(shift)}, {workers} workers: {time.time() - t0:.0f} s wall")
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps({"shift": list(shift), "rows": rows}, indent=1))
+    (out / "results.json").write_text(json.dumps({"shift": list(shift), "dim": dim, "rows": rows}, indent=1))
     print(f"raw numbers: {out / 'results.json'}")
 
 
@@ -190,6 +207,8 @@ if __name__ == "__main__":
     ap.add_argument("--phases", default="ei,thesis", help=f"comma-separated names of {list(PHASE_SETS)}")
     ap.add_argument("--spreads", default="total,supported")
     ap.add_argument("--shift", default="0,0", help="dx,dy moving both basins (a task the method was not tuned on)")
+    ap.add_argument("--dim", type=int, default=2, help="policy parameters (2-6); extra centre coordinates 0.5")
+    ap.add_argument("--trials", type=int, default=0, help="the template's budget, its phases scaled (0: its 50)")
     ap.add_argument("--out", type=Path, default=Path("results/risk_seeking"))
     ap.add_argument("--workers", type=int, default=1)
     a = ap.parse_args()
@@ -197,4 +216,4 @@ if __name__ == "__main__":
     if any(p.partition("/")[0] not in PHASE_SETS or p.partition("/")[2] not in ("", "sg") for p in names):
         ap.error(f"--phases: choose from {list(PHASE_SETS)}")
     dx, dy = (float(v) for v in a.shift.split(","))
-    main(a.seeds, names, a.out, a.workers, tuple(a.spreads.split(",")), (dx, dy), a.first_seed)
+    main(a.seeds, names, a.out, a.workers, tuple(a.spreads.split(",")), (dx, dy), a.first_seed, a.dim, a.trials)

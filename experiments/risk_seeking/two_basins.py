@@ -13,7 +13,10 @@ basin for κ > 0 (−: 0.04 at κ = 2 against 0.6) and in the noisy one for κ <
 against −0.04). The cost is Gaussian given θ: J = E[J] + sd[J]·ε, ε ~ N(0, 1) from ``rng``.
 
 ``shift`` shifts both basins by the same offset (a task the methods were not tuned on):
-``task.params.kwargs={shift: [dx, dy]}``.
+``task.params.kwargs={shift: [dx, dy]}``. More than two policy parameters make the task
+D-dimensional: the extra coordinates of both centres are 0.5 (same widths, so each basin is a
+smaller share of the box: its volume within 2w of the centre falls from 18 % of the box at D = 2
+to 2 % at D = 4).
 """
 
 from __future__ import annotations
@@ -29,15 +32,17 @@ SD_QUIET = 0.02
 SD_NOISY = 0.3
 
 
-def _centres(shift: Sequence[float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    s = np.asarray(shift, dtype=float)
-    return np.asarray(QUIET) + s, np.asarray(NOISY) + s
+def _centres(shift: Sequence[float] = (0.0, 0.0), dim: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    s = np.zeros(dim)
+    s[:2] = np.asarray(shift, dtype=float)
+    pad = np.full(dim - 2, 0.5)
+    return np.concatenate([QUIET, pad]) + s, np.concatenate([NOISY, pad]) + s
 
 
 def truth(theta: np.ndarray, shift: Sequence[float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """True mean and sd of the cost at θ (M, 2) -> ((M,), (M,))."""
+    """True mean and sd of the cost at θ (M, D) -> ((M,), (M,)), D >= 2."""
     t = np.atleast_2d(np.asarray(theta, dtype=float))
-    q, n = _centres(shift)
+    q, n = _centres(shift, t.shape[1])
     bump_q = np.exp(-np.sum((t - q) ** 2, axis=1) / (2 * WIDTH**2))
     bump_n = np.exp(-np.sum((t - n) ** 2, axis=1) / (2 * WIDTH**2))
     return 1.0 - bump_q - bump_n, SD_QUIET + (SD_NOISY - SD_QUIET) * bump_n
@@ -46,12 +51,13 @@ def truth(theta: np.ndarray, shift: Sequence[float] = (0.0, 0.0)) -> tuple[np.nd
 def basin(theta: np.ndarray, shift: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
     """(M,) labels: "quiet" / "noisy" within 2w of a basin's centre, else "other"."""
     t = np.atleast_2d(np.asarray(theta, dtype=float))
-    q, n = _centres(shift)
+    q, n = _centres(shift, t.shape[1])
     dq, dn = np.linalg.norm(t - q, axis=1), np.linalg.norm(t - n, axis=1)
     return np.where(dq < 2 * WIDTH, "quiet", np.where(dn < 2 * WIDTH, "noisy", "other"))
 
 
 def cost(theta: dict, rng: np.random.Generator, shift: Sequence[float] = (0.0, 0.0)) -> float:
-    """One noisy cost J(θ) for ``theta = {"x": .., "y": ..}`` (the python task's contract)."""
-    mean, sd = truth(np.array([[theta["x"], theta["y"]]]), shift)
+    """One noisy cost J(θ) for ``theta = {"x": .., "y": .., ...}`` (the python task's contract; the
+    parameters in their config order)."""
+    mean, sd = truth(np.array([list(theta.values())], dtype=float), shift)
     return float(mean[0] + sd[0] * rng.standard_normal())
