@@ -84,3 +84,15 @@ def test_bo_takes_a_vrts_phase(box2):
     ph = phases(("random", 5, {}), ("vrts", 2, {"kappa_sd": 1.0}))
     hist, props, _ = drive(BO(box2, {"model": {"kind": "gp", "restarts": 1}, "starts": 4}, ph), two_levels, seed=1)
     assert [p.criterion for p in props][5:] == ["vrts", "vrts"] and len(hist) == 7
+
+
+@pytest.mark.parametrize("crit,settings,field", [
+    ("vrts", {"candidates": 0}, "candidates"), ("vrts", {"kappa_sd": -1.0}, "kappa_sd"),
+    ("noise_info", {"kappa_min": 3.0}, "kappa_min"), ("replicate", {"beta": -1.0}, "beta"),
+])
+def test_bad_exploration_settings_are_user_errors(ordered, crit, settings, field):
+    from varisk_cli.errors import UserError
+
+    with pytest.raises(UserError) as err:
+        VBO(ordered, FAST, phases(("random", 3, {}), (crit, 2, settings)))
+    assert err.value.field == f"algorithm.phases[1].{field}"

@@ -96,6 +96,8 @@ class ModelBased(Algorithm):
             if spread is not None and spread not in SPREADS:
                 raise UserError(f"algorithm.phases[{ph.index}].spread", f"unknown spread {spread!r}",
                                 f"choose one of {list(SPREADS)}", spread)
+            if ph.criterion in EXPLORERS:
+                _check_explorer(ph)
 
     def snapshot(self) -> dict[str, Any] | None:
         """The ``state()`` of the model fitted for the last proposal (None before the first fit)."""
@@ -210,6 +212,25 @@ class ModelBased(Algorithm):
         info: dict[str, Any] = {"pred_mean": float(mean[0]), "pred_sd": float(sd[0]), "n_data": int(X.shape[0]),
                                 **record}
         return Proposal(theta=theta, criterion=phase.criterion, kappa=kappa, info=info)
+
+
+def _check_explorer(ph: PhaseSpec) -> None:
+    """The settings of a ``vrts`` / ``noise_info`` / ``replicate`` phase that can be wrong (exit 2)."""
+    field = f"algorithm.phases[{ph.index}]"
+    cand = ph.settings.get("candidates", 512)
+    if isinstance(cand, bool) or not isinstance(cand, (int, np.integer)) or int(cand) < 1:
+        raise UserError(f"{field}.candidates", "needs a whole number of at least 1 Sobol candidates",
+                        "e.g. candidates: 512 (a power of two keeps the Sobol set balanced)", cand)
+    if float(ph.settings.get("kappa_sd", 1.0)) < 0.0:
+        raise UserError(f"{field}.kappa_sd", "the sd of the drawn κ must be >= 0", "e.g. kappa_sd: 1.5",
+                        ph.settings.get("kappa_sd"))
+    if float(ph.settings.get("kappa_min", -2.0)) > float(ph.settings.get("kappa_max", 2.0)):
+        raise UserError(f"{field}.kappa_min", "kappa_min is above kappa_max",
+                        "give the run's κ range with kappa_min <= kappa_max, e.g. -2 and 2",
+                        [ph.settings.get("kappa_min"), ph.settings.get("kappa_max")])
+    if float(ph.settings.get("beta", 2.0)) < 0.0:
+        raise UserError(f"{field}.beta", "the bounds' width β must be >= 0", "e.g. beta: 2.0",
+                        ph.settings.get("beta"))
 
 
 STARTS_DOC = ("local SLSQP runs of the criterion search, from the best of 512 quasi-random points, the data "
