@@ -40,6 +40,9 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "ei+vrts/sg": (f"algorithm.phases=[{R15}, {EI10}, {{criterion: vrts, trials: 15}}]", SG),
     "ei+vrts+rep/sg": (f"algorithm.phases=[{R15}, {EI10}, {{criterion: vrts, trials: 11}}, {{criterion: replicate, trials: 4}}]",
                        SG),
+    "ei+vrts+info/sg": (f"algorithm.phases=[{R15}, {EI10}, {{criterion: vrts, trials: 11}}, {{criterion: noise_info, trials: 4}}]",
+                        SG),
+    "vrts/sg": (f"algorithm.phases=[{R15}, {{criterion: vrts, trials: 25}}]", SG),
 }
 
 
