@@ -16,7 +16,7 @@ against −0.04). The cost is Gaussian given θ: J = E[J] + sd[J]·ε, ε ~ N(0,
 ``task.params.kwargs={shift: [dx, dy]}``. More than two policy parameters make the task
 D-dimensional: the extra coordinates of both centres are 0.5 (same widths, so each basin is a
 smaller share of the box: its volume within 2w of the centre falls from 18 % of the box at D = 2
-to 2 % at D = 4).
+to 6 % at D = 3 and 1.6 % at D = 4).
 """
 
 from __future__ import annotations
