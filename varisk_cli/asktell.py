@@ -221,16 +221,10 @@ def _make_folder(run_dir: Path, cfg: Any) -> bool:
     if cfg.task.name != EXTERNAL:
         raise UserError("task.name", f"`varisk ask` hands out the trials of an `external` task; this config's task "
                         f"is {cfg.task.name!r}, which varisk runs itself", "use `varisk run CONFIG`")
-    from varisk_cli.runner import _check_writable
+    from varisk_cli.runner import _check_writable, make_run_dir
 
     _check_writable(run_dir)
-    made = not run_dir.exists()
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError("output.dir", f"cannot create the run folder {run_dir}: {exc.strerror or exc}",
-                        "set output.dir (or --out) to a folder you can write to") from None
-    return made
+    return make_run_dir(run_dir)
 
 
 def _remove_if_empty(run_dir: Path) -> None:

@@ -138,6 +138,17 @@ def _check_writable(run_dir: Path) -> None:
             return
 
 
+def make_run_dir(run_dir: Path) -> bool:
+    """Create the run folder (and its parents); True if it did not exist before."""
+    made = not run_dir.exists()
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError("output.dir", f"cannot create the run folder {run_dir}: {exc.strerror or exc}",
+                        "set output.dir (or --out) to a folder you can write to") from None
+    return made
+
+
 def _check_target(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool) -> int | None:
     """Refuse anything that would modify or lose data the user did not ask to replace. Returns
     the stored budget when ``--resume`` extends the run (only the last phase's trials grew)."""
@@ -340,12 +351,7 @@ def _execute(cfg: ExperimentConfig, run_dir: Path, resume: bool, force: bool, ex
              task: Any, policy: Any, algorithm: Algorithm, weights: dict[str, float], term_names: list[str],
              progress: Progress | None, note: Note, wait: float, started: float,
              invocation: dict[str, str]) -> RunResult:
-    made = not run_dir.exists()
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError("output.dir", f"cannot create the run folder {run_dir}: {exc.strerror or exc}",
-                        "set output.dir (or --out) to a folder you can write to") from None
+    made = make_run_dir(run_dir)
     command = "varisk run --resume" if resume else "varisk run --force" if force else "varisk run"
     with RunLock(run_dir / LOCK, wait=wait, command=command, note=note), _STOP.installed():
         try:

@@ -62,6 +62,19 @@ class TaskParams:
     """Base of every task's parameter dataclass (fields with defaults; documented per field)."""
 
 
+class NamedTerms:
+    """For tasks whose cost terms the user names in ``params.terms`` (a python function, a command,
+    an external system): those names, each weighted 1 by default. Put it before `Task` in the bases."""
+
+    @classmethod
+    def term_names(cls, params: Any) -> tuple[str, ...]:
+        return tuple(params.terms)
+
+    @classmethod
+    def weights_for(cls, params: Any) -> dict[str, float]:
+        return dict.fromkeys(params.terms, 1.0)
+
+
 class Task(ABC):
     """Base class of all tasks.
 

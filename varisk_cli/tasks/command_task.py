@@ -59,7 +59,7 @@ import numpy as np
 
 from varisk_cli.errors import UserError
 from varisk_cli.processes import run
-from varisk_cli.tasks.base import Array, Rollout, Task, TaskParams
+from varisk_cli.tasks.base import Array, NamedTerms, Rollout, Task, TaskParams
 from varisk_cli.tasks.registry import register_task
 
 #: Characters of stderr kept in an error row's ``info["stderr"]``.
@@ -173,7 +173,7 @@ def parse_answer(stdout: bytes, terms: Sequence[str]) -> tuple[dict[str, float],
 
 
 @register_task
-class CommandTask(Task):
+class CommandTask(NamedTerms, Task):
     """Each episode is one run of a command (another process: a simulator, a lab script)."""
 
     name = "command"
@@ -198,14 +198,6 @@ class CommandTask(Task):
         if why is not None:
             raise why
         self.cwd = str(Path(params.cwd or os.getcwd()).resolve())
-
-    @classmethod
-    def term_names(cls, params: Any) -> tuple[str, ...]:
-        return tuple(params.terms)
-
-    @classmethod
-    def weights_for(cls, params: Any) -> dict[str, float]:
-        return dict.fromkeys(params.terms, 1.0)
 
     def provenance(self) -> dict[str, str]:
         """The command line, its folder, the program run and the sha256 of every argument that

@@ -10,12 +10,12 @@ trials: "the presence or absence of hardware failures was manually identified af
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
 from varisk_cli.policies.registry import policy_kinds
-from varisk_cli.tasks.base import Array, Rollout, Task, TaskParams
+from varisk_cli.tasks.base import Array, NamedTerms, Rollout, Task, TaskParams
 from varisk_cli.tasks.registry import register_task
 
 NAME = "external"
@@ -39,7 +39,7 @@ class ExternalParams(TaskParams):
 
 
 @register_task
-class ExternalTask(Task):
+class ExternalTask(NamedTerms, Task):
     """Trials run outside varisk and reported by `varisk tell` (see the module docstring)."""
 
     name = NAME
@@ -47,14 +47,6 @@ class ExternalTask(Task):
     #: whatever the robot executes: scalar first (the default), then every registered kind
     policy_kinds: ClassVar[tuple[str, ...]] = ("scalar", *(k for k in policy_kinds() if k != "scalar"))
     Params = ExternalParams
-
-    @classmethod
-    def term_names(cls, params: Any) -> tuple[str, ...]:
-        return tuple(params.terms)
-
-    @classmethod
-    def weights_for(cls, params: Any) -> dict[str, float]:
-        return dict.fromkeys(params.terms, 1.0)
 
     def rollout(self, theta: Array, rng: np.random.Generator) -> Rollout:
         raise RuntimeError("an external task's trials are run outside varisk: use `varisk ask` and `varisk tell`")

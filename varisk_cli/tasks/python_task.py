@@ -32,7 +32,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from varisk_cli.errors import RunInterrupted, UserError
-from varisk_cli.tasks.base import Array, Rollout, Task, TaskParams
+from varisk_cli.tasks.base import Array, NamedTerms, Rollout, Task, TaskParams
 from varisk_cli.tasks.registry import register_task
 
 
@@ -134,7 +134,7 @@ def load_callable(path: str) -> Callable[..., Any]:
 
 
 @register_task
-class PythonTask(Task):
+class PythonTask(NamedTerms, Task):
     """Optimise a user function; its cost terms are the ones named in ``params.terms``."""
 
     name = "python"
@@ -145,14 +145,6 @@ class PythonTask(Task):
     def __init__(self, params: Any, policy: Any) -> None:
         super().__init__(params, policy)
         self._fn = load_callable(params.function)
-
-    @classmethod
-    def term_names(cls, params: Any) -> tuple[str, ...]:
-        return tuple(params.terms)
-
-    @classmethod
-    def weights_for(cls, params: Any) -> dict[str, float]:
-        return dict.fromkeys(params.terms, 1.0)
 
     def provenance(self) -> dict[str, str]:
         """Where the user's function came from: its module file and the sha256 of that file's
