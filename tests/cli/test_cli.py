@@ -51,6 +51,8 @@ def test_validate_bad_config_exits_2_without_traceback(tmp_path: Path) -> None:
 def test_run_show_ls_report_json(run_dir: Path, tmp_path: Path) -> None:
     code, out = _run("show", str(run_dir), "--json")
     assert code == 0 and json.loads(out)["n_trials"] == 12
+    code, out = _run("show", str(run_dir))  # a run varisk simulates has nothing pending outside it
+    assert code == 0 and "status: complete" in out and "pending" not in out
     code, out = _run("show", str(run_dir), "--trial", "2", "--json")
     assert code == 0 and json.loads(out)["trial"] == 2
     code, out = _run("show", str(run_dir), "--config")

@@ -25,9 +25,9 @@ def _summary(store: Any) -> dict[str, Any]:
     from varisk_cli.asktell import pending_summary
 
     return {
-        "pending": pending_summary(store) if a.get("task") == "external" else None,
         "run": str(store.dir), "name": a.get("name"), "task": a.get("task"), "algorithm": a.get("algorithm"),
-        "status": status, "created": a.get("created"), "seed": int(a.get("seed", 0)),
+        "status": status, "pending": pending_summary(store) if a.get("task") == "external" else None,
+        "created": a.get("created"), "seed": int(a.get("seed", 0)),
         "n_trials": store.n_trials, "failed": int(np.sum(t["failed"])), "diverged": int(np.sum(t["diverged"])),
         # a failed episode has a cost (the robot fell); a failed call has none (the function raised)
         "failed_episodes": int(np.sum(np.asarray(t["failed"], dtype=bool) & np.isfinite(cost))),
@@ -146,6 +146,8 @@ def show(
         return
     c = console()
     for k, v in summary.items():
+        if k == "pending" and v is None:  # only external runs have trials pending outside varisk
+            continue
         c.print(f"[bold]{k}[/]: {escape(str(v) if not isinstance(v, dict) else json.dumps(v, default=str))}")
 
 
