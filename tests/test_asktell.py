@@ -145,9 +145,9 @@ def _spread(trials: list[dict[str, Any]]) -> float:
 
 
 def test_ask_n_and_pending_fantasies_hand_out_distinct_thetas(tmp_path: Path) -> None:
-    """`ask -n 2` on a config with the default lie (`batch_lie: mean`) hands out two different θ,
-    and so does a decision made while an earlier trial is pending: ask's own fantasies are told
-    with the constant liar (the kriging believer re-proposed the pending θ)."""
+    """`ask -n 2` on a config with the default lie (`batch_lie: max`, the constant liar) hands out
+    two different θ, and so does a decision made while an earlier trial is pending (the kriging
+    believer, once the default, re-proposed the pending θ)."""
     run = external_run(_config(tmp_path))
     _drive_learning(run, 3)
     assert _spread(run.ask(n=2)) > 1e-3

@@ -313,18 +313,9 @@ def _propose(run: ExternalRun, need: int, records: Mapping[int, Mapping[str, Any
         return False
     restore_algorithm(run.algorithm, store, decision)
     fantasies = np.array([np.asarray(r["theta"], dtype=float) for r in outstanding]) if outstanding else None
-    # A decision `varisk run` would not make (more members than `algorithm.batch`, or trials of
-    # earlier decisions still pending) conditions on its fantasies with the constant liar: the
-    # kriging believer leaves the mean unchanged and shrinks only c*², which a noisy EI
-    # (v*² = c*² + e^g) or a CB barely feels, so it proposed the pending θ again.
-    lie = getattr(run.algorithm, "batch_lie", None)
-    if lie is not None and (outstanding or need > int(getattr(run.algorithm, "batch", 1))):
-        run.algorithm.batch_lie = "max"  # type: ignore[attr-defined]
-    try:
-        made = propose_decision(run.cfg, store, run.algorithm, run.policy, decision, counted, fantasies, batch=need)
-    finally:
-        if lie is not None:
-            run.algorithm.batch_lie = lie  # type: ignore[attr-defined]
+    # Trials of earlier decisions still pending enter as fantasies with the config's lie (the
+    # batch machinery keeps every member apart from them and from each other, fantasies.py).
+    made = propose_decision(run.cfg, store, run.algorithm, run.policy, decision, counted, fantasies, batch=need)
     assert made is not None
     phase, proposals, snapshot = made
     stamp = now_iso()

@@ -14,7 +14,7 @@ import pytest
 from algo_harness import drive, phases
 from typer.testing import CliRunner
 
-from varisk_cli.algorithms.fantasies import Fantasised
+from varisk_cli.algorithms.fantasies import MIN_SEPARATION, Fantasised
 from varisk_cli.algorithms.registry import get_algorithm_class
 from varisk_cli.cli.app import app
 from varisk_cli.config import load_config
@@ -148,16 +148,41 @@ def test_vbo_batches_have_q_members_from_one_fit_and_member_zero_is_the_q1_propo
     assert {p.info["n_data"] for p in batch} == {6}  # one fit of the 6 trials before the decision
 
 
-def test_cb_with_the_believer_repeats_its_pick_and_the_liar_spreads_the_batch() -> None:
-    """Documented behaviour: under lie `mean` CB(κ = 0) is the unchanged mean, so every member
-    lands on the same minimum; the constant liar (`max`) raises the mean near pending points."""
+def test_cb_with_the_believer_repeats_its_pick_which_is_replaced_and_the_liar_spreads_the_batch() -> None:
+    """Documented behaviour: under lie `mean` CB(κ = 0) is the unchanged mean, so every member's
+    optimum is the first member's minimum again: each repeat is rejected (``info.repeat_rejected``)
+    and the best optimum `MIN_SEPARATION` away taken — distinct, but in the same basin. The
+    constant liar (`max`, the default) raises the mean near pending points and spreads the batch."""
     specs = [("random", 8, {}), ("cb", 3, {"kappa": 0.0})]
-    out = {}
+    out, props = {}, {}
     for lie in ("mean", "max"):
-        _, props, _ = drive(_alg("vbo", specs, starts=8, batch=3, batch_lie=lie), _two_minima, seed=2, batch=3)
-        out[lie] = np.array([float(p.theta[0]) for p in props[8:]])
-    assert np.ptp(out["mean"]) < 1e-3, out
+        _, props[lie], _ = drive(_alg("vbo", specs, starts=8, batch=3, batch_lie=lie), _two_minima, seed=2, batch=3)
+        out[lie] = np.array([float(p.theta[0]) for p in props[lie][8:]])
+    member0 = out["mean"][0]
+    for p in props["mean"][9:]:
+        assert abs(p.info["repeat_rejected"][0] - member0) < MIN_SEPARATION, p.info  # the believer repeated
+    assert np.ptp(out["mean"]) < 0.05, out  # ... and the replacements stay beside the pick
+    assert min(abs(a - b) for i, a in enumerate(out["mean"]) for b in out["mean"][:i]) >= MIN_SEPARATION - 1e-9
     assert np.ptp(out["max"]) > 0.02, out
+    assert not any("repeat_rejected" in p.info for p in props["max"][8:])
+
+
+@pytest.mark.parametrize("lie", [None, "mean"])
+def test_ei_batch_members_are_distinct_under_the_default_and_the_believer(lie: str | None) -> None:
+    """No θ twice within a batch of EI members on a noisy model (VHGP), with the default lie and
+    with `mean`: the kriging believer shrinks only c*², which EI on v*² = c*² + e^g barely feels,
+    and before the distinct-member rule it handed out the same θ in most q = 4 batches."""
+    specs = [("random", 8, {}), ("ei", 8, {"epsilon": 0.0, "xi": 1.0})]
+    extra = {} if lie is None else {"batch_lie": lie}
+    alg = get_algorithm_class("vbo")(Scalar({"x": (0.0, 1.0)}),
+                                     {"model": {"kind": "vhgp", "restarts": 1}, "starts": 4, "batch": 4, **extra},
+                                     phases(*specs))
+    _, props, _ = drive(alg, _two_minima, seed=1, batch=4)
+    assert lie is not None or props[8].info["batch_lie"] == "max"
+    for d in (8, 12):
+        xs = np.array([float(p.theta[0]) for p in props[d:d + 4]])
+        gaps = [abs(a - b) for i, a in enumerate(xs) for b in xs[:i]]
+        assert min(gaps) >= MIN_SEPARATION - 1e-9, xs
 
 
 def test_rssgd_batch_update_is_the_average_of_its_members_terms() -> None:

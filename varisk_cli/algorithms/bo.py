@@ -7,8 +7,8 @@ the policy's constraints (the thesis: 40 random SLSQP starts; here the screened 
 points and the data). After the last trial, `finalize` returns the
 greedy policy maximising the probability of improvement (eq. 3.11),
 PI(θ) = Φ((μ_best − E[Ĵ(θ)]) / s(θ)), μ_best = min_i E[Ĵ(θ_i)] over the data.
-``batch: q`` proposes q EI trials per decision as VBO does (kriging believer / constant liar on
-the GP, `varisk_cli.algorithms.fantasies`). A ``vrts`` phase (issue 28) is Thompson sampling on
+``batch: q`` proposes q EI trials per decision as VBO does (constant liar / kriging believer on
+the GP, distinct members, `varisk_cli.algorithms.fantasies`). A ``vrts`` phase (issue 28) is Thompson sampling on
 the GP: its g is the constant log σ_n², so κ only shifts every candidate's score alike.
 """
 
@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from varisk_cli.algorithms.base import History
+from varisk_cli.algorithms.fantasies import DEFAULT_LIE
 from varisk_cli.algorithms.registry import register_algorithm
 from varisk_cli.algorithms.vbo import BATCH_DOC, LIE_DOC, MIN_DATA, STARTS_DOC, VRTS_DOC, ModelBased
 from varisk_cli.modelling import (
@@ -43,7 +44,7 @@ class BO(ModelBased):
                   "cost model: kind (gp | vhgp), restarts, log_ls_prior [mean, sd] of log length-scales"),
         "starts": (LOCAL_STARTS, STARTS_DOC.replace("25 random restarts, 4.3.1", "40 random restarts, 3.3.3")),
         "batch": (1, BATCH_DOC),
-        "batch_lie": ("mean", LIE_DOC),
+        "batch_lie": (DEFAULT_LIE, LIE_DOC),
     }
     phase_doc: ClassVar[dict[str, dict[str, tuple[Any, str]]]] = {
         "random": {},

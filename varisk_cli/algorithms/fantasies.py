@@ -17,17 +17,21 @@ covariance and S = C(F, F) + diag(r_F), in standardised units,
     c²_F(x) = c²(x) − C(x, F) S⁻¹ C(F, x),
 
 the usual Gaussian conditioning (Rasmussen & Williams 2006, eq. 2.19 applied to the posterior).
-The lie is ``mean`` — L = a(F), the kriging believer: the mean is unchanged and only the
-latent variance c*² shrinks near pending points — or ``max`` — L = the largest observed cost,
-Ginsbourger's CL-max: the mean also rises near pending points, which pushes the next member
-away. The log-noise posterior (μ*, σ*²) is left as it is: a lie says nothing about the noise.
+The lie is ``max`` (default) — L = the largest observed cost, Ginsbourger's CL-max: the mean
+also rises near pending points, which pushes the next member away — or ``mean`` — L = a(F), the
+kriging believer: the mean is unchanged and only the latent variance c*² shrinks near pending
+points. The log-noise posterior (μ*, σ*²) is left as it is: a lie says nothing about the noise.
 
 What this means per criterion (documented in the README): EI and ERI lose improvement near
-pending points under ``max``; under ``mean`` only through c*², which a noisy model's v*² = c*² + e^g
-barely feels, so EI may propose the pending θ again; CB(κ) with κ >= 0 rewards a smaller c*², so under ``mean`` it
-proposes (nearly) the same θ again — use ``max`` for ``cb``/``var``/``cvar`` phases; ``rcb``
-draws a new κ for every member. Gradients (for the criterion optimiser) follow from
-∂C(x, F)/∂x = ∂k(x, F)/∂x − ∂k(x, X)/∂x · A⁻¹ k(X, F) with `se_input_grad` (eqs. 4.29-4.30).
+pending points under ``max``; under ``mean`` only through c*², which a noisy model's
+v*² = c*² + e^g (eqs. 4.20-4.30) barely feels, so EI proposed the pending θ again (measured:
+37-39 of 54 q = 4 EI members repeated an earlier member, experiments/batch_proposals/README.md);
+CB(κ) with κ >= 0 rewards a smaller c*², so under ``mean`` it proposes the same θ again;
+``rcb`` draws a new κ for every member. Neither lie guarantees distinct members (``max`` too
+repeated an earlier member's θ in 2 of 54 members on the 1-D two-minima problem), so whatever the lie a member within `MIN_SEPARATION` of a pending point is rejected and the best
+distinct optimum taken instead (`varisk_cli.algorithms.vbo.ModelBased`). Gradients (for the
+criterion optimiser) follow from ∂C(x, F)/∂x = ∂k(x, F)/∂x − ∂k(x, X)/∂x · A⁻¹ k(X, F) with
+`se_input_grad` (eqs. 4.29-4.30).
 
 Pure numpy/scipy: no mujoco, h5py, typer, rich or pydantic.
 """
@@ -44,8 +48,19 @@ from varisk_cli.models.kernels import se, se_input_grad
 
 Array = np.ndarray
 
-#: The lies a batch can tell about its pending trials (``algorithm.batch_lie``).
-LIES = ("mean", "max")
+#: The lies a batch can tell about its pending trials (``algorithm.batch_lie``); the first is the default.
+LIES = ("max", "mean")
+#: Default lie: the constant liar (CL-max), which moves the mean as well as c*² (module docstring).
+DEFAULT_LIE = LIES[0]
+#: Unit-space (Euclidean) distance within which a batch member counts as a repeat of a pending
+#: point (an earlier member or an outstanding trial) and is replaced by a distinct optimum.
+MIN_SEPARATION = 0.01
+
+
+def nearest_pending(u: Array, F: Array) -> float:
+    """Unit-space distance from u (D,) to the nearest pending point of F (k, D); inf when k = 0."""
+    F = np.atleast_2d(np.asarray(F, dtype=float))
+    return float(np.min(np.linalg.norm(F - np.asarray(u, dtype=float)[None], axis=1))) if len(F) else float("inf")
 
 
 def _latent_kernel(model: Any) -> tuple[Array, float, Array]:
@@ -64,10 +79,10 @@ class Fantasised:
     Args:
         model: a fitted `GP` or `VHGP`.
         pending_unit: unit-scaled pending points F, shape (k, D), k >= 1.
-        lie: ``mean`` (kriging believer) or ``max`` (constant liar at the largest observed cost).
+        lie: ``max`` (constant liar at the largest observed cost, default) or ``mean`` (kriging believer).
     """
 
-    def __init__(self, model: Any, pending_unit: Array, lie: str = "mean") -> None:
+    def __init__(self, model: Any, pending_unit: Array, lie: str = DEFAULT_LIE) -> None:
         if lie not in LIES:
             raise ValueError(f"unknown lie {lie!r}; choose one of {LIES}")
         self.base = model

@@ -22,8 +22,10 @@ model-based trial while fewer than `MIN_DATA` trials have a finite cost (``info.
 
 Batches (``batch: q > 1``, issue 15): each decision of a model-based phase proposes q trials,
 which the runner evaluates together; members after the first optimise the criterion on the fit
-of that decision conditioned on the earlier members (kriging believer / constant liar,
-`varisk_cli.algorithms.fantasies`). ``batch: 1`` is Alg. 2 as before, draw for draw.
+of that decision conditioned on the earlier members (constant liar by default, or kriging
+believer, `varisk_cli.algorithms.fantasies`); a member within `MIN_SEPARATION` of an earlier
+member or a pending trial is rejected and the best distinct optimum taken (`_distinct`), so a
+batch never hands out one θ twice. ``batch: 1`` is Alg. 2 as before, draw for draw.
 """
 
 from __future__ import annotations
@@ -34,16 +36,19 @@ from typing import Any, ClassVar
 import numpy as np
 
 from varisk_cli.algorithms.base import Algorithm, History, PhaseSpec, Proposal, check_batch
-from varisk_cli.algorithms.exploration import EXPLORERS, propose_unit
-from varisk_cli.algorithms.fantasies import LIES, Fantasised
+from varisk_cli.algorithms.exploration import EXPLORERS, candidate_set, propose_unit
+from varisk_cli.algorithms.fantasies import DEFAULT_LIE, LIES, MIN_SEPARATION, Fantasised, nearest_pending
 from varisk_cli.algorithms.random import random_proposals
 from varisk_cli.algorithms.registry import register_algorithm
 from varisk_cli.criteria import SPREADS
 from varisk_cli.errors import UserError
 from varisk_cli.modelling import (
     LOCAL_STARTS,
+    RAW_SAMPLES,
     build_model,
+    check_criterion,
     criterion_params,
+    criterion_values,
     fit_model,
     optimize_criterion,
     predictive,
@@ -78,10 +83,10 @@ class ModelBased(Algorithm):
         build_model(self.model_settings)
         self.starts = int(self.settings.get("starts", self.default_starts))
         self.batch = check_batch(self.name, self.settings.get("batch", 1), phases)
-        self.batch_lie = str(self.settings.get("batch_lie", "mean"))
+        self.batch_lie = str(self.settings.get("batch_lie", DEFAULT_LIE))
         if self.batch_lie not in LIES:
             raise UserError("algorithm.batch_lie", f"unknown lie {self.batch_lie!r}",
-                            f"choose one of {list(LIES)}: mean (kriging believer) or max (constant liar)",
+                            f"choose one of {list(LIES)}: max (constant liar, default) or mean (kriging believer)",
                             self.batch_lie)
         known = set(self.phase_doc)
         for ph in phases:
@@ -123,9 +128,10 @@ class ModelBased(Algorithm):
         Member 0 is the proposal of ``batch: 1``, from the same rng children. Members j >= 1 take
         their ε, κ, optimiser and uniform draws from children of a second spawn of the decision's
         rng, and optimise the criterion on the one fit of the decision conditioned on members
-        0..j−1 (`Fantasised`, lie ``batch_lie``). ``pending`` (k, D), physical units: trials of
-        earlier decisions still without a cost (an external run); every member is conditioned on
-        them too, as on the batch's own earlier members.
+        0..j−1 (`Fantasised`, lie ``batch_lie``), distinct from them (`_distinct`). ``pending``
+        (k, D), physical units: trials of earlier decisions still without a cost (an external
+        run); every member is conditioned on them and kept apart from them too, as from the
+        batch's own earlier members.
         """
         r_eps, r_kappa, r_fit, r_opt, r_rand = rng.spawn(5)
         if phase.criterion == "random":
@@ -186,12 +192,42 @@ class ModelBased(Algorithm):
                                   spread=settings.get("spread"))
         u, value = optimize_criterion(crit, model, params, self.policy, starts=self.starts, rng=r_opt,
                                       candidates=X)
+        repeat: dict[str, Any] = {}
+        if pending is not None and nearest_pending(u, incumbents[len(X):]) < MIN_SEPARATION:
+            repeat = {"repeat_rejected": [float(v) for v in to_feasible_theta(self.policy, u)],
+                      "repeat_value": value}
+            u, value = self._distinct(crit, model, params, X, incumbents[len(X):], r_opt, u, value)
         theta = to_feasible_theta(self.policy, u)
         mean, sd = predictive(model, box.to_unit(theta)[None])
         info: dict[str, Any] = {"criterion_value": value, "pred_mean": float(mean[0]),
-                                "pred_sd": float(sd[0]), "n_data": int(X.shape[0])}
+                                "pred_sd": float(sd[0]), "n_data": int(X.shape[0]), **repeat}
         info.update({k: v if isinstance(v, str) else float(v) for k, v in params.items()})
         return Proposal(theta=theta, criterion=phase.criterion, kappa=kappa, info=info)
+
+    def _distinct(self, crit: str, model: Any, params: Mapping[str, Any], X: np.ndarray, F: np.ndarray,
+                  rng: np.random.Generator, u: np.ndarray, value: float) -> tuple[np.ndarray, float]:
+        """The best optimum of the criterion at least `MIN_SEPARATION` from every pending point.
+
+        The criterion's optimum u (D,) lay within `MIN_SEPARATION` of a pending point of F (k, D)
+        (unit space): a repeat, which a batch must not hand out (the lie did not move the optimum
+        far enough, module docstring of `varisk_cli.algorithms.fantasies`). The criterion is
+        valued on a candidate set (`RAW_SAMPLES` scrambled Sobol points, the data and points near
+        them) of the points at least 2·`MIN_SEPARATION` from F, and the best is refined by SLSQP
+        inside the ball around it that stays `MIN_SEPARATION` clear of F. Returns (u, value)
+        unchanged when no candidate is that far from F (a box full of pending points).
+        """
+        C = candidate_set(self.policy, X, RAW_SAMPLES, rng)
+        near = np.min(np.linalg.norm(C[:, None, :] - F[None], axis=2), axis=1)
+        keep = near >= 2.0 * MIN_SEPARATION
+        if not keep.any():
+            return u, value
+        C, near = C[keep], near[keep]
+        vals = np.asarray(criterion_values(crit, model, params, C), dtype=float)
+        if not np.isfinite(vals).any():
+            return u, value
+        i = int(np.nanargmax(vals) if check_criterion(crit).sense == "max" else np.nanargmin(vals))
+        return optimize_criterion(crit, model, params, self.policy, starts=1, rng=rng, candidates=C[i][None],
+                                  center=C[i], radius=float(near[i]) - MIN_SEPARATION, raw_samples=64)
 
     def _explore(self, phase: PhaseSpec, settings: Mapping[str, Any], kappa_draw: float, r_opt: np.random.Generator,
                  fit_once: Any, pending: np.ndarray | None) -> Proposal:
@@ -240,10 +276,10 @@ _SPREAD_DOC = ("what the spread prices: total (thesis, V_q = c*² + E e^g), nois
                "spread E e^g only, not the model's uncertainty about the mean) or supported (the outcomes' "
                "spread with g at its one-sided bound μ ± σ against the criterion's side)")
 _MODEL_DOC = "cost model: kind (vhgp | gp), restarts, log_ls_prior [mean, sd] of log length-scales"
-BATCH_DOC = ("q: proposals per decision of a model-based phase, dispatched together (kriging believer / "
-             "constant liar, algorithms/fantasies.py); 1: one at a time (Alg. 1/2)")
-LIE_DOC = ("fantasy cost of a batch's pending trials: mean (kriging believer) or max (constant liar at the "
-           "largest observed cost; use it for cb/var/cvar phases)")
+BATCH_DOC = ("q: proposals per decision of a model-based phase, dispatched together (constant liar / "
+             "kriging believer, algorithms/fantasies.py; members are distinct); 1: one at a time (Alg. 1/2)")
+LIE_DOC = ("fantasy cost of a batch's pending trials: max (constant liar at the largest observed cost) or mean "
+           "(kriging believer: only c*² shrinks, so EI/CB members repeat and are replaced by distinct optima)")
 
 
 _CANDIDATES_DOC = ("scrambled Sobol points of the candidate set (plus the data and 4 points around each datum, "
@@ -274,7 +310,7 @@ class VBO(ModelBased):
         "model": ({"kind": "vhgp", "restarts": 10}, _MODEL_DOC),
         "starts": (LOCAL_STARTS, STARTS_DOC),
         "batch": (1, BATCH_DOC),
-        "batch_lie": ("mean", LIE_DOC),
+        "batch_lie": (DEFAULT_LIE, LIE_DOC),
     }
     phase_doc: ClassVar[dict[str, dict[str, tuple[Any, str]]]] = {
         "random": {},
