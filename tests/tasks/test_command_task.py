@@ -27,7 +27,7 @@ from varisk_cli.executors import make_executor
 from varisk_cli.runner import execute
 from varisk_cli.store.run import RunStore
 
-from helpers import REPO
+from helpers import REPO, assert_same_table, trials_table
 
 SIM = REPO / "examples" / "pendulum_sim.py"
 
@@ -49,20 +49,6 @@ def _load(tmp: Path, data: dict[str, Any]) -> Any:
     return load_config(path)
 
 
-def _table(run: Path) -> dict[str, np.ndarray]:
-    t = RunStore.open(run).trials()
-    return {k: v for k, v in t.items() if k not in ("wall_time", "shard")}
-
-
-def _assert_same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
-    assert a.keys() == b.keys()
-    for k in a:
-        if a[k].dtype == object:
-            assert list(a[k]) == list(b[k]), k
-        else:
-            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
-
-
 @pytest.mark.slow
 def test_pendulum_as_a_command_gives_the_in_process_trials(tmp_path: Path) -> None:
     out = tmp_path / "results"
@@ -78,10 +64,10 @@ def test_pendulum_as_a_command_gives_the_in_process_trials(tmp_path: Path) -> No
         pooled = execute(cfg, out / "pooled", executor=ex).run_dir
     finally:
         ex.close()
-    reference = _table(ref)
+    reference = trials_table(ref)
     assert len(reference["trial"]) == 5 and np.all(np.isfinite(reference["cost"]))
     for run in (serial, pooled):
-        _assert_same(reference, _table(run))
+        assert_same_table(reference, trials_table(run))
         a, b = RunStore.open(ref), RunStore.open(run)
         ea, eb = a.evaluation(a.evaluation_ids()[-1]), b.evaluation(b.evaluation_ids()[-1])
         np.testing.assert_array_equal(ea["costs"], eb["costs"])
@@ -296,13 +282,13 @@ def test_batches_on_dask_give_the_serial_trials(tmp_path: Path) -> None:
     data["algorithm"] = {"name": "bo", "model": {"kind": "gp", "restarts": 1}, "batch": 2,
                          "phases": [{"criterion": "random", "trials": 2}, {"criterion": "ei", "trials": 4}]}
     cfg = _load(tmp_path, data)
-    serial = _table(execute(cfg, tmp_path / "serial").run_dir)
+    serial = trials_table(execute(cfg, tmp_path / "serial").run_dir)
     dask = DaskExecutor(2)
     try:
-        distributed = _table(execute(cfg, tmp_path / "dask", executor=dask).run_dir)
+        distributed = trials_table(execute(cfg, tmp_path / "dask", executor=dask).run_dir)
     finally:
         dask.close()
-    _assert_same(serial, distributed)
+    assert_same_table(serial, distributed)
     assert list(serial["batch_size"][2:]) == [2, 2, 2, 2]
     assert [json.loads(s)["env_trial"] for s in serial["rollout_info"]] == [str(i) for i in range(6)]
 
