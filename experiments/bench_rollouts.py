@@ -10,7 +10,10 @@ them alike):
       produced, recorded and replayed in one call from the same initial states — identical physics,
       no Python between the steps, so (iii)/(ii') is the cost of closing the loop alone;
 (iii) the varisk closed-loop engine (`simulate_batch`, ``nthread=1``): the sensors, the LQR, the
-      detectors and the arm controller evaluated every control tick, episode setup included.
+      detectors and the arm controller evaluated every control tick, episode setup included. Both
+      controllers here run on the compiled episode loop (`varisk_cli.sim.compiled`; timed after its
+      first call has loaded its machine code); ``numpy_engine_over_open`` is the same with
+      ``VARISK_SIM_JIT=0`` (the numpy engine, which every other controller runs on).
 
 Each is timed with ``time.thread_time`` (everything runs on the calling thread: the rollouts with
 ``nthread=0``, the engine with ``nthread=1``). ``closed_over_open`` = t(ii)/t(iii) on the best times
@@ -84,13 +87,23 @@ def record_closed_loop(p: UbotParams, ctl: ArmController, batch: int, horizon: f
         return out
 
     engine._Loop.controls, engine._setup = controls, setup  # type: ignore[method-assign, assignment]
+    jit = os.environ.get("VARISK_SIM_JIT")
+    os.environ["VARISK_SIM_JIT"] = "0"  # the numpy engine, whose callback can be wrapped (same bits)
     try:
         # one group (nthread=1), so the wrapped callback sees the whole batch in order
         simulate_batch(p, ctl, MOMENTUM, [np.random.default_rng(i) for i in range(batch)], horizon, nthread=1)
     finally:
         engine._Loop.controls, engine._setup = original_controls, original_setup  # type: ignore[method-assign]
+        _restore_jit(jit)
     per_tick = np.stack(captured, axis=1)  # (B, ticks, nu)
     return starts[0], np.repeat(per_tick, p.control_substeps, axis=1)
+
+
+def _restore_jit(value: str | None) -> None:
+    if value is None:
+        os.environ.pop("VARISK_SIM_JIT", None)
+    else:
+        os.environ["VARISK_SIM_JIT"] = value
 
 
 def bench(p: UbotParams, name: str, batch: int, horizon: float, repeats: int) -> dict[str, object]:
@@ -106,13 +119,23 @@ def bench(p: UbotParams, name: str, batch: int, horizon: float, repeats: int) ->
     def closed() -> None:
         simulate_batch(p, ctl, MOMENTUM, [np.random.default_rng(i) for i in range(batch)], horizon, nthread=1)
 
-    runs: dict[str, list[float]] = {"open": [], "closed": [], "replay": []}
+    def closed_numpy() -> None:
+        jit = os.environ.get("VARISK_SIM_JIT")
+        os.environ["VARISK_SIM_JIT"] = "0"
+        try:
+            closed()
+        finally:
+            _restore_jit(jit)
+
+    closed()  # the compiled loop's first call loads (or, on a fresh checkout, compiles) its machine code
+    runs: dict[str, list[float]] = {"open": [], "closed": [], "replay": [], "numpy": []}
     with mujoco.rollout.Rollout(nthread=0) as pool:
         for _ in range(repeats):
             runs["open"].append(cpu_time(lambda: pool.rollout(m, datas, states, zeros)))
             runs["closed"].append(cpu_time(closed))
             runs["replay"].append(cpu_time(lambda: pool.rollout(m, datas, replay_states, replay_ctrl)))
-    o, c, r = (np.array(runs[k]) for k in ("open", "closed", "replay"))
+            runs["numpy"].append(cpu_time(closed_numpy))
+    o, c, r, nump = (np.array(runs[k]) for k in ("open", "closed", "replay", "numpy"))
     goal = GOAL_B1 if batch == 1 else GOAL_BATCH
     ticks = n_steps // p.control_substeps
     ratio = float(o.min() / c.min())
@@ -122,6 +145,8 @@ def bench(p: UbotParams, name: str, batch: int, horizon: float, repeats: int) ->
             "us_per_episode_tick_open": round(float(o.min()) / (batch * ticks) * 1e6, 2),
             "us_per_episode_tick_closed": round(float(c.min()) / (batch * ticks) * 1e6, 2),
             "closed_over_open": round(ratio, 3), "closed_over_replay": round(float(r.min() / c.min()), 3),
+            "cpu_s_closed_numpy_engine": round(float(nump.min()), 5),
+            "numpy_engine_over_open": round(float(o.min() / nump.min()), 3),
             "median_round_closed_over_open": round(float(np.median(o / c)), 3),
             "median_round_closed_over_replay": round(float(np.median(r / c)), 3),
             "goal": goal, "meets_goal": ratio >= goal}

@@ -12,7 +12,7 @@ import pytest
 
 PKG = Path(__file__).resolve().parent.parent / "varisk_cli"
 MATH = ["models", "criteria.py", "optim.py", "scaling.py", "algorithms", "policies", "selection.py", "evaluation.py"]
-FORBIDDEN_IN_MATH = {"mujoco", "h5py", "typer", "rich", "pydantic"}
+FORBIDDEN_IN_MATH = {"mujoco", "numba", "h5py", "typer", "rich", "pydantic"}
 NOT_CLI = ["models", "criteria.py", "optim.py", "algorithms", "tasks", "sim", "store", "report", "policies",
            "runner.py", "config.py", "offline.py", "executors.py"]
 

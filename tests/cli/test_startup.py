@@ -22,7 +22,7 @@ import pytest
 #: completion request or a command's --help imports it whatever varisk does (~40 ms); varisk's own
 #: pydantic models (`varisk_cli.config`) are forbidden below.
 FORBIDDEN_LIBRARIES = (
-    "numpy", "scipy", "h5py", "mujoco", "matplotlib", "dask", "distributed", "pandas", "nlopt", "cma",
+    "numpy", "scipy", "h5py", "mujoco", "numba", "llvmlite", "matplotlib", "dask", "distributed", "pandas", "nlopt", "cma",
     "yaml", "torch", "botorch",
 )
 #: varisk's own layers that pull those libraries in (the models, the math, the store, the simulator).

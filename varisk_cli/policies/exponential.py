@@ -14,6 +14,7 @@ the ordering constraint λ_left >= λ_right (c = λ_right − λ_left <= 0) remo
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
@@ -40,7 +41,11 @@ def power(theta: Array, t: Array | float) -> Array:
     theta = np.asarray(theta, dtype=float)
     t = np.asarray(t, dtype=float)
     lam = theta.reshape(theta.shape[:-1] + (1,) * t.ndim + (3,))
-    return np.asarray(np.exp(-lam * t[..., None]))
+    exponent = np.asarray(-lam * t[..., None])
+    # the C library's exp, element by element: numpy's SIMD exp differs from it in the last bit on
+    # some CPUs, and the simulator's compiled episode loop (varisk_cli/sim/compiled.py) uses it, so
+    # a trajectory is the same on every machine and in both engines
+    return np.array(list(map(math.exp, exponent.ravel().tolist())), dtype=float).reshape(exponent.shape)
 
 
 def retract_time(theta: Array, retract_below: float = 0.25) -> Array:

@@ -29,6 +29,7 @@ import os
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import mujoco
 import mujoco.rollout
@@ -47,13 +48,15 @@ from varisk_cli.sim.model import (
 from varisk_cli.sim.motors import motor_current, ordered_sum, supply_power, terminal_power, terminal_voltage
 from varisk_cli.sim.params import UbotParams
 
+if TYPE_CHECKING:
+    from varisk_cli.sim.compiled import KernelSpec
+
 Array = np.ndarray
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CTRL_SPEC = mujoco.mjtState.mjSTATE_CTRL.value
 _N_NOISE = 3  # pitch, pitch rate, forward acceleration
 # the ufuncs' own methods: the ndarray methods (``a.sum()``) add a Python wrapper per call
 _add_reduce, _max_reduce, _min_reduce = np.add.reduce, np.maximum.reduce, np.minimum.reduce
-_arctan2 = np.arctan2
 
 
 @dataclass
@@ -209,7 +212,7 @@ class _Loop:
         The measurement and the LQR (the same arithmetic, operation by operation, for any B) run on
         Python floats when B = 1 (a q = 1 loop: numpy's per-call overhead would dominate) and as
         numpy operations on (B,) columns otherwise; both give the same bits (IEEE-754 doubles,
-        ``np.arctan2`` for both)."""
+        the C library's ``atan2`` for both, as in the compiled loop of sim/compiled.py)."""
         p, ix = self.p, self.ix
         t = tick * self.dt
         noise = self.noise[tick]
@@ -278,7 +281,11 @@ class _Loop:
         p, ix, k = self.p, self.ix, self.lqr.K
         qs = ix.quat_sensor
         w, x, y, z = sens[:, qs], sens[:, qs + 1], sens[:, qs + 2], sens[:, qs + 3]
-        pitch = np.arctan2(2.0 * (w * y - x * z), 1.0 - 2.0 * (x * x + y * y))
+        # the C library's atan2 element by element (B calls, nothing beside the physics): numpy's
+        # SIMD arctan2 differs from it in the last bit on some CPUs, and the one-episode and compiled
+        # paths (`_measure_one`, sim/compiled.py) use it
+        pitch = np.fromiter(map(math.atan2, (2.0 * (w * y - x * z)).tolist(), (1.0 - 2.0 * (x * x + y * y)).tolist()),
+                            dtype=float, count=self.b)
         if self.pitch0 != 0.0:
             pitch -= self.pitch0
         rate = sens[:, ix.gyro_sensor + 1]
@@ -331,7 +338,7 @@ class _Loop:
         qs, gy = self.ix.quat_sensor, self.ix.gyro_sensor
         s = sens[0]
         w, x, y, z = s[qs:qs + 4].tolist()
-        pitch = float(_arctan2(2.0 * (w * y - x * z), 1.0 - 2.0 * (x * x + y * y)))
+        pitch = math.atan2(2.0 * (w * y - x * z), 1.0 - 2.0 * (x * x + y * y))
         if self.pitch0 != 0.0:
             pitch = pitch - self.pitch0
         rate = float(s[gy + 1])
@@ -494,6 +501,12 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
     """
     b = len(rngs)
     nthread = min(os.cpu_count() or 1, b) if nthread is None else nthread
+    if b and type(controller).__name__ in _COMPILED_CONTROLLERS:
+        from varisk_cli.sim import compiled  # numba: imported only when an episode can use it
+
+        spec = compiled.spec_for(controller)
+        if spec is not None:
+            return _simulate_compiled(params, controller, spec, impact_momentum, rngs, horizon, record_hz, nthread)
     take = getattr(controller, "take", None)
     if nthread > 1 and b > 1 and take is not None:
         # Groups of episodes stepped by ``nthread`` worker threads: ``mujoco.rollout`` releases the
@@ -516,6 +529,84 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
     finally:
         group.close()
     return group.loop.result()
+
+
+#: controllers `varisk_cli.sim.compiled` can run (checked there by exact class; this name check
+#: only spares the numba import for every other controller)
+_COMPILED_CONTROLLERS = ("HoldArms", "ExponentialArms")
+
+
+def _simulate_compiled(params: UbotParams, controller: ArmController, spec: KernelSpec,
+                       impact_momentum: float | Sequence[float], rngs: Sequence[np.random.Generator],
+                       horizon: float, record_hz: float, nthread: int) -> BatchResult:
+    """`simulate_batch` with every episode run by the compiled loop (`varisk_cli.sim.compiled`), the
+    episodes shared among ``nthread`` threads (the loop releases the GIL). An episode the loop hands
+    back (non-finite, a MuJoCo warning) is run again on the numpy engine from a copy of its
+    generator taken before its draws: the same draws, so the same result as the numpy engine's."""
+    import copy
+
+    from varisk_cli.sim import compiled
+
+    b = len(rngs)
+    target = np.asarray(impact_momentum, dtype=float)
+    if target.ndim > 1 or target.size not in (1, b):
+        raise ValueError(f"impact_momentum: need a scalar or one value per rngs entry ({b}), got shape "
+                         f"{target.shape}")
+    target = np.broadcast_to(target, (b,))
+    n_ticks, per_record = _check_args(params, horizon, record_hz)
+    m = build_model(params, controller.mode)
+    ix = model_index(m)
+    lqr = design_lqr(params)
+    take = getattr(controller, "take", None)
+    saved = [copy.deepcopy(g) for g in rngs]
+    loops = [_Loop(params, lqr, ix, controller if take is None else take(np.array([i])), target[i:i + 1],
+                   rngs[i:i + 1], n_ticks, per_record) for i in range(b)]
+    scratch = mujoco.MjData(m)
+    starts = [initial_state(m, params, lp.bob_angle)[0] for lp in loops]
+    sens0 = [_initial_sensors(m, s, scratch) for s in starts]
+    parts: list[BatchResult | None] = [None] * b
+    lock = threading.Lock()
+    todo = iter(range(b))
+
+    def work(d: mujoco.MjData) -> None:
+        while True:
+            with lock:
+                i = next(todo, None)
+            if i is None:
+                return
+            ok = compiled.run_episode(loops[i], m, d, ix, spec, i, starts[i], sens0[i], n_ticks)
+            if ok:
+                parts[i] = loops[i].result()
+            else:  # the numpy engine flags what the compiled loop only noticed
+                one = controller if take is None else take(np.array([i]))
+                group = _Group(params, one, [float(target[i])], [saved[i]], horizon, record_hz, 1)
+                try:
+                    while group.tick < group.n_ticks:
+                        group.step()
+                finally:
+                    group.close()
+                parts[i] = group.loop.result()
+
+    n_workers = max(1, min(nthread, b))
+    if n_workers == 1:
+        work(scratch)
+    else:
+        errors: list[BaseException] = []
+
+        def guarded() -> None:
+            try:
+                work(mujoco.MjData(m))
+            except BaseException as err:
+                errors.append(err)
+
+        threads = [threading.Thread(target=guarded, daemon=True) for _ in range(n_workers)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        if errors:
+            raise errors[0]
+    return _concat([r for r in parts if r is not None])
 
 
 class _Group:

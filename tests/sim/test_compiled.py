@@ -1,0 +1,137 @@
+"""The compiled episode loop (`varisk_cli.sim.compiled`) gives the per-step reference's and the numpy
+engine's results bit for bit, is really used for the controllers it covers, and hands the episodes
+it cannot finish back to the numpy engine."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from varisk_cli.sim import compiled, engine
+from varisk_cli.sim.arms import HoldArms
+from varisk_cli.sim.engine import BatchResult, simulate_batch, simulate_reference
+from varisk_cli.sim.params import UbotParams
+from varisk_cli.sim.policy_controllers import ExponentialArms
+
+P = UbotParams()
+DIRECTION = [-1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0, -1.0]
+#: a recovering policy, a gamble, one that drives the lateral joints longest
+THETAS = np.array([[4.0, 4.0, 15.0], [1.0, 1.0, 1.0], [10.0, 3.0, 7.0]])
+
+
+def rngs(seeds: list[int]) -> list[np.random.Generator]:
+    return [np.random.default_rng(s) for s in seeds]
+
+
+def assert_same(a: BatchResult, b: BatchResult) -> None:
+    for name in BatchResult.__dataclass_fields__:
+        x, y = getattr(a, name), getattr(b, name)
+        if name in ("warning", "extras"):
+            assert x == y, name
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=name)
+
+
+def numpy_engine(monkeypatch: pytest.MonkeyPatch, *args: object, **kw: object) -> BatchResult:
+    with monkeypatch.context() as mp:
+        mp.setenv("VARISK_SIM_JIT", "0")
+        return simulate_batch(*args, **kw)  # type: ignore[arg-type]
+
+
+@pytest.fixture
+def no_numpy_ticks(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fail if the numpy engine's control tick runs: the compiled loop must carry the episode."""
+    def refuse(*_: object) -> None:
+        raise AssertionError("the numpy engine ran a control tick")
+
+    monkeypatch.setattr(engine._Loop, "controls", refuse)
+
+
+@pytest.mark.parametrize("momentum", [0.0, 6.7, 9.1, 14.0])
+def test_hold_arms_equal_the_reference(momentum: float, request: pytest.FixtureRequest) -> None:
+    slow = simulate_reference(P, HoldArms(P), momentum, rngs([1, 2]), 1.5)
+    request.getfixturevalue("no_numpy_ticks")
+    assert_same(simulate_batch(P, HoldArms(P), momentum, rngs([1, 2]), 1.5), slow)
+
+
+@pytest.mark.parametrize("momentum", [6.7, 9.1, 14.0])
+def test_exponential_arms_equal_the_reference(momentum: float) -> None:
+    ctl = ExponentialArms(THETAS, P, DIRECTION, 0.25)
+    fast = simulate_batch(P, ctl, momentum, rngs([3, 4, 5]), 2.0, record_hz=200.0)
+    slow = simulate_reference(P, ctl, momentum, rngs([3, 4, 5]), 2.0, record_hz=200.0)
+    assert_same(fast, slow)
+    if momentum == 14.0:  # the falls are in it: energy after the failure counted
+        assert fast.failed.all() and (fast.energy_after_failure > 0).all()
+    else:
+        assert np.isfinite(fast.impact_time).all()
+
+
+def test_compiled_loop_runs_the_episodes_and_equals_the_numpy_engine(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    ctl = ExponentialArms(THETAS, P, DIRECTION, 0.25)
+    moms = [9.1, 6.7, 12.0]
+    slow = numpy_engine(monkeypatch, P, ctl, moms, rngs([7, 8, 9]), 1.5, nthread=2)
+
+    def refuse(*_: object) -> None:
+        raise AssertionError("the numpy engine ran a control tick")
+
+    monkeypatch.setattr(engine._Loop, "controls", refuse)
+    for nthread in (1, 2):
+        assert_same(simulate_batch(P, ctl, moms, rngs([7, 8, 9]), 1.5, nthread=nthread), slow)
+
+
+def test_generators_advance_as_in_the_numpy_engine(monkeypatch: pytest.MonkeyPatch) -> None:
+    ctl = HoldArms(P)
+    a, b = rngs([11, 12]), rngs([11, 12])
+    simulate_batch(P, ctl, 6.7, a, 0.5)
+    numpy_engine(monkeypatch, P, ctl, 6.7, b, 0.5)
+    assert [g.random() for g in a] == [g.random() for g in b]
+
+
+def test_an_episode_alone_equals_it_in_a_batch(no_numpy_ticks: None) -> None:
+    ctl = ExponentialArms(THETAS, P, DIRECTION, 0.25)
+    batch = simulate_batch(P, ctl, [6.7, 9.1, 9.1], rngs([1, 2, 3]), 1.0, nthread=2)
+    alone = simulate_batch(P, ctl.take(np.array([2])), [9.1], rngs([3]), 1.0)
+    for name in ("pitch", "arm_q", "energy", "current"):
+        np.testing.assert_array_equal(getattr(batch, name)[2], getattr(alone, name)[0], err_msg=name)
+
+
+def test_non_finite_policy_is_handed_to_the_numpy_engine(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A NaN rate gives NaN commands once the response starts: the compiled loop stops and the numpy
+    engine flags the episode as diverged, exactly as without the compiled loop."""
+    thetas = np.array([[4.0, 4.0, 15.0], [np.nan, 2.0, 2.0]])
+    ctl = ExponentialArms(thetas, P, DIRECTION, 0.25)
+    calls: list[int] = []
+    original = compiled.run_episode
+
+    def counted(*a: object, **k: object) -> bool:
+        ok = original(*a, **k)  # type: ignore[arg-type]
+        calls.append(int(ok))
+        return ok
+
+    monkeypatch.setattr(compiled, "run_episode", counted)
+    fast = simulate_batch(P, ctl, 6.7, rngs([1, 2]), 1.0)
+    assert sorted(calls) == [0, 1]
+    assert fast.diverged.tolist() == [False, True] and "non-finite control" in fast.warning[1]
+    assert_same(fast, numpy_engine(monkeypatch, P, ctl, 6.7, rngs([1, 2]), 1.0))
+    assert_same(fast, simulate_reference(P, ctl, 6.7, rngs([1, 2]), 1.0))
+
+
+class LouderHold(HoldArms):
+    """A subclass may change the commands: it must not run as a `HoldArms`."""
+
+    def __call__(self, obs: object) -> np.ndarray:
+        ref = super().__call__(obs).copy()  # type: ignore[arg-type]
+        ref[:, 0, 0] = 0.3
+        return ref
+
+
+def test_only_the_exact_classes_are_compiled(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert compiled.spec_for(HoldArms(P)) is not None
+    assert compiled.spec_for(ExponentialArms(THETAS, P, DIRECTION, 0.25)) is not None
+    assert compiled.spec_for(LouderHold(P)) is None
+    monkeypatch.setenv("VARISK_SIM_JIT", "0")
+    assert compiled.spec_for(HoldArms(P)) is None
+    monkeypatch.delenv("VARISK_SIM_JIT")
+    louder = simulate_batch(P, LouderHold(P), 6.7, rngs([1]), 0.8)
+    assert not np.array_equal(louder.arm_q, simulate_batch(P, HoldArms(P), 6.7, rngs([1]), 0.8).arm_q)
