@@ -61,6 +61,17 @@ _mj_get_state = _lib.mj_getState
 _mj_get_state.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
 _mj_get_state.restype = None
 
+def _jit(**options: Any) -> Any:
+    """``numba.njit(nogil=True, cache=True, **options)``; without the on-disk cache where numba finds
+    no writable place for it (a read-only install without a user cache folder): compiled per process."""
+    def wrap(fn: Any) -> Any:
+        try:
+            return numba.njit(nogil=True, cache=True, **options)(fn)
+        except RuntimeError:  # "cannot cache function ...: no locator available"
+            return numba.njit(nogil=True, **options)(fn)
+    return wrap
+
+
 # fparams layout
 (F_DT, F_PITCH0, F_ACC_REST, F_FAIL_PITCH, F_IMPACT_THR, F_RESPONSE_DELAY, F_CATCH_DELAY, F_ENC_RES,
  F_WHEEL_R, F_YAW_DAMP, F_CATCH_DAMP, F_SUPPLY_V, F_ENERGY_SCALE, F_ARM_GEAR, F_K0, F_K1, F_K2, F_K3,
@@ -74,7 +85,7 @@ N_I = 17
 O_FAIL_TIME, O_DETECT_TIME = range(2)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@_jit(inline="always")
 def _clip1(v: float) -> float:
     # np.minimum(np.maximum(v, -1), 1): NaN propagates, as there
     if v != v:
@@ -86,7 +97,7 @@ def _clip1(v: float) -> float:
     return v
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit()
 def _episode(step: Any, get_state: Any, m_addr: int, d_addr: int, d_ctrl: Array, d_sens: Array, d_warn: Array,
              fp: Array, ip: Array, arm_q: Array, arm_v: Array, arm_ctrl: Array, frc: Array, vel: Array,
              motorconst: Array, noise: Array, sway: Array, nominal: Array, lam: Array, direction: Array,
