@@ -454,15 +454,20 @@ def _as_slice(idx: Array) -> slice | Array:
     return idx
 
 
-def _setup(params: UbotParams, controller: ArmController, impact_momentum: float | Sequence[float],
-           rngs: Sequence[np.random.Generator], horizon: float, record_hz: float
-           ) -> tuple[mujoco.MjModel, UbotIndex, _Loop, Array, int]:
-    n = len(rngs)
+def _targets(impact_momentum: float | Sequence[float], n: int) -> Array:
+    """The target momentum of each of n episodes (n,), from a scalar or one value per episode."""
     target = np.asarray(impact_momentum, dtype=float)
     if target.ndim > 1 or target.size not in (1, n):
         raise ValueError(f"impact_momentum: need a scalar or one value per rngs entry ({n}), got shape "
                          f"{target.shape}")
-    target = np.broadcast_to(target, (n,))
+    return np.broadcast_to(target, (n,))
+
+
+def _setup(params: UbotParams, controller: ArmController, impact_momentum: float | Sequence[float],
+           rngs: Sequence[np.random.Generator], horizon: float, record_hz: float
+           ) -> tuple[mujoco.MjModel, UbotIndex, _Loop, Array, int]:
+    n = len(rngs)
+    target = _targets(impact_momentum, n)
     n_ticks, per_record = _check_args(params, horizon, record_hz)
     m = build_model(params, controller.mode)
     ix = model_index(m)
@@ -548,11 +553,7 @@ def _simulate_compiled(params: UbotParams, controller: ArmController, spec: Kern
     from varisk_cli.sim import compiled
 
     b = len(rngs)
-    target = np.asarray(impact_momentum, dtype=float)
-    if target.ndim > 1 or target.size not in (1, b):
-        raise ValueError(f"impact_momentum: need a scalar or one value per rngs entry ({b}), got shape "
-                         f"{target.shape}")
-    target = np.broadcast_to(target, (b,))
+    target = _targets(impact_momentum, b)
     n_ticks, per_record = _check_args(params, horizon, record_hz)
     m = build_model(params, controller.mode)
     ix = model_index(m)
