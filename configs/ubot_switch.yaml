@@ -10,7 +10,8 @@
 #   varisk run configs/ubot_switch.yaml
 #   varisk reselect results/ubot-switch --kappa -0.5:2:11
 # The branch policies here are explicit: λ = [13.25, 2.76, 14.91] (the risk-averse κ = 2 pick of
-# configs/ubot_variable_risk.yaml seed 0 at 9.1 Ns, rounded) and stiffness 0.5. To run the policies of stored runs instead (resolved at validation, kept in the
+# configs/ubot_variable_risk.yaml seed 0 at 9.1 Ns on the engine before 2026-12-24, rounded; that run's
+# pick is now [11.20, 2.71, 13.48], which recovers alike: experiments/ubot_switching) and stiffness 0.5. To run the policies of stored runs instead (resolved at validation, kept in the
 # resolved config and the provenance):
 #   varisk run configs/ubot_switch.yaml \
 #     'task.params.recovery={run: results/ubot-variable-risk, selection: 0, kappa: 2}' \

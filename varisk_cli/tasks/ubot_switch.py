@@ -61,8 +61,10 @@ from varisk_cli.tasks.ubot_variable_risk import DORSAL_LATERAL
 Array = np.ndarray
 
 #: The recovery policy when none is referenced: λ = [13.25, 2.76, 14.91], the κ = 2 (risk-averse) pick
-#: of `configs/ubot_variable_risk.yaml` seed 0 at the 4.4.3 impact of 9.1 Ns, rounded (recovers 16/16
-#: up to 9.0 Ns, 7/16 at 9.5 and 0/16 from 10 Ns; experiments/ubot_switching).
+#: of `configs/ubot_variable_risk.yaml` seed 0 at the 4.4.3 impact of 9.1 Ns on the engine before
+#: 2026-12-24 (numpy's SIMD atan2/exp), rounded (recovers 16/16 up to 9.0 Ns, 7/16 at 9.5 and 0/16
+#: from 10 Ns; experiments/ubot_switching). That run's pick is now [11.20, 2.71, 13.48], which
+#: recovers alike; the constant is kept so the stored switching study stays reproducible.
 DEFAULT_RECOVERY = (13.25, 2.76, 14.91)
 #: Keys of a reference after it was resolved (what the resolved config stores).
 RESOLVED_KEYS = ("run", "selection", "row", "kappa", "theta", "criterion", "config_hash", "retract_below")
