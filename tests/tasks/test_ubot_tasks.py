@@ -191,6 +191,18 @@ def test_configs_resolve(name: str) -> None:
     assert cfg.task.name in ("ubot_impact", "ubot_variable_risk")
 
 
+@pytest.mark.parametrize("task, config", [("ubot_impact", "ubot_impact_low"), ("ubot_variable_risk", "ubot_variable_risk"),
+                                          ("ubot_brace", "ubot_brace"), ("ubot_switch", "ubot_switch")])
+def test_a_tasks_own_impact_is_its_studys(task: str, config: str) -> None:
+    """A config that leaves out `momentum` runs the study's impact (issue 24: 4.4.3 at 9.1 Ns, the
+    lower bound of the thesis' 9.9 ± 0.8; `ubot_impact`'s own is the low impact, 5.6 Ns, and
+    `ubot_impact_high.yaml` sets its 7.7 Ns)."""
+    from varisk_cli.tasks.registry import get_task_class
+
+    default = get_task_class(task).param_fields()["momentum"].default
+    assert default == load_config(CONFIGS / f"{config}.yaml").to_dict()["task"]["params"]["momentum"]
+
+
 def test_config_rejects_unknown_sim_field(tmp_path: Path) -> None:
     text = (CONFIGS / "ubot_impact_low.yaml").read_text()
     path = tmp_path / "bad.yaml"

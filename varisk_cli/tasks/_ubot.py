@@ -71,7 +71,8 @@ class UbotTaskParams:
     """Parameters shared by the uBot-5 impact tasks (each task sets its own ``momentum`` default)."""
 
     momentum: float = field(default=5.6, metadata={
-        "doc": "target impact momentum of the pendulum bob (Ns); thesis: 5.6 (low), 6.7 (high), 9.9 (4.4.3)"})
+        "doc": "target impact momentum of the pendulum bob (Ns); thesis: 5.6 (low), 6.7 (high), 9.9 (4.4.3); "
+               "each task's default is its study config's"})
     momentum_spread: float | None = field(default=None, metadata={
         "doc": "half-width of a uniform momentum draw added to the normal one of s.d. UbotParams.momentum_sd "
                "(0.1 Ns) (Ns); null: UbotParams.momentum_spread (0). The thesis' ±0.8/±1.0 Ns is the video "

@@ -1,16 +1,18 @@
 """Variable-risk impact recovery of the uBot-5 with exponential arm power (thesis sec. 4.4.3).
 
-The simulated robot is struck by the pendulum with ``momentum`` (default 9.9 Ns, the thesis' 9.9 ± 0.8 Ns; ±
-is its measurement error, here a trial-to-trial s.d. of 0.1 Ns; `configs/ubot_variable_risk.yaml` runs
-9.1 Ns, the error's lower bound, where the simulated arms have the authority the experiment needs:
-experiments/ubot_variable_risk), which the wheel LQR alone cannot absorb. About 50 ms after the IMU detects the impact every arm joint is driven with the commanded
-motor power τ_i(t) = e^{−λ_i t} (`varisk_cli.policies.exponential`) as a terminal-voltage fraction:
-θ = [lam_left, lam_right, lam_lateral] ∈ [1, 15]³ sets the left and right shoulder/elbow pitch
-(dorsal) and the mirrored shoulder roll/yaw (lateral) motions, each joint in the direction
-``power_direction`` gives it; once every τ_i < 0.25 (``policy.settings.retract_below``) the arms
-are retracted to the nominal pose (`UbotParams.arm_initial`) by the fixed low-gain controller. The
-ordering constraint λ_left >= λ_right is checked before anything is simulated. ``fixed_arms: true``
-instead holds the arms with the PD drivers (the baseline of Fig. 4.6).
+The simulated robot is struck by the pendulum with ``momentum`` (default 9.1 Ns, as
+`configs/ubot_variable_risk.yaml`: the lower bound of the thesis' 9.9 ± 0.8 Ns, whose ± is the video
+estimate's measurement error, where the simulated arms have the authority the experiment needs
+(issue 24, experiments/ubot_variable_risk); the thesis' 9.9 Ns by ``momentum: 9.9``; trial to trial
+the momentum varies with s.d. 0.1 Ns), which the wheel LQR alone cannot absorb. About 50 ms after
+the IMU detects the impact every arm joint is driven with the commanded motor power τ_i(t) =
+e^{−λ_i t} (`varisk_cli.policies.exponential`) as a terminal-voltage fraction: θ = [lam_left,
+lam_right, lam_lateral] ∈ [1, 15]³ sets the left and right shoulder/elbow pitch (dorsal) and the
+mirrored shoulder roll/yaw (lateral) motions, each joint in the direction ``power_direction`` gives
+it; once every τ_i < 0.25 (``policy.settings.retract_below``) the arms are retracted to the nominal
+pose (`UbotParams.arm_initial`) by the fixed low-gain controller. The ordering constraint λ_left >=
+λ_right is checked before anything is simulated. ``fixed_arms: true`` instead holds the arms with
+the PD drivers (the baseline of Fig. 4.6).
 
 Cost (eq. 4.43), over the T = 3.5 s window after the impact sampled at 100 Hz (`_ubot`)::
 
@@ -49,10 +51,11 @@ DORSAL_LATERAL = (-1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0, -1.0)
 
 @dataclass(frozen=True)
 class VariableRiskParams(UbotTaskParams):
-    """Parameters of `ubot_variable_risk` (see `UbotTaskParams`; momentum default: 9.9 Ns)."""
+    """Parameters of `ubot_variable_risk` (see `UbotTaskParams`; momentum default: 9.1 Ns, the study's)."""
 
-    momentum: float = field(default=9.9, metadata={
-        "doc": "target impact momentum of the pendulum bob (Ns); thesis 4.4.3: 9.9"})
+    momentum: float = field(default=9.1, metadata={
+        "doc": "target impact momentum of the pendulum bob (Ns); thesis 4.4.3: 9.9 ± 0.8 (a measurement error); "
+               "9.1, its lower bound, is where the simulated arms' authority gives 4.4.3's picture (issue 24)"})
     power_direction: tuple[float, ...] = field(default=DORSAL_LATERAL, metadata={
         "doc": "voltage sign (or scale in [-1, 1]) per arm joint, ARM_JOINTS order (l/r shoulder pitch, roll, "
                "yaw, elbow); assumed: dorsal pitch (-1) and outward lateral (+1) motion"})
@@ -60,10 +63,11 @@ class VariableRiskParams(UbotTaskParams):
 
 @register_task
 class UbotVariableRisk(UbotTask):
-    """uBot-5 recovery from a 9.9 Ns impact with exponential arm power profiles (thesis 4.4.3, eq. 4.43)."""
+    """uBot-5 recovery from a 9.1 Ns impact with exponential arm power profiles (thesis 4.4.3, eq. 4.43)."""
 
     name = "ubot_variable_risk"
-    summary = "uBot-5 recovers from a 9.9 Ns impact with exponential arm power (thesis 4.4.3, eq. 4.43)"
+    summary = ("uBot-5 recovers from a 9.1 Ns impact (the thesis' 9.9 ± 0.8 at its lower bound) with exponential "
+               "arm power (thesis 4.4.3, eq. 4.43)")
     cost_terms: ClassVar[dict[str, str]] = {
         "energy": "∫ Σ|V_j(t)|·|I_j(t)| dt over the 11 motors, each at its own terminal voltage, in the 3.5 s after the impact (J)",
         "failure": "h: 1 if the latched failure detector fired (the robot did not recover), else 0",
