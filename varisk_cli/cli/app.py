@@ -64,6 +64,7 @@ def main() -> None:
     error, instead of click's framed box."""
     import sys
 
+    _lenient_streams()
     try:
         code = app(standalone_mode=False)
     except typer.Abort:
@@ -78,3 +79,20 @@ def main() -> None:
             print(f"error: {' '.join(exc.format_message().split())}{where}", file=sys.stderr)
         sys.exit(exc.exit_code)
     sys.exit(code if isinstance(code, int) else 0)
+
+
+def _lenient_streams() -> None:
+    """Under a locale whose encoding has no κ, θ or ± (``LC_ALL=C`` with UTF-8 mode and locale
+    coercion off, ``PYTHONIOENCODING=ascii``), print them as ``\\u03ba`` escapes instead of
+    failing with exit 1 after the work is done (`varisk ask` had stored its trial, then crashed
+    printing its label). `--json` output checks the encoding itself (`common.json_text`), since
+    escapes written this way are not JSON's."""
+    import sys
+
+    for stream in (sys.stdout, sys.stderr):
+        encoding = getattr(stream, "encoding", None)
+        try:
+            "κθ±…".encode(encoding or "utf-8")
+        except (UnicodeEncodeError, LookupError):
+            if hasattr(stream, "reconfigure"):
+                stream.reconfigure(errors="backslashreplace")

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from varisk_cli.cli.common import console, guarded, note
+from varisk_cli.cli.common import console, guarded, note, print_json_line
 
 #: `--wait` default (asktell.LOCK_WAIT_S, kept here so `--help` imports nothing heavy)
 WAIT_S = 120.0
@@ -56,11 +54,11 @@ def command(
     if as_json:
         if trials:
             for t in trials:
-                sys.stdout.write(json.dumps(t.to_json(store.theta_names)) + "\n")
+                print_json_line(t.to_json(store.theta_names))
         elif status == "complete":
-            sys.stdout.write(json.dumps({"status": "complete"}) + "\n")
+            print_json_line({"status": "complete"})
         else:
-            sys.stdout.write(json.dumps({"status": "waiting", "reason": run.why_none}) + "\n")
+            print_json_line({"status": "waiting", "reason": run.why_none})
         return
     c = console()
     if not trials:

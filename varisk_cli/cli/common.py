@@ -87,8 +87,36 @@ def note(message: str) -> None:
     err_console().print(f"[bold yellow]note:[/] {escape(message)}", markup=True)
 
 
+def json_text(obj: Any, indent: int | None = 2) -> str:
+    """``obj`` as the JSON a command prints: UTF-8 text (κ, θ, ± as themselves, readable in a
+    terminal), or ASCII escapes (``\\u03ba``) when standard output cannot encode it (a non-UTF-8
+    locale, ``PYTHONIOENCODING=ascii``): the same JSON once parsed, where writing the characters
+    would fail, or garble them under a lenient error handler."""
+    text = json.dumps(obj, indent=indent, default=_default, ensure_ascii=False)
+    if text.isascii() or _stdout_encodes(text):
+        return text
+    return json.dumps(obj, indent=indent, default=_default)
+
+
+def _stdout_encodes(text: str) -> bool:
+    encoding = getattr(sys.stdout, "encoding", None)
+    if not encoding:  # a text buffer (io.StringIO) holds any str
+        return True
+    try:
+        text.encode(encoding)  # strict, whatever the stream's own error handler is
+    except (UnicodeEncodeError, LookupError):
+        return False
+    return True
+
+
 def print_json(obj: Any) -> None:
-    sys.stdout.write(json.dumps(obj, indent=2, default=_default) + "\n")
+    """One JSON document on standard output, indented (`--json` of the commands that print results)."""
+    sys.stdout.write(json_text(obj) + "\n")
+
+
+def print_json_line(obj: Any) -> None:
+    """One JSON object on one line (`ask --json`, `tell --json`: a script reads them line by line)."""
+    sys.stdout.write(json_text(obj, indent=None) + "\n")
 
 
 def _default(o: Any) -> Any:

@@ -13,7 +13,7 @@ from varisk_cli.cli.common import console, guarded, print_json
 
 def _text(v: Any) -> str:
     """A value in full: a differing value is never cut (the table folds long ones)."""
-    return "—" if v is None else v if isinstance(v, str) else json.dumps(v)
+    return "—" if v is None else v if isinstance(v, str) else json.dumps(v, ensure_ascii=False)
 
 
 @guarded

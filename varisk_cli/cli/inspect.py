@@ -134,7 +134,7 @@ def show(
         else:
             c = console()
             for k, v in row.items():
-                c.print(f"[bold]{k}[/]: {escape(json.dumps(v, default=str))}")
+                c.print(f"[bold]{k}[/]: {escape(json.dumps(v, default=str, ensure_ascii=False))}")
         return
     summary = _summary(store)
     summary["provenance"] = store.provenance()
@@ -148,7 +148,7 @@ def show(
     for k, v in summary.items():
         if k == "pending" and v is None:  # only external runs have trials pending outside varisk
             continue
-        c.print(f"[bold]{k}[/]: {escape(str(v) if not isinstance(v, dict) else json.dumps(v, default=str))}")
+        c.print(f"[bold]{k}[/]: {escape(str(v) if not isinstance(v, dict) else json.dumps(v, default=str, ensure_ascii=False))}")
 
 
 @guarded

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from varisk_cli.cli.common import console, guarded, note
+from varisk_cli.cli.common import console, guarded, note, print_json_line
 
 #: `--wait` default (asktell.LOCK_WAIT_S, kept here so `--help` imports nothing heavy)
 WAIT_S = 120.0
@@ -54,7 +52,7 @@ def command(
     out, store = tell(run, trial, terms=terms, cost=cost, failed=failed, abandon=abandon, note_text=note_text,
                       series=data, wait=wait, note=note)
     if as_json:
-        sys.stdout.write(json.dumps(out) + "\n")
+        print_json_line(out)
         return
     c = console()
     if abandon:
