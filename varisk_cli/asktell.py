@@ -46,12 +46,13 @@ from typing import Any
 import numpy as np
 
 from varisk_cli.errors import UserError
+from varisk_cli.store.schema import PENDING_ASKED
 
 EXTERNAL = "external"
 #: Seconds ask/tell wait for another writer of the run (a tell, an ask fitting a model, evaluate).
 LOCK_WAIT_S = 120.0
 #: Root attribute: JSON ``{trial id: time handed out}`` of the trials asked and not yet told.
-ASKED = "pending_asked"
+ASKED = PENDING_ASKED
 #: Root attribute: one past the highest trial id a pending record ever had.
 NEXT_ID = "next_trial_id"
 WAITING, COMPLETE = "waiting", "complete"

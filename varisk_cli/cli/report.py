@@ -67,8 +67,13 @@ def command(
     from rich.table import Table
 
     c = console()
+    by_dir = {str(st.dir): st for st in stores}
     for s in result["runs"]:
         if "name" not in s:
+            continue
+        if not s["n_trials"] and s["run"] in by_dir:  # no table of empty phases: what gives it a trial
+            c.print(f"{s['name']} ({s['task']}, {s['algorithm']}) has no trials yet: {by_dir[s['run']].no_trials_yet()}",
+                    markup=False, soft_wrap=True)
             continue
         t = Table(title=f"{s['name']} ({s['task']}, {s['algorithm']}, {s['n_trials']} trials, {s['failed']} failed)")
         for col in ("phase", "criterion", "trials", "failed", "mean cost", "min cost"):

@@ -74,6 +74,9 @@ def command(
         write_csv(csv, cols)
         console().print(f"{store.n_trials} trials, {len(cols)} columns → {csv}", markup=False)
         return
+    if store.n_trials == 0:  # an empty table says less than what gives the run its first trial
+        console().print(f"{store.dir} has no trials yet: {store.no_trials_yet()}", markup=False, soft_wrap=True)
+        return
     import numpy as np
     from rich.table import Table
 

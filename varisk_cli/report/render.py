@@ -52,7 +52,7 @@ def render_trial(run_dir: str | Path, trial: int, *, out: Path | None = None, fr
     if isinstance(task, UbotLift):  # the heavy lift (Fig. 5.3): its own replay and camera
         rows = store.trials()
         if not 0 <= trial < store.n_trials:
-            raise UserError("--trial", f"the run has trials 0..{store.n_trials - 1}", "pick one of those", trial)
+            raise store.missing_trial(trial)
         theta = np.asarray(rows["theta"][trial], dtype=float)
         target = out or store.dir / "render" / f"trial_{trial:06d}.png"
         res = render_lift_trial(task, theta, int(rows["seed"][trial]), float(rows["cost"][trial]), store.weights,
@@ -66,7 +66,7 @@ def render_trial(run_dir: str | Path, trial: int, *, out: Path | None = None, fr
                         f"render runs of {', '.join(renderable_tasks())}")
     rows = store.trials()
     if not 0 <= trial < store.n_trials:
-        raise UserError("--trial", f"the run has trials 0..{store.n_trials - 1}", "pick one of those", trial)
+        raise store.missing_trial(trial)
     theta = np.asarray(rows["theta"][trial], dtype=float)
     seed = int(rows["seed"][trial])
     rep = replay(task, theta, seed)

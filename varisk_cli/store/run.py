@@ -29,6 +29,7 @@ from varisk_cli.store.schema import (
     LOCK,
     MODELS,
     PENDING,
+    PENDING_ASKED,
     QUARANTINE,
     SCHEMA_NAME,
     SCHEMA_VERSION,
@@ -557,8 +558,63 @@ class RunStore:
 
     def rollout(self, trial: int) -> dict[str, np.ndarray]:
         if not 0 <= trial < self.n_trials:
-            raise UserError("--trial", f"run has trials 0..{self.n_trials - 1}", "pick one of those", trial)
+            raise self.missing_trial(trial)
         return hdf5.read_rollout(self.index_path, trial)
+
+    def missing_trial(self, trial: int) -> UserError:
+        """The error for a ``--trial`` that is no row of the trials table (`show`, `render`): the
+        rows there are, or for a run without any what gives it its first (`no_trials_yet`); for
+        an external run's pending trial, what it waits for."""
+        run = self.dir
+        if self._external() and trial in self.pending_ids():
+            rec = self.pending(trial)
+            if str(rec.get("kind")) == "evaluation":
+                return UserError("--trial", f"trial {trial} is an evaluation rollout, which becomes no row of the "
+                                 "trials table: its answer is stored with its evaluation",
+                                 f"`varisk tell {run} {trial} ...` records it; `varisk report {run}` shows the evaluation")
+            if int(rec.get("told_flag", 0)):
+                before = [i for i in self.pending_ids() if i < trial and not int(self.pending(i).get("told_flag", 0))]
+                return UserError("--trial", f"trial {trial} is told and becomes a row once every trial before it is "
+                                 f"told", f"tell trial{'s' if len(before) > 1 else ''} {', '.join(map(str, before))} "
+                                 f"first (`varisk tell {run} {before[0] if before else 'TRIAL'} {self._term_args()}`)")
+            if trial not in self._asked_ids():
+                return UserError("--trial", f"trial {trial} is proposed and not handed out yet",
+                                 f"`varisk ask {run} -n N` hands out more trials at once")
+            return UserError("--trial", f"trial {trial} is handed out and not told yet",
+                             f"record it with `varisk tell {run} {trial} {self._term_args()}`, then show it")
+        if self.n_trials == 0:
+            return UserError("--trial", "the run has no trials yet", self.no_trials_yet())
+        return UserError("--trial", f"the run has trials 0..{self.n_trials - 1}",
+                         f"pick one of those (`varisk trials {run}` lists them)", trial)
+
+    def no_trials_yet(self) -> str:
+        """What gives a run without trials its first one, as one sentence (`show --trial`,
+        `trials`, `report` on an empty run)."""
+        run = self.dir
+        if self._external():
+            asked = self._asked_ids()
+            if asked:
+                which = f"trials {', '.join(map(str, asked))} are" if len(asked) > 1 else f"trial {asked[0]} is"
+                return f"{which} handed out and not told yet (`varisk tell {run} {asked[0]} {self._term_args()}` records it)"
+            return f"`varisk ask {run}` hands out the first and `varisk tell {run} TRIAL ...` records it"
+        status = self.status()
+        if status == "interrupted":
+            return f"it was interrupted before its first trial was stored; continue it with `{self.resume_command()}`"
+        return f"it is {status}; its first trial is not stored yet"
+
+    def _external(self) -> bool:
+        return str(self.attrs.get("task")) == "external"  # an ask/tell run (varisk_cli.asktell)
+
+    def _asked_ids(self) -> list[int]:
+        """An external run's trials handed out by `varisk ask` and not told, ascending."""
+        try:
+            asked = json.loads(str(self.attrs.get(PENDING_ASKED, "{}")))
+        except ValueError:
+            return []
+        return sorted(int(k) for k in asked) if isinstance(asked, dict) else []
+
+    def _term_args(self) -> str:
+        return " ".join(f"--term {t}=VALUE" for t in self.term_names)
 
     def model_trials(self) -> list[int]:
         return [int(k) for k in self.index()["links"].get("models", [])]

@@ -55,6 +55,9 @@ DIGEST = "sha256"
 ROW_CRC = "crc32"
 #: Root attribute holding the end-of-run steps done so far (JSON: step -> id or "skipped").
 END_STEPS = "end_steps"
+#: Root attribute of an external run: JSON ``{trial id: time handed out}`` of the trials `varisk
+#: ask` handed out and `varisk tell` has not answered.
+PENDING_ASKED = "pending_asked"
 
 #: trials table: column -> (dtype, description). theta is (N, D), terms (N, K); the rest (N,).
 TRIAL_COLUMNS: dict[str, tuple[str, str]] = {
