@@ -32,7 +32,8 @@ TERMS = ["cost", "energy"]
 
 
 def _config(folder: Path, *, task: str = "external", name: str = "ext", algorithm: dict[str, Any] | None = None,
-            evaluation: dict[str, Any] | None = None, params: dict[str, Any] | None = None) -> Path:
+            evaluation: dict[str, Any] | None = None, params: dict[str, Any] | None = None,
+            output: dict[str, Any] | None = None) -> Path:
     if task == "external":
         t: dict[str, Any] = {"name": "external", "params": {"terms": TERMS, **(params or {})}}
     else:
@@ -42,7 +43,7 @@ def _config(folder: Path, *, task: str = "external", name: str = "ext", algorith
         algorithm=algorithm or {"name": "bo", "model": {"kind": "gp", "restarts": 1}, "starts": 4,
                                 "phases": [{"criterion": "random", "trials": 3}, {"criterion": "ei", "trials": 2}]},
         evaluation=evaluation if evaluation is not None else {"kappas": [0.0, 2.0], "repeats": 1},
-        output={"dir": str(folder / "results")},
+        output={"dir": str(folder / "results"), **(output or {})},
     )
 
 
@@ -271,8 +272,8 @@ def test_series_from_csv_and_npz(tmp_path: Path) -> None:
     with pytest.raises(UserError, match="not an array of numbers"):
         run.tell(0, terms={"cost": 1.0, "energy": 1.0}, series={"t": ["a", "b"], "current": [1.0, 2.0]})
     for trial, f in (("0", csv), ("1", npz)):
-        code, out = _invoke("tell", rd, trial, "--term", "cost=1", "--term", "energy=1", "--series", str(f))
-        assert code == 0, out
+        code, out = _invoke("tell", rd, trial, "--term", "cost=1", "--term", "energy=1", "--series", str(f), "--json")
+        assert code == 0 and json.loads(out)["series_stored"] is True, out
     store = RunStore.open(run.path)
     np.testing.assert_array_equal(store.rollout(0)["current"], [1.5, 2.5])
     np.testing.assert_array_equal(store.rollout(1)["t"], [0.0, 1.0, 2.0])
@@ -289,6 +290,30 @@ def test_series_names_that_cannot_be_stored_are_refused(tmp_path: Path) -> None:
         code, out = _invoke("tell", str(run.path), "0", "--term", "cost=1", "--term", "energy=1", "--series", str(f))
         assert code == 2 and "cannot name a stored series" in out, out
     assert RunStore.open(run.path).n_trials == 0
+
+
+def test_a_series_the_run_does_not_store_is_noted_and_the_terms_are_kept(tmp_path: Path) -> None:
+    """`output.series: false`: `tell --series` records the trial and says on stderr that the series
+    was not stored (it was dropped silently); the file is not even read, so a log the run was not
+    set up to keep never costs the trial's measured terms."""
+    run = external_run(_config(tmp_path, params={"series": ["t", "current"]}, output={"series": False}))
+    csv = tmp_path / "log.csv"
+    csv.write_text("t,current\n0.0,1.5\n0.1,2.5\n")
+    run.ask(n=3)
+    res = runner.invoke(app, ["tell", str(run.path), "0", "--term", "cost=1", "--term", "energy=2", "--series", str(csv)])
+    assert res.exit_code == 0, res.output
+    assert f"--series {csv} was not stored" in res.stderr and "output.series: false" in res.stderr
+    assert res.stderr.strip().count("\n") == 0  # one line
+    bad = tmp_path / "voltage.csv"  # undeclared columns: refused on a run that stores series; here never read
+    bad.write_text("voltage\n1\n")
+    res = runner.invoke(app, ["tell", str(run.path), "1", "--term", "cost=3", "--term", "energy=4", "--series", str(bad),
+                              "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["series_stored"] is False and "was not stored" in res.stderr
+    assert run.tell(2, terms={"cost": 5.0, "energy": 6.0}, series={"t": [0.0]})["series_stored"] is False
+    store = RunStore.open(run.path)
+    assert store.trials()["terms"].tolist() == [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]
+    assert all(store.rollout(i) == {} for i in range(3))
 
 
 def test_evaluate_reselect_and_report_on_a_complete_external_run(tmp_path: Path) -> None:

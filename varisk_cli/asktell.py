@@ -333,12 +333,19 @@ def _propose(run: ExternalRun, need: int, records: Mapping[int, Mapping[str, Any
 # -- tell --------------------------------------------------------------------------------------
 
 def tell(run_dir: Path, trial: int, *, terms: Mapping[str, float] | None = None, cost: float | None = None,
-         failed: bool = False, abandon: bool = False, note_text: str = "", series: Mapping[str, np.ndarray] | None = None,
+         failed: bool = False, abandon: bool = False, note_text: str = "",
+         series: Mapping[str, np.ndarray] | Path | None = None,
          wait: float = LOCK_WAIT_S, note: Note | None = None) -> tuple[dict[str, Any], Any]:
     """Record the answer to pending trial ``trial`` (or abandon it); returns (what was told, store).
 
+    ``series``: name -> array (T,), or a CSV/NPZ file (`read_series`). A run whose config has
+    ``output.series: false`` stores none: the series is then neither read nor checked, the
+    terms are recorded all the same, ``series_stored`` in the result is false and ``note`` says
+    why — a trial's measured terms are never refused for a series the run was not set up to keep.
+
     Raises UserError, with nothing written, for a trial that is not asked and untold, for terms
     that are unknown, missing, NaN or inf, and for series the config does not declare."""
+    from varisk_cli.offline import stored_config
     from varisk_cli.store.lock import RunLock
     from varisk_cli.store.run import RunStore, now_iso
     from varisk_cli.store.schema import LOCK
@@ -347,15 +354,18 @@ def tell(run_dir: Path, trial: int, *, terms: Mapping[str, float] | None = None,
     if not is_external(store):
         raise UserError("RUN", f"{run_dir} is a run of task {store.attrs.get('task')!r}; `varisk tell` records the "
                         "trials of an `external` run", "give the folder of a run started with `varisk ask CONFIG`")
-    if abandon and (terms or cost is not None or failed or series):
+    given = isinstance(series, Path) or bool(series)
+    if abandon and (terms or cost is not None or failed or given):
         raise UserError("--abandon", "an abandoned trial produced no cost, so it takes no --term, --cost, --failed "
                         "or --series", "give only --abandon [--note TEXT]")
+    keeps = bool(stored_config(store).output.series)  # fixed when the run started
+    data = (read_series(series) if isinstance(series, Path) else dict(series or {})) if given and keeps else {}
     with RunLock(store.dir / LOCK, wait=wait, command="varisk tell", note=note):
         run = ExternalRun(RunStore.open(run_dir))
         run.store.settle()
         rec = _told_target(run, trial)
         values = {} if abandon else _check_terms(run, terms, cost)
-        kept = {} if abandon else _check_series(run, series or {})
+        kept = {} if abandon else _check_series(run, data)
         is_failed = bool(failed)
         failure_term = str(run.params.get("failure_term") or "")
         if failure_term and not abandon and values[failure_term] != 0:
@@ -371,9 +381,16 @@ def tell(run_dir: Path, trial: int, *, terms: Mapping[str, float] | None = None,
         if not abandon:
             out["terms"] = values
             out["cost"] = float(sum(run.weights[t] * values[t] for t in run.term_names))
+        if given:
+            out["series_stored"] = keeps
         if problem:
             out["problem"] = problem
-        return out, run.store
+    if given and not keeps and note is not None:
+        what = f"--series {series}" if isinstance(series, Path) else "the series"
+        note(f"{what} was not stored: the run's config has output.series: false (fixed when the run started), so "
+             f"tell neither reads nor keeps series; trial {trial}'s terms are recorded. A run that keeps series "
+             "starts from a config with output.series: true")
+    return out, run.store
 
 
 def _told_target(run: ExternalRun, trial: int) -> dict[str, Any]:

@@ -27,7 +27,7 @@ def command(
     wait: Annotated[float, typer.Option("--wait", min=0, help="Seconds to wait for another writer of the run (another tell, an ask).")] = WAIT_S,
 ) -> None:
     """Record the cost terms of a trial `varisk ask` handed out (validated by name; nothing is written on an error)."""
-    from varisk_cli.asktell import read_series, tell
+    from varisk_cli.asktell import tell
     from varisk_cli.errors import UserError
 
     if run.name == "run.h5":
@@ -48,9 +48,8 @@ def command(
     if not abandon and not terms and cost is None:
         raise UserError("--term", "no cost given", "give --term NAME=VALUE for every term (or --cost VALUE for a task "
                         "with one term), or --abandon if the trial produced no cost")
-    data = read_series(series) if series is not None else None
     out, store = tell(run, trial, terms=terms, cost=cost, failed=failed, abandon=abandon, note_text=note_text,
-                      series=data, wait=wait, note=note)
+                      series=series, wait=wait, note=note)
     if as_json:
         print_json_line(out)
         return
