@@ -108,3 +108,21 @@ def test_an_ascii_locale_gets_escapes_and_no_crash(run: Path) -> None:
     res = _varisk(["ask", str(run)], **ascii_env)
     assert res.returncode == 0, res.stderr.decode()
     assert b"\\u03ba=2" in res.stdout and b"Traceback" not in res.stderr
+
+
+def _refuse_constant(name: str) -> None:
+    raise ValueError(f"not JSON: {name}")
+
+
+def test_json_has_no_nan_or_infinity(run: Path) -> None:
+    """NaN and ±inf (a κ that is not set, an error row's cost) print as null: strict parsers refuse
+    Python's NaN/Infinity extension."""
+    import numpy as np
+
+    text = common.json_text({"kappa": float("nan"), "cost": np.float64("inf"), "theta": np.array([0.5, np.nan]),
+                             "rows": [(1.0, float("-inf"))], "label": "κ=2"})
+    assert json.loads(text, parse_constant=_refuse_constant) == {
+        "kappa": None, "cost": None, "theta": [0.5, None], "rows": [[1.0, None]], "label": "κ=2"}
+    out = CliRunner().invoke(app, ["show", str(run), "--trial", "0", "--json"])
+    assert out.exit_code == 0, out.output
+    json.loads(out.output, parse_constant=_refuse_constant)

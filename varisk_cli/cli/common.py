@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import sys
 import time
@@ -92,10 +93,25 @@ def json_text(obj: Any, indent: int | None = 2) -> str:
     terminal), or ASCII escapes (``\\u03ba``) when standard output cannot encode it (a non-UTF-8
     locale, ``PYTHONIOENCODING=ascii``): the same JSON once parsed, where writing the characters
     would fail, or garble them under a lenient error handler."""
-    text = json.dumps(obj, indent=indent, default=_default, ensure_ascii=False)
+    obj = _strict(obj)
+    text = json.dumps(obj, indent=indent, default=_default, ensure_ascii=False, allow_nan=False)
     if text.isascii() or _stdout_encodes(text):
         return text
-    return json.dumps(obj, indent=indent, default=_default)
+    return json.dumps(obj, indent=indent, default=_default, allow_nan=False)
+
+
+def _strict(obj: Any) -> Any:
+    """``obj`` with every NaN or infinite float (numpy's too) as None: JSON has no NaN, and a strict
+    parser (jq, JavaScript's JSON.parse, serde) refuses Python's ``NaN`` extension."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_strict(v) for v in obj]
+    if type(obj).__module__ == "numpy":  # arrays and numpy scalars, without importing numpy here
+        return _strict(_default(obj))
+    return obj
 
 
 def _stdout_encodes(text: str) -> bool:
