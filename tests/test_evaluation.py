@@ -40,3 +40,29 @@ def test_summaries_and_pairs():
     assert pairs[2].f.p_value == pytest.approx(1.0)
     with pytest.raises(ValueError):
         welch_test([1.0], B)
+
+
+def test_welch_and_f_tests_equal_scipy_stats() -> None:
+    """The tests go through scipy.special (importing scipy.stats costs ~0.5 s a command): the same
+    statistics and p-values as scipy.stats, edge cases included."""
+    import warnings
+
+    from scipy import stats
+
+    rng = np.random.default_rng(3)
+    cases = [(rng.normal(0, rng.uniform(0.1, 10), n), rng.normal(rng.normal(), 1, m))
+             for n, m in rng.integers(2, 30, (200, 2))]
+    cases += [([1.0, 1.0, 1.0], [1.0, 1.0, 1.0]), ([1.0, 1.0, 1.0], [2.0, 2.0, 2.0]), ([1.0, 1.0], [1.0, 2.0, 3.0]),
+              ([1.0, 2.0], [1e300, -1e300]), ([0.0, 0.0], [0.0, 1e-320])]
+    for a, b in cases:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ref = stats.ttest_ind(a, b, equal_var=False)
+            f_ref = np.var(a, ddof=1) / np.var(b, ddof=1)
+            f_p = min(1.0, 2.0 * min(stats.f.cdf(f_ref, len(a) - 1, len(b) - 1),
+                                     stats.f.sf(f_ref, len(a) - 1, len(b) - 1)))
+        got = welch_test(a, b)
+        np.testing.assert_allclose([got.statistic, got.p_value], [ref.statistic, ref.pvalue], rtol=1e-12, atol=0)
+        if np.var(b, ddof=1) > 0:
+            fr = f_test(a, b)
+            np.testing.assert_allclose([fr.statistic, fr.p_value], [f_ref, f_p], rtol=1e-12, atol=0)

@@ -564,15 +564,15 @@ def resolve(cfg: ExperimentConfig, *, construct: bool = True) -> ExperimentConfi
     ``construct``: also build the policy, task and algorithm once (`_construct`), so that their own
     checks are reported; `load_config` skips it for a file whose overrides come next.
     """
-    from varisk_cli.algorithms.registry import algorithm_names, get_algorithm_class
-    from varisk_cli.policies.registry import get_policy_class, policy_kinds
-    from varisk_cli.tasks.registry import get_task_class, task_names
+    from varisk_cli.algorithms.registry import algorithm_names, get_algorithm_class, has_algorithm
+    from varisk_cli.policies.registry import get_policy_class, has_policy, policy_kinds
+    from varisk_cli.tasks.registry import get_task_class, has_task, task_names
 
     problems: list[UserError] = []
     data = cfg.to_dict()
 
     # task
-    if cfg.task.name not in task_names():
+    if not has_task(cfg.task.name):
         raise ConfigError([_unknown("task.name", "task", cfg.task.name, task_names())])
     task_cls = get_task_class(cfg.task.name)
     data["task"]["params"] = _task_params(cfg, task_cls, problems)
@@ -582,7 +582,7 @@ def resolve(cfg: ExperimentConfig, *, construct: bool = True) -> ExperimentConfi
 
     # policy
     kind = cfg.policy.kind or task_cls.policy_kinds[0]
-    if kind not in policy_kinds():
+    if not has_policy(kind):
         problems.append(_unknown("policy.kind", "policy kind", kind, policy_kinds()))
     elif kind not in task_cls.policy_kinds:
         problems.append(UserError("policy.kind", f"task {cfg.task.name!r} cannot execute {kind!r} policies",
@@ -618,7 +618,7 @@ def resolve(cfg: ExperimentConfig, *, construct: bool = True) -> ExperimentConfi
     data["cost"] = {"weights": {t: float(weights.get(t, 0.0)) for t in terms}}
 
     # algorithm
-    if cfg.algorithm.name not in algorithm_names():
+    if not has_algorithm(cfg.algorithm.name):
         problems.append(_unknown("algorithm.name", "algorithm", cfg.algorithm.name, algorithm_names()))
     else:
         alg_cls = get_algorithm_class(cfg.algorithm.name)

@@ -13,7 +13,7 @@ from itertools import combinations
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import stats
+from scipy import special
 
 Array = np.ndarray
 
@@ -74,11 +74,17 @@ def welch_test(a: ArrayLike, b: ArrayLike) -> TwoSampleTest:
     a = np.asarray(a, dtype=float).ravel()
     b = np.asarray(b, dtype=float).ravel()
     _check_sizes(a, b)
-    va, vb = np.var(a, ddof=1) / a.size, np.var(b, ddof=1) / b.size
-    res = stats.ttest_ind(a, b, equal_var=False)
-    denom = va**2 / (a.size - 1) + vb**2 / (b.size - 1)
-    df = float((va + vb) ** 2 / denom) if denom > 0 else float("nan")
-    return TwoSampleTest(float(res.statistic), df, float(res.pvalue))
+    # scipy.stats.ttest_ind(a, b, equal_var=False)'s arithmetic (tested against it), through
+    # scipy.special: importing scipy.stats costs every command that evaluates ~0.5 s
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        va, vb = np.var(a, ddof=1) / a.size, np.var(b, ddof=1) / b.size
+        denom = va**2 / (a.size - 1) + vb**2 / (b.size - 1)
+        df_p = float((va + vb) ** 2 / denom)
+        t = float((np.mean(a) - np.mean(b)) / np.sqrt(va + vb))
+    df = df_p if denom > 0 else float("nan")
+    # an undefined ν means zero variances: then t is 0, ±inf or NaN and any ν gives its p (as scipy)
+    p = float(2.0 * special.stdtr(1.0 if np.isnan(df_p) else df_p, -abs(t)))
+    return TwoSampleTest(t, df, p)
 
 
 def f_test(a: ArrayLike, b: ArrayLike) -> TwoSampleTest:
@@ -99,7 +105,7 @@ def f_test(a: ArrayLike, b: ArrayLike) -> TwoSampleTest:
         p = 0.0 if va > 0 else float("nan")
         return TwoSampleTest(f, float(d1), p, float(d2))
     f = float(va / vb)
-    p = float(min(1.0, 2.0 * min(stats.f.cdf(f, d1, d2), stats.f.sf(f, d1, d2))))
+    p = float(min(1.0, 2.0 * min(special.fdtr(d1, d2, f), special.fdtrc(d1, d2, f))))  # F(d1, d2) cdf, sf
     return TwoSampleTest(f, float(d1), p, float(d2))
 
 

@@ -31,7 +31,6 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from scipy.stats import qmc
 
 from varisk_cli.models.posterior import joint_sample, noise_sd
 from varisk_cli.policies.base import Policy
@@ -55,6 +54,8 @@ def candidate_set(policy: Policy, X_data: Array, n_sobol: int, rng: np.random.Ge
     `LOCAL_PER_POINT` Gaussian perturbations (sd `LOCAL_SD`) of each, clipped to the box; rows
     violating the policy's constraints are dropped (data points are feasible already)."""
     D = policy.dim
+    from scipy.stats import qmc  # ~0.5 s of imports: only where a phase draws Thompson samples
+
     sobol = qmc.Sobol(d=D, scramble=True, seed=rng).random(int(n_sobol))
     X_data = np.atleast_2d(np.asarray(X_data, dtype=float)).reshape(-1, D)
     local = np.repeat(X_data, LOCAL_PER_POINT, axis=0)

@@ -1,35 +1,31 @@
-"""Registry of algorithms by name."""
+"""Registry of algorithms by name; a built-in algorithm's module is imported when its name is first
+looked up (`varisk_cli.registry`): a VBO run never imports CMA-ES's cma."""
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
-
 from varisk_cli.algorithms.base import Algorithm
+from varisk_cli.registry import Registry
 
-_ALGORITHMS: dict[str, type[Algorithm]] = {}
+#: the built-in algorithms whose module is named otherwise
+_MODULES = {"cmaes": "baselines", "mvbo": "baselines"}
+_ALGORITHMS: Registry[Algorithm] = Registry("varisk_cli.algorithms", {"base", "registry"}, _MODULES)
 
 
 def register_algorithm(cls: type[Algorithm]) -> type[Algorithm]:
     if not cls.name:
         raise ValueError(f"{cls.__name__} has no name")
-    _ALGORITHMS[cls.name] = cls
-    return cls
-
-
-def _load_builtin() -> None:
-    import varisk_cli.algorithms as pkg
-
-    for mod in pkgutil.iter_modules(pkg.__path__):
-        if mod.name not in {"base", "registry"}:
-            importlib.import_module(f"varisk_cli.algorithms.{mod.name}")
+    return _ALGORITHMS.add(cls.name, cls)
 
 
 def algorithm_names() -> list[str]:
-    _load_builtin()
-    return sorted(_ALGORITHMS)
+    """Every algorithm's name (imports every algorithm module)."""
+    return _ALGORITHMS.names()
+
+
+def has_algorithm(name: str) -> bool:
+    """Whether ``name`` is an algorithm (imports at most its own module, unless it is unknown)."""
+    return name in _ALGORITHMS
 
 
 def get_algorithm_class(name: str) -> type[Algorithm]:
-    _load_builtin()
-    return _ALGORITHMS[name]
+    return _ALGORITHMS.get(name)
