@@ -361,13 +361,23 @@ def snap_to_bounds(policy: Policy, theta: Array, rel: float = 1e-9) -> Array:
     return np.where(np.abs(theta - policy.upper) <= tol, policy.upper, theta)
 
 
-#: A pick is flagged as extrapolated when it lies farther than this many length-scales (ℓ_f,
-#: unit-scaled) from every trial the model saw, or when more than this share of its predicted
-#: variance V_q is the latent c*² — the model's uncertainty about the mean, not cost noise. At a
-#: trial c*² stays below the noise variance, so the share is below 1/2 there; a CB pick with κ < 0
-#: in an untried corner (pendulum, 23 trials: 0.96 ℓ from the nearest trial) has 0.98.
+#: A pick is flagged as extrapolated when it lies farther than `EXTRAPOLATION_LENGTHSCALES`
+#: length-scales (ℓ_f, unit-scaled) from every trial the model saw, or when both
+#:
+#: * more than `LATENT_SHARE` of its predicted variance V_q is the latent c*², the model's
+#:   uncertainty about the mean, not cost noise (a CB pick with κ < 0 in an untried corner of the
+#:   pendulum, 23 trials: 0.96 ℓ from the nearest trial, 0.98), and
+#: * the data have left more than `PRIOR_SHARE` of the model's prior uncertainty about the mean
+#:   there (c*² over the latent variance far from all data).
+#:
+#: The latent share alone flags well-tried quiet minima: where the cost noise is small, even a
+#: well-determined mean's c*² is most of V_q (the quickstart's κ = 1.5 pick at x = 0.22: 75 % of V_q,
+#: with 5 % of the prior uncertainty left, two trials within 0.45 ℓ). The prior share alone flags a
+#: model whose signal variance is small beside the noise: there c*² stays near its prior even at a
+#: trial, and is 2 % of V_q.
 EXTRAPOLATION_LENGTHSCALES = 1.0
 LATENT_SHARE = 0.5
+PRIOR_SHARE = 0.25
 
 
 def extrapolation(model: Any, X_fit: Array, x_unit: Array) -> list[dict[str, Any]]:
@@ -375,7 +385,7 @@ def extrapolation(model: Any, X_fit: Array, x_unit: Array) -> list[dict[str, Any
 
     Per point: ``distance`` (‖(x* − x_i)/ℓ_f‖ to the nearest data point), ``latent_share``
     (c*²/V_q, eq. 4.10), ``prior_share`` (c*² over the latent variance far from all data),
-    ``flag`` and ``why`` (text; thresholds `EXTRAPOLATION_LENGTHSCALES`, `LATENT_SHARE`).
+    ``flag`` and ``why`` (text; the rule above `EXTRAPOLATION_LENGTHSCALES`).
     """
     x = np.atleast_2d(np.asarray(x_unit, dtype=float))
     X = np.atleast_2d(np.asarray(X_fit, dtype=float))
@@ -395,8 +405,9 @@ def extrapolation(model: Any, X_fit: Array, x_unit: Array) -> list[dict[str, Any
         why = []
         if d[i] > EXTRAPOLATION_LENGTHSCALES:
             why.append(f"{d[i]:.2g} length-scales from the nearest trial")
-        if latent[i] > LATENT_SHARE:
-            why.append(f"{100 * latent[i]:.0f} % of its predicted variance is the model's uncertainty about the mean (c*²)")
+        if latent[i] > LATENT_SHARE and share[i] > PRIOR_SHARE:
+            why.append(f"{100 * latent[i]:.0f} % of its predicted variance is the model's uncertainty about the mean "
+                       f"(c*²), and the data leave {100 * share[i]:.0f} % of the model's prior uncertainty there")
         out.append({"distance": float(d[i]), "latent_share": float(latent[i]), "prior_share": float(share[i]),
                     "flag": bool(why), "why": "; ".join(why)})
     return out

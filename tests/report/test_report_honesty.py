@@ -120,3 +120,27 @@ def test_filmstrip_frames_show_the_impact() -> None:
     assert t[0] == pytest.approx(-0.1) and t[-1] == pytest.approx(1.5) and np.all(np.diff(t) > 0)
     assert np.sum(np.abs(t) <= 0.12 + 1e-12) >= 3 and np.min(np.abs(t)) < 0.05  # one frame at the contact
     assert frame_times(r, 3, 0.4)[0] - 2.0 == pytest.approx(-0.1) and len(frame_times(r, 3, 0.4)) == 3
+
+
+def test_a_well_tried_quiet_minimum_is_not_flagged(tmp_path: Path) -> None:
+    """The quickstart's risk-averse pick sits at its quiet minimum with trials around it: most of
+    its small predicted variance is the latent c*² (the cost noise there is small), but the data
+    have pinned the mean down — not an extrapolation. The box's untried end is."""
+    from typer.testing import CliRunner
+
+    from helpers import REPO
+    from varisk_cli.api import open_run
+    from varisk_cli.cli.app import app
+
+    out = tmp_path / "qs"
+    res = CliRunner().invoke(app, ["run", str(REPO / "configs/quickstart.yaml"), "--out", str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    sel = open_run(out).reselect([1.5])
+    theta = sel["rows"][0]["theta"]["x"]
+    rm, _ = model_data.run_model(RunStore.open(out))
+    assert rm is not None
+    quiet, end = model_data.extrapolation(rm, [{"theta": {"x": theta}}, {"theta": {"x": 1.0}}])
+    assert quiet["latent_share"] > model_data.LATENT_SHARE  # the old rule (latent share alone) flagged it
+    assert quiet["prior_share"] < model_data.PRIOR_SHARE and quiet["distance"] < 1 and not quiet["flag"]
+    assert open_run(out).selections()[-1]["extrapolates"] == ""
+    assert end["prior_share"] > model_data.PRIOR_SHARE
