@@ -128,9 +128,10 @@ def test_a_well_tried_quiet_minimum_is_not_flagged(tmp_path: Path) -> None:
     have pinned the mean down — not an extrapolation. The box's untried end is."""
     from typer.testing import CliRunner
 
-    from helpers import REPO
     from varisk_cli.api import open_run
     from varisk_cli.cli.app import app
+
+    from helpers import REPO
 
     out = tmp_path / "qs"
     res = CliRunner().invoke(app, ["run", str(REPO / "configs/quickstart.yaml"), "--out", str(out), "--quiet"])
