@@ -10,6 +10,8 @@ overflowed the bound on the benchmark data).
 
 from __future__ import annotations
 
+import os
+import sys
 from collections.abc import Callable
 
 import numpy as np
@@ -19,6 +21,42 @@ from scipy.optimize import Bounds, minimize
 from varisk_cli.errors import ModelError
 
 Array = np.ndarray
+
+#: glibc malloc settings `keep_freed_memory` applies: arrays up to 32 MiB (N = 2000 doubles squared)
+#: come from the heap, and up to 128 MiB of freed heap is kept for the next allocation.
+MMAP_THRESHOLD = 32 * 1024 * 1024
+TRIM_THRESHOLD = 128 * 1024 * 1024
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc keep freed memory for reuse instead of returning it to the kernel (mallopt).
+
+    A bound evaluation makes about fifteen N×N temporaries (2 MB each at N = 500). With glibc's
+    defaults they were mapped afresh and page-faulted in on every evaluation: 4851 minor faults
+    and 6.4 ms of system time per 20 ms evaluation at N = 500 (0.9 of 2.5 ms at N = 200), a third
+    of a large-data fit. With these thresholds the pages stay in the process and are reused (no
+    faults after the first evaluation). Applied once when the models load; left alone where the user
+    set glibc's own ``MALLOC_MMAP_THRESHOLD_`` / ``MALLOC_TRIM_THRESHOLD_``, and a no-op off glibc.
+
+    Returns:
+        whether both settings took effect.
+    """
+    if not sys.platform.startswith("linux") or any(
+            v in os.environ for v in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        m_trim_threshold, m_mmap_threshold = -1, -3  # <malloc.h>
+        ok_mmap = libc.mallopt(m_mmap_threshold, MMAP_THRESHOLD) == 1
+        ok_trim = libc.mallopt(m_trim_threshold, TRIM_THRESHOLD) == 1
+    except (OSError, AttributeError):
+        return False
+    return ok_mmap and ok_trim
+
+
+MALLOC_KEPT = keep_freed_memory()
 
 #: Jitter ladder, relative to the mean diagonal: tried in order only when a plain Cholesky fails.
 JITTERS = (0.0, 1e-10, 1e-8, 1e-6, 1e-4)
@@ -91,6 +129,7 @@ def minimize_bounded(
     max_evals: int,
     ftol_rel: float,
     method: str = "lbfgsb",
+    maxcor: int = MAXCOR,
 ) -> tuple[Array, float, int]:
     """Local minimisation of fun(x) -> (f, df/dx) within [lower, upper].
 
@@ -140,7 +179,7 @@ def minimize_bounded(
             method="L-BFGS-B",
             bounds=Bounds(lower, upper),
             options={"maxfun": int(max_evals), "maxiter": int(max_evals), "ftol": ftol_rel, "gtol": 1e-8,
-                     "maxcor": MAXCOR},
+                     "maxcor": int(maxcor)},
         )
     except _Stop:
         pass
