@@ -182,13 +182,42 @@ def test_restarts_on_subsets_for_large_data(monkeypatch: pytest.MonkeyPatch) -> 
     monkeypatch.setattr(vhgp_module, "vhgp_bound", counting)
     m = VHGP(restarts=2, restart_subset=20, random_state=0).fit(X, y)
     # three informed starts, the default and two random ones screened on one subset of 20 points,
-    # the best of them solved there, then the winner alone on all the data
-    assert m.n_restarts_run_ == 8
-    assert set(sizes) == {20, 60}
+    # the best of them solved there, again on round(√(20·60)) = 35 points (N ≥ 2.5 × 20), then the
+    # winner alone on all the data
+    assert m.n_restarts_run_ == 9
+    assert set(sizes) == {20, 35, 60}
     # all-data evaluations: the fixed-point steps, one solve (≤ max_evals) and the final factorisation
     assert sizes.count(60) <= 1 + FIXED_POINT_ITERS + m.max_evals + 1
-    assert sizes.index(60) > len(sizes) // 2  # none before the screens
+    assert sizes.index(35) > len(sizes) // 2  # none before the screens
+    assert sizes.index(60) > sizes.index(35) and 35 not in sizes[sizes.index(60):]
     assert np.all(np.isfinite(m.predict(X)[1]))
+    # below 2.5 × restart_subset the subset optimum goes straight to all the data
+    sizes.clear()
+    short = VHGP(restarts=2, restart_subset=20, random_state=0).fit(X[:45], y[:45])
+    assert set(sizes) == {20, 45} and short.n_restarts_run_ == 8
+
+
+def _continuation_data(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(size=(120, 2))
+    return X, np.sin(6 * X[:, 0]) + X[:, 1] + np.exp(-3 + 2.5 * X[:, 0]) * rng.normal(size=120)
+
+
+@pytest.mark.parametrize("seed", [0, 2, 5])
+def test_continuation_never_ends_below_the_direct_full_data_solve(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 25: the subset optimum solved on √(mN) points before all N, with a 40-pair L-BFGS-B
+    memory, against the schedule before it (straight to all N, memory 10) on fixed data: never a
+    lower bound (measured: higher by 0.002-5.3 nats on these three, seed 5 the 5.3)."""
+    import varisk_cli.models.vhgp as vhgp_module
+
+    X, y = _continuation_data(seed)
+    kw: dict[str, Any] = dict(restarts=3, restart_subset=24, random_state=0)
+    new = VHGP(**kw).fit(X, y)
+    monkeypatch.setattr(vhgp_module, "CONTINUATION_RATIO", math.inf)
+    monkeypatch.setattr(vhgp_module, "LARGE_MAXCOR", 10)
+    direct = VHGP(**kw).fit(X, y)
+    assert new.n_restarts_run_ == direct.n_restarts_run_ + 1
+    assert new.objective_ >= direct.objective_ - 1e-6
 
 
 def test_polish_solves_the_capped_winner_to_convergence():

@@ -64,6 +64,7 @@ from scipy.linalg import cho_solve, lapack, solve_triangular
 
 from varisk_cli.errors import ModelError
 from varisk_cli.models._numerics import (
+    MAXCOR,
     OPTIMIZERS,
     ModelWarning,
     as_query,
@@ -106,6 +107,13 @@ FIXED_POINT_ITERS = 5
 #: A large-data cold fit's full-data solve runs at a tolerance tightened by (N / FULL_SOLVE_N)²
 #: below this many points, and with an evaluation cap shrinking as N⁻³ above (`VHGP._cold_large`).
 FULL_SOLVE_N = 1000
+#: A large-data cold fit solves its subset optimum again on √(mN) points first when N is at least
+#: this many times the subset's m (`VHGP._continue`).
+CONTINUATION_RATIO = 2.5
+#: L-BFGS-B memory of those two solves (scipy's default, `_numerics.MAXCOR`, is 10): on N + 2D + 3
+#: variables with the N λ's coupled through K_g, a longer memory converged in 100-170 evaluations
+#: where 10 pairs took 200-300 (the 300-evaluation cap) on the 500-point benchmark data.
+LARGE_MAXCOR = 40
 
 
 def _slices(N: int, D: int) -> dict[str, slice]:
@@ -202,16 +210,16 @@ def vhgp_bound(
     grad[sl["mu0"]] = 0.5 * float(wr.sum())
     W = Ainv
     W *= -0.5
-    W += 0.5 * alpha[:, None] * alpha[None, :]
+    W += np.multiply.outer(0.5 * alpha, alpha)  # one N×N temporary, not two
     g_sf, g_ls_f = se_trace_grad(X, Kf, W, log_ls_f)
     # G = Λ^½ [B⁻¹ diag(u) B⁻¹ - ½ B⁻¹] Λ^½ - (b tᵀ + t bᵀ), t = s - ¼b  (Cᵀ diag(s) C - ½P + ...)
     G = (Binv * u[None, :]) @ Binv
     G -= 0.5 * Binv
     G *= sqrt_lam[:, None]
     G *= sqrt_lam[None, :]
-    t = s - 0.25 * b
-    G -= b[:, None] * t[None, :]
-    G -= t[:, None] * b[None, :]
+    bt = np.multiply.outer(b, s - 0.25 * b)
+    G -= bt
+    G -= bt.T
     g_sg, g_ls_g = se_trace_grad(X, Kg, G, log_ls_g)
     grad[sl["log_sf"]] = g_sf
     grad[sl["log_ls_f"]] = g_ls_f
@@ -375,9 +383,10 @@ class VHGP:
         restarts: random restarts of a cold fit (no warm start), default 10, on top of the
             informed and the default start (see `fit`). When N exceeds ``restart_subset``, every
             start is screened and the best solved on one random subset of that many points, and only
-            that optimum (its Λ on the subset, then fixed-point steps for all N) meets the full data,
-            in one solve: an evaluation costs O(N³), so a 10-restart fit spends about 100 of them
-            on all the data (N = 1000: 10.6 s CPU instead of 77 s; N = 2000: 51 s).
+            that optimum meets the full data (from N ≥ 2.5 × ``restart_subset`` after one more solve
+            on √(N·restart_subset) points, `_continue`; its Λ on the points solved, then fixed-point
+            steps for all N), in one solve: an evaluation costs O(N³), so a 10-restart fit spends
+            about 100 of them on all the data (N = 1000: 10.6 s CPU instead of 77 s; N = 2000: 51 s).
         log_ls_prior: (mean, sd) of log ℓ_f (length-scales of the cost) in unit-scaled θ.
         log_ls_g_prior: (mean, sd) of log ℓ_g (length-scales of the log noise variance).
         log_sf_prior: (mean, sd) of log σ_f, standardised cost units.
@@ -505,7 +514,7 @@ class VHGP:
         )
 
     def _solve(self, x0: Array, X: Array, z: Array, max_evals: int,
-               ftol_rel: float | None = None) -> tuple[Array, float]:
+               ftol_rel: float | None = None, maxcor: int = MAXCOR) -> tuple[Array, float]:
         priors = self._priors()
         lo, hi = self._bounds(*X.shape)
 
@@ -515,7 +524,7 @@ class VHGP:
 
         x, f, _ = minimize_bounded(negative, x0, lo, hi, max_evals=max_evals,
                                    ftol_rel=self.ftol_rel if ftol_rel is None else ftol_rel,
-                                   method=self.optimizer)
+                                   method=self.optimizer, maxcor=maxcor)
         return x, f
 
     def fit(self, X: Array, y: Array, *, warm_start: Mapping[str, Any] | None = None) -> VHGP:
@@ -532,7 +541,8 @@ class VHGP:
         * cold fit on large data (N > ``restart_subset``, `_cold_large`): the same starts (the GP
           and Λ fitted on the subset) are all screened for ``screen_evals`` on one random subset of
           ``restart_subset`` points, the best ``screen_keep`` solved there in full, and only the
-          best subset optimum goes on to all the data: its Λ on the subset, fixed-point steps for
+          best subset optimum goes on, from N ≥ `CONTINUATION_RATIO` × ``restart_subset`` first to
+          √(N·restart_subset) points (`_continue`), then to all the data: its Λ there, fixed-point steps for
           every λ, then one solve (to ``max_evals`` with ``polish``; tolerance and cap scaled with
           N, see `_cold_large`). On the optimum benchmark's N = 200 problems it reaches the best of
           30 full solves (less 0.1 nats) in 9 of 9, where the old schedule (five capped full-data
@@ -641,9 +651,17 @@ class VHGP:
             n_solves += 1
             if f < best_f:
                 best_f, best_sub = f, x
+        # One continuation level between the subset and all the data: the subset optimum's
+        # hyperparameters are those of 100 points (on the 500-trial pendulum data σ_g e^-2.4 against
+        # e^-0.7 on all 500), and from them the full-data solve spent 40-60 of its ~200 evaluations
+        # on a plateau 9 nats short. Solved first on ~√(mN) points (a superset of the subset; an
+        # evaluation there costs (m/N)^1.5 of a full one), the full-data solve starts within a few
+        # nats and converges in about half the evaluations.
+        idx, best_sub = self._continue(X, z, idx, best_sub, rng)
+        n_solves += int(idx.size > m)
         x = np.full(N + 2 * D + 3, math.log(0.5))
-        x[idx] = best_sub[:m]
-        x[N:] = best_sub[m:]
+        x[idx] = best_sub[: idx.size]
+        x[N:] = best_sub[idx.size :]
         x = self._fixed_point(x, X, z)
         # The bound has flat ridges (σ_g against μ0) along which L-BFGS-B's relative-reduction test
         # stops 0.1-0.3 nats short (3 of 9 N = 200 optimum problems at ftol_rel = 1e-6, none at
@@ -653,8 +671,31 @@ class VHGP:
         # evaluation costing O(N³)), to no less than ``refine_evals``.
         ftol = self.ftol_rel * min(1.0, (N / FULL_SOLVE_N) ** 2)
         cap = max(int(self.refine_evals), int(self.max_evals * min(1.0, (FULL_SOLVE_N / N) ** 3)))
-        x, _ = self._solve(x, X, z, min(self.max_evals, cap if self.polish else self.refine_evals), ftol)
+        x, _ = self._solve(x, X, z, min(self.max_evals, cap if self.polish else self.refine_evals), ftol,
+                           LARGE_MAXCOR)
         return x, n_solves + 1
+
+    def _continue(self, X: Array, z: Array, idx: Array, x_sub: Array,
+                  rng: np.random.Generator) -> tuple[Array, Array]:
+        """The subset optimum x_sub (on the points ``idx``) solved again on ``round(√(mN))`` points,
+        ``idx`` and random others, when N ≥ `CONTINUATION_RATIO`·m (else returned as it is): Λ of
+        the new points by fixed-point steps from λ = ½, then one solve to ``max_evals`` at the
+        full-data solve's tolerance rule. Returns (points (n,), x on them (n + 2D + 3,))."""
+        N, D = X.shape
+        m = idx.size
+        if N < CONTINUATION_RATIO * m:
+            return idx, x_sub
+        n = round(math.sqrt(m * N))
+        others = np.setdiff1d(np.arange(N), idx)
+        mid = np.sort(np.concatenate([idx, rng.choice(others, size=n - m, replace=False)]))
+        x = np.full(n + 2 * D + 3, math.log(0.5))
+        x[np.searchsorted(mid, idx)] = x_sub[:m]
+        x[n:] = x_sub[m:]
+        Xm, zm = X[mid], z[mid]
+        x = self._fixed_point(x, Xm, zm)
+        x, _ = self._solve(x, Xm, zm, self.max_evals, self.ftol_rel * min(1.0, (n / FULL_SOLVE_N) ** 2),
+                           LARGE_MAXCOR)
+        return mid, x
 
     def _fixed_point(self, x: Array, X: Array, z: Array) -> Array:
         """Up to `FIXED_POINT_ITERS` steps λ = ½(1 + w∘r) on Λ of x, each kept only if it raises F̂."""
