@@ -18,6 +18,10 @@ Issue 25 (large-data cold fits on one subset, `VHGP._cold_large`, and the B⁻¹
 9/9 at N = 200 (the N = 200 fits 5.9 s CPU for the nine; the previous schedule, 8/9 against the
 same references, 20.3 s). Three of the nine had stopped 0.15-0.3 nats short before the full-data
 solve's tolerance was tightened below 1000 points.
+
+Issue 25, second pass (large-data fits from N ≥ 250 first solved on √(100·N) points, `VHGP._continue`,
+and the full-data solve with a 40-pair L-BFGS-B memory; 2026-12-24, 139 s): 53/54 again, the same
+N = 50 miss; the nine N = 200 fits within −0.008 to +0.012 nats of the previous schedule's.
 """
 
 from __future__ import annotations

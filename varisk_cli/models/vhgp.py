@@ -386,7 +386,7 @@ class VHGP:
             that optimum meets the full data (from N ≥ 2.5 × ``restart_subset`` after one more solve
             on √(N·restart_subset) points, `_continue`; its Λ on the points solved, then fixed-point
             steps for all N), in one solve: an evaluation costs O(N³), so a 10-restart fit spends
-            about 100 of them on all the data (N = 1000: 10.6 s CPU instead of 77 s; N = 2000: 51 s).
+            about 100 of them on all the data (N = 1000: 10.4 s CPU instead of 77 s; N = 2000: 44 s).
         log_ls_prior: (mean, sd) of log ℓ_f (length-scales of the cost) in unit-scaled θ.
         log_ls_g_prior: (mean, sd) of log ℓ_g (length-scales of the log noise variance).
         log_sf_prior: (mean, sd) of log σ_f, standardised cost units.
