@@ -633,7 +633,9 @@ class VHGP:
     def _cold_large(self, X: Array, y: Array, z: Array, std: Standardizer,
                     rng: np.random.Generator) -> tuple[Array, int]:
         """Cold fit above ``restart_subset`` points: every start is screened, and the best solved, on
-        one random subset; only the winner meets the full data (fixed-point Λ, then one capped solve).
+        one random subset; only the winner goes on, from N ≥ `CONTINUATION_RATIO` × the subset
+        first to √(mN) points (`_continue`), then to the full data (fixed-point Λ, then one capped
+        solve).
 
         Returns (x on all N points (N + 2D + 3,), local solves run)."""
         N, D = X.shape
