@@ -206,8 +206,8 @@ def _continuation_data(seed: int) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("seed", [0, 2, 5])
 def test_continuation_never_ends_below_the_direct_full_data_solve(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
     """Issue 25: the subset optimum solved on √(mN) points before all N, with a 40-pair L-BFGS-B
-    memory, against the schedule before it (straight to all N, memory 10) on fixed data: never a
-    lower bound (measured: higher by 0.002-5.3 nats on these three, seed 5 the 5.3)."""
+    memory and restarts of the full-data solve, against the schedule before it (straight to all N,
+    memory 10, no restarts) on fixed data: never a lower bound."""
     import varisk_cli.models.vhgp as vhgp_module
 
     X, y = _continuation_data(seed)
@@ -215,9 +215,37 @@ def test_continuation_never_ends_below_the_direct_full_data_solve(seed: int, mon
     new = VHGP(**kw).fit(X, y)
     monkeypatch.setattr(vhgp_module, "CONTINUATION_RATIO", math.inf)
     monkeypatch.setattr(vhgp_module, "LARGE_MAXCOR", 10)
+    monkeypatch.setattr(vhgp_module, "FULL_RESTARTS", 0)
     direct = VHGP(**kw).fit(X, y)
     assert new.n_restarts_run_ == direct.n_restarts_run_ + 1
     assert new.objective_ >= direct.objective_ - 1e-6
+
+
+def test_full_data_solve_is_restarted_within_its_budget(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 25: L-BFGS-B's relative-reduction test can end the full-data solve on a flat stretch
+    (0.35-0.86 nats short on two of the optimum generator's N = 300-500 problems), so it is restarted
+    from its end point at a tenth of the tolerance, a few evaluations at a time, while a restart gains."""
+    import varisk_cli.models.vhgp as vhgp_module
+
+    X, y = _continuation_data(0)
+    calls: list[tuple[int, float, int]] = []
+    solve = VHGP._solve_counted
+
+    def recording(self: VHGP, x0: np.ndarray, X_: np.ndarray, *args: Any) -> Any:
+        out = solve(self, x0, X_, *args)
+        if X_.shape[0] == X.shape[0]:
+            calls.append((args[1], args[2], out[2]))  # (max_evals, ftol_rel, evaluations used)
+        return out
+
+    monkeypatch.setattr(VHGP, "_solve_counted", recording)
+    m = VHGP(restarts=3, restart_subset=24, random_state=0).fit(X, y)
+    assert 2 <= len(calls) <= 1 + vhgp_module.FULL_RESTARTS
+    budget, ftol, _ = calls[0]
+    for k, (max_evals, ftol_k, _) in enumerate(calls[1:], start=1):
+        assert max_evals == min(vhgp_module.RESTART_EVALS, budget - sum(c[2] for c in calls[:k]))
+        assert ftol_k == pytest.approx(ftol * vhgp_module.RESTART_FTOL)
+    # seven screened starts, the best solved, the continuation, the full-data solve with its restarts
+    assert m.n_restarts_run_ == 10
 
 
 def test_polish_solves_the_capped_winner_to_convergence():

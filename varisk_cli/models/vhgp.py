@@ -114,6 +114,14 @@ CONTINUATION_RATIO = 2.5
 #: variables with the N λ's coupled through K_g, a longer memory converged in 100-170 evaluations
 #: where 10 pairs took 200-300 (the 300-evaluation cap) on the 500-point benchmark data.
 LARGE_MAXCOR = 40
+#: Restarts (fresh L-BFGS-B memory, RESTART_FTOL times the tolerance, at most RESTART_EVALS
+#: evaluations each, within the solve's budget) of a large cold fit's full-data solve, made while
+#: the previous one gained more than RESTART_GAIN nats (`VHGP._cold_large`); they count as that one
+#: solve in ``n_restarts_run_``; only below FULL_SOLVE_N points.
+FULL_RESTARTS = 3
+RESTART_FTOL = 0.1
+RESTART_EVALS = 30
+RESTART_GAIN = 0.05
 
 
 def _slices(N: int, D: int) -> dict[str, slice]:
@@ -515,6 +523,13 @@ class VHGP:
 
     def _solve(self, x0: Array, X: Array, z: Array, max_evals: int,
                ftol_rel: float | None = None, maxcor: int = MAXCOR) -> tuple[Array, float]:
+        """One local solve of -F̂ from x0: (best x, its -F̂) (`_solve_counted`)."""
+        x, f, _ = self._solve_counted(x0, X, z, max_evals, ftol_rel, maxcor)
+        return x, f
+
+    def _solve_counted(self, x0: Array, X: Array, z: Array, max_evals: int,
+                       ftol_rel: float | None = None, maxcor: int = MAXCOR) -> tuple[Array, float, int]:
+        """One local solve of -F̂ from x0 (N + 2D + 3,): (best x, its -F̂, evaluations used)."""
         priors = self._priors()
         lo, hi = self._bounds(*X.shape)
 
@@ -522,10 +537,9 @@ class VHGP:
             v, g, _ = vhgp_bound(x, X, z, priors)
             return -v, -g
 
-        x, f, _ = minimize_bounded(negative, x0, lo, hi, max_evals=max_evals,
-                                   ftol_rel=self.ftol_rel if ftol_rel is None else ftol_rel,
-                                   method=self.optimizer, maxcor=maxcor)
-        return x, f
+        return minimize_bounded(negative, x0, lo, hi, max_evals=max_evals,
+                                ftol_rel=self.ftol_rel if ftol_rel is None else ftol_rel,
+                                method=self.optimizer, maxcor=maxcor)
 
     def fit(self, X: Array, y: Array, *, warm_start: Mapping[str, Any] | None = None) -> VHGP:
         """Maximise F̂ jointly over (Λ, Ψ_f, Ψ_g, μ0) on X (N, D) in [0, 1]^D and y (N,). Returns self.
@@ -673,8 +687,28 @@ class VHGP:
         # evaluation costing O(N³)), to no less than ``refine_evals``.
         ftol = self.ftol_rel * min(1.0, (N / FULL_SOLVE_N) ** 2)
         cap = max(int(self.refine_evals), int(self.max_evals * min(1.0, (FULL_SOLVE_N / N) ** 3)))
-        x, _ = self._solve(x, X, z, min(self.max_evals, cap if self.polish else self.refine_evals), ftol,
-                           LARGE_MAXCOR)
+        budget = min(self.max_evals, cap if self.polish else self.refine_evals)
+        x, f, used = self._solve_counted(x, X, z, budget, ftol, LARGE_MAXCOR)
+        # The same test also ends a solve after a short step on a flat stretch: on the optimum
+        # study's generator (fit seed 0) at N = 500, D = 1 after 16 evaluations, 0.86 nats below where
+        # a restart from that point (a fresh L-BFGS-B memory) went on to (0.68 of it in 30
+        # evaluations), and at N = 300, D = 2 0.35 nats below (0.24 in 30 at a tenth of the
+        # tolerance). Where the solve had converged such a restart stops within 6-16 evaluations or
+        # creeps (+0.02 nats in 100 on the 500-trial pendulum data), so a restart gets at most
+        # `RESTART_EVALS`, and another follows (up to `FULL_RESTARTS`, within the solve's budget)
+        # only while the last gained more than `RESTART_GAIN`. From FULL_SOLVE_N points on, where the
+        # solve runs on a fixed CPU budget at the untightened tolerance, there are none.
+        for _ in range(FULL_RESTARTS if N < FULL_SOLVE_N else 0):
+            if used >= budget:
+                break
+            x_r, f_r, n = self._solve_counted(x, X, z, min(RESTART_EVALS, budget - used), ftol * RESTART_FTOL,
+                                              LARGE_MAXCOR)
+            used += n
+            gain = f - f_r
+            if f_r < f:
+                x, f = x_r, f_r
+            if not gain > RESTART_GAIN:
+                break
         return x, n_solves + 1
 
     def _continue(self, X: Array, z: Array, idx: Array, x_sub: Array,
