@@ -21,7 +21,8 @@ solve's tolerance was tightened below 1000 points.
 
 Issue 25, second pass (large-data fits from N ≥ 250 first solved on √(100·N) points, `VHGP._continue`,
 and the full-data solve with a 40-pair L-BFGS-B memory; 2026-12-24, 139 s): 53/54 again, the same
-N = 50 miss; the nine N = 200 fits within −0.008 to +0.012 nats of the previous schedule's.
+N = 50 miss; the nine N = 200 fits within −0.008 to +0.012 nats of the previous schedule's. With the
+full-data solve's restarts (`VHGP._cold_large`): 53/54 again, 82 s.
 """
 
 from __future__ import annotations
