@@ -4,7 +4,7 @@ The thesis' only hardware failures were elbow cables broken while bracing (6.3);
 4.4.3 motions (85 trials) broke none. So a model of the damage needs braces, and stiff braces most,
 to load the cable beyond what those motions do. This script measures, for several transmission and
 contact models, the peak elbow cable load of braces at three stiffnesses (``--episodes`` seeded
-14 ± 2 Ns impacts each, the task's own draw) and of ``--policies`` random 4.4.3 policies at 9.9 Ns,
+14 ± 2 Ns impacts each, the task's own draw) and of ``--policies`` random 4.4.3 policies at the config's impact (9.1 Ns),
 and the mean damage probability under the shipped cable (`varisk_cli.sim.damage`):
 
 - the cable rigid (the drive's torque minus its rotor inertia's share, `damage.cable_load`) or
@@ -62,7 +62,7 @@ def main() -> None:
     print(f"cable strength {cable.strength_mean:.1f} ± {cable.strength_sd:.1f} N·m; braces: peak load mean / max "
           f"(N·m), p(damage); 4.4.3: peak load median / 90 % / max, p(damage)\n")
     head = " | ".join(f"brace θ = {t:g}" for t in STIFFNESSES)
-    print(f"| model | {head} | 4.4.3 motions at 9.9 Ns |\n|---|{'---|' * len(STIFFNESSES)}---|")
+    print(f"| model | {head} | 4.4.3 motions at 9.1 Ns |\n|---|{'---|' * len(STIFFNESSES)}---|")
     for label, k, hands in VARIANTS:
         t0 = time.time()
         braces = brace_loads(k, hands, a.episodes)
