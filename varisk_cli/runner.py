@@ -421,7 +421,7 @@ def _record_extension(cfg: ExperimentConfig, store: RunStore, budget: int, invoc
     ext = json.loads(str(store.attrs.get("extensions", "[]")))
     ext.append({"from_budget": budget, "to_budget": sum(p.trials for p in phase_specs(cfg)), "n_trials": store.n_trials,
                 "selections_before": max(store.selection_ids(), default=-1), "end_steps_before": store.end_steps(),
-                "at": now_iso(), "command": invocation.get("command", "")})
+                "at": now_iso(), "command": invocation.get("command", ""), "cwd": invocation.get("cwd", "")})
     store.update_attrs({"config": cfg.to_yaml(), "config_hash": cfg.digest(), "status": "running",
                         "extensions": json.dumps(ext), END_STEPS: "{}"})
 

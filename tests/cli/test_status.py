@@ -117,3 +117,23 @@ def test_a_probe_never_turns_a_writer_away(tmp_path: Path) -> None:
     finally:
         timer.join()
         os.close(fd)
+
+
+def test_the_resume_command_works_from_any_folder(tmp_path: Path) -> None:
+    """A run started with a relative config path and the config's relative output folder: the
+    resume command it shows names both absolutely, so it runs from another folder."""
+    start, elsewhere = tmp_path / "lab", tmp_path / "elsewhere"
+    start.mkdir()
+    elsewhere.mkdir()
+    cfg = write_config(start, output={"dir": "results"})
+    res = subprocess.run([sys.executable, "-m", "varisk_cli", "run", cfg.name, "seed=2", "-q"], env=_env(), cwd=start,
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    run = start / "results" / "t"
+    argv = shlex.split(RunStore.open(run).resume_command())
+    assert argv[2] == str(cfg.resolve()) and argv[argv.index("--out") + 1] == str(run.resolve()) and "seed=2" in argv
+    done = subprocess.run([sys.executable, "-m", "varisk_cli", *argv[1:]], env=_env(), cwd=elsewhere,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert not any(elsewhere.iterdir())  # nothing made where it was resumed from
+    assert RunStore.open(run).status() == "complete"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shlex
 import sys
 from pathlib import Path
@@ -83,8 +84,8 @@ def _invocation(config: Path, overrides: list[str]) -> dict[str, str]:
         digest = hashlib.sha256(config.read_bytes()).hexdigest()
     except OSError:
         digest = "unreadable"
-    return {"command": shlex.join(sys.argv), "config_file": str(config.resolve()), "config_file_sha256": digest,
-            "overrides": json.dumps(overrides)}
+    return {"command": shlex.join(sys.argv), "cwd": os.getcwd(), "config_file": str(config.resolve()),
+            "config_file_sha256": digest, "overrides": json.dumps(overrides)}
 
 
 def _single(config: Path, extra: list[str], resume: bool, force: bool, out: Path | None, quiet: bool, wait: float,

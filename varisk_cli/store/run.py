@@ -255,14 +255,15 @@ class RunStore:
 
         ext = json.loads(str(self.attrs.get("extensions", "[]")))
         prov = self.provenance()
-        for command in ([e.get("command", "") for e in reversed(ext)] + [prov.get("command", "")]):
+        for command, cwd in ([(e.get("command", ""), e.get("cwd", "")) for e in reversed(ext)]
+                             + [(prov.get("command", ""), prov.get("cwd", ""))]):
             try:
                 argv = shlex.split(str(command))
             except ValueError:
                 continue
             if len(argv) >= 3 and Path(argv[0]).name == "varisk" and argv[1] == "run":
                 argv = ["varisk", *[a for a in argv[1:] if a not in ("--force", "--resume")], "--resume"]
-                return shlex.join(argv)
+                return shlex.join(_absolute_paths(argv, str(cwd), prov.get("config_file", ""), self.dir))
         overrides = json.loads(prov.get("overrides", "[]")) if prov.get("overrides") else []
         return shlex.join(["varisk", "run", prov.get("config_file", "CONFIG"), *map(str, overrides),
                            "--out", str(self.dir), "--resume"])
@@ -978,3 +979,28 @@ def check_output_path(path: Path, field: str) -> None:
 def is_damaged_run(path: Path) -> bool:
     """A run folder without a run.h5 that `varisk repair` or `--resume` can rebuild one for."""
     return path.is_dir() and not is_run(path) and RunStore(path).repairable()
+
+
+def _absolute_paths(argv: list[str], cwd: str, config_file: str, run_dir: Path) -> list[str]:
+    """``varisk run`` argv with the config file and the run (or, with ``-m``, the sweep) folder
+    absolute: the config resolved against the folder the command ran in (``cwd``, stored since
+    2026-12-24), the folder where the run is now (a run folder's default, ``output.dir``, may be
+    relative to that cwd too). The resume command then works from any folder. Older runs' commands,
+    without a stored cwd, come back as typed."""
+    if not cwd or not Path(cwd).is_absolute():
+        return argv
+    sweep = "-m" in argv or "--multirun" in argv
+    folder = str(run_dir.resolve().parent if sweep else run_dir.resolve())
+    out = list(argv)
+    has_out = False
+    for i, a in enumerate(out[2:], start=2):
+        if out[i - 1] == "--out" and not a.startswith("-"):
+            out[i], has_out = folder, True
+        elif a.startswith("--out="):
+            out[i], has_out = "--out=" + folder, True
+        elif config_file and not a.startswith("-") and out[i - 1] != "--out" \
+                and Path(cwd, a).resolve() == Path(config_file).resolve():
+            out[i] = config_file
+    if not has_out:
+        out[-1:-1] = ["--out", folder]  # before the final --resume
+    return out
