@@ -165,3 +165,42 @@ def test_filmstrip_titles_name_theta_with_units() -> None:
 
     cfg = load_config(Path(__file__).parent.parent / "configs" / "pendulum_vbo.yaml")
     assert theta_text(cfg, np.array([0.3, 0.95])) == "t1 = 0.3 s, t2 = 0.95 s"
+
+
+class _Moments:
+    def __init__(self, c2: np.ndarray, var: np.ndarray) -> None:
+        self.c2, self.var = c2, var
+
+
+class _StubModel:
+    """Prior latent variance 1 far from the data; at x[0] = k/10 the (c*², V_q) of case k."""
+
+    lengthscales_ = np.array([10.0])  # every point within a length-scale of the trial at 0.5
+
+    def __init__(self, cases: list[tuple[float, float]]) -> None:
+        self.cases = cases
+
+    def moments(self, x: np.ndarray) -> _Moments:
+        if np.all(x > 100):
+            return _Moments(np.ones(len(x)), np.full(len(x), 2.0))
+        c2, var = zip(*(self.cases[round(v * 10)] for v in x[:, 0]), strict=True)
+        return _Moments(np.array(c2), np.array(var))
+
+
+def test_extrapolation_needs_a_large_and_unpinned_mean_uncertainty() -> None:
+    """The measured cases of `modelling.extrapolation`'s rule, as (prior share, latent share)."""
+    from varisk_cli import modelling
+
+    cases = [
+        (0.67, 0.67 / 0.17),  # the uBot κ = −2 corner: 67 % of the prior left, 17 % of V_q → flagged
+        (0.58, 0.58 / 0.435),  # the quickstart's untried end → flagged
+        (0.90, 0.90 / 0.98),  # the pendulum's risk-seeking corner → flagged
+        (0.05, 0.05 / 0.75),  # the quickstart's quiet minimum: most of V_q, but pinned down → not
+        (0.83, 0.83 / 0.02),  # a trial of a noise-dominated model: unpinned, but 2 % of V_q → not
+        (0.30, 0.30 / 0.40),  # neither large nor unpinned enough → not
+    ]
+    model = _StubModel(cases)
+    flags = modelling.extrapolation(model, np.array([[0.5]]), np.arange(len(cases))[:, None] / 10)
+    assert [f["flag"] for f in flags] == [True, True, True, False, False, False]
+    assert [round(f["prior_share"], 2) for f in flags] == [c[0] for c in cases]
+    assert "67 % of the model's prior uncertainty" in flags[0]["why"] and "17 % of its predicted variance" in flags[0]["why"]

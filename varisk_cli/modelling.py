@@ -362,22 +362,26 @@ def snap_to_bounds(policy: Policy, theta: Array, rel: float = 1e-9) -> Array:
 
 
 #: A pick is flagged as extrapolated when it lies farther than `EXTRAPOLATION_LENGTHSCALES`
-#: length-scales (ℓ_f, unit-scaled) from every trial the model saw, or when both
+#: length-scales (ℓ_f, unit-scaled) from every trial the model saw, or when the model's uncertainty
+#: about the mean there (the latent c*²) is both a real part of the prediction — its share of the
+#: predicted variance V_q, ``latent_share`` — and not pinned down by the data — its share of the
+#: latent variance far from all data, ``prior_share``: latent share > `LATENT_SHARE` with prior
+#: share > `PRIOR_SHARE`, or prior share > `PRIOR_SHARE_HIGH` with latent share > `LATENT_SHARE_LOW`.
+#: Measured cases:
 #:
-#: * more than `LATENT_SHARE` of its predicted variance V_q is the latent c*², the model's
-#:   uncertainty about the mean, not cost noise (a CB pick with κ < 0 in an untried corner of the
-#:   pendulum, 23 trials: 0.96 ℓ from the nearest trial, 0.98), and
-#: * the data have left more than `PRIOR_SHARE` of the model's prior uncertainty about the mean
-#:   there (c*² over the latent variance far from all data).
-#:
-#: The latent share alone flags well-tried quiet minima: where the cost noise is small, even a
-#: well-determined mean's c*² is most of V_q (the quickstart's κ = 1.5 pick at x = 0.22: 75 % of V_q,
-#: with 5 % of the prior uncertainty left, two trials within 0.45 ℓ). The prior share alone flags a
-#: model whose signal variance is small beside the noise: there c*² stays near its prior even at a
-#: trial, and is 2 % of V_q.
+#: * flagged: a CB pick with κ < 0 in an untried corner of the pendulum (23 trials: 0.96 ℓ from
+#:   the nearest trial, latent share 0.98); the uBot 4.4.3 run's κ = −2 pick at the box corner
+#:   λ = [15, 15, 1] (0.78 ℓ away, prior share 0.67, latent share 0.17: its spread is mostly the
+#:   modelled noise, but the data leave two thirds of the prior uncertainty about its mean);
+#: * not flagged: a well-tried quiet minimum, where the small cost noise makes even a well-known
+#:   mean's c*² most of V_q (the quickstart's κ = 1.5 pick at x = 0.22: latent share 0.75, prior
+#:   share 0.05); a trial of a model whose signal variance is small beside the noise, where c*²
+#:   stays near its prior but is 2 % of V_q (prior share 0.83).
 EXTRAPOLATION_LENGTHSCALES = 1.0
 LATENT_SHARE = 0.5
 PRIOR_SHARE = 0.25
+PRIOR_SHARE_HIGH = 0.5
+LATENT_SHARE_LOW = 0.1
 
 
 def extrapolation(model: Any, X_fit: Array, x_unit: Array) -> list[dict[str, Any]]:
@@ -405,9 +409,10 @@ def extrapolation(model: Any, X_fit: Array, x_unit: Array) -> list[dict[str, Any
         why = []
         if d[i] > EXTRAPOLATION_LENGTHSCALES:
             why.append(f"{d[i]:.2g} length-scales from the nearest trial")
-        if latent[i] > LATENT_SHARE and share[i] > PRIOR_SHARE:
-            why.append(f"{100 * latent[i]:.0f} % of its predicted variance is the model's uncertainty about the mean "
-                       f"(c*²), and the data leave {100 * share[i]:.0f} % of the model's prior uncertainty there")
+        if (latent[i] > LATENT_SHARE and share[i] > PRIOR_SHARE) or (share[i] > PRIOR_SHARE_HIGH
+                                                                    and latent[i] > LATENT_SHARE_LOW):
+            why.append(f"the data leave {100 * share[i]:.0f} % of the model's prior uncertainty about the mean there "
+                       f"(c*², {100 * latent[i]:.0f} % of its predicted variance)")
         out.append({"distance": float(d[i]), "latent_share": float(latent[i]), "prior_share": float(share[i]),
                     "flag": bool(why), "why": "; ".join(why)})
     return out

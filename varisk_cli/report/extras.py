@@ -110,10 +110,12 @@ def model_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, An
     flagged = [(p, f) for p, f in zip(points, flags, strict=True) if f["flag"]]
     if flagged:
         sel_txt += (f" Orange ring and “!”: {len(flagged)} pick(s) where the model extrapolates (farther than "
-                    f"{model_data.EXTRAPOLATION_LENGTHSCALES:g} length-scale from every trial, or more than "
-                    f"{100 * model_data.LATENT_SHARE:.0f} % of the predicted variance the model's uncertainty about "
-                    f"the mean with more than {100 * model_data.PRIOR_SHARE:.0f} % of its prior uncertainty left): "
-                    "their predicted sd is ignorance, not evidence of a risky or a safe policy.")
+                    f"{model_data.EXTRAPOLATION_LENGTHSCALES:g} length-scale from every trial, or where the model's "
+                    "uncertainty about the mean is a real part of the predicted variance and the data have not pinned "
+                    f"it down: more than {100 * model_data.PRIOR_SHARE_HIGH:.0f} % of its prior uncertainty left, or "
+                    f"{100 * model_data.PRIOR_SHARE:.0f} % with more than {100 * model_data.LATENT_SHARE:.0f} % of the "
+                    "variance): their predicted mean and sd are the model's guess, not evidence of a risky or a safe "
+                    "policy.")
     sd_text = model_data.sd_label(rm.kind)
     html = figure(path, f"{rm.describe()}" + (f" ({note})" if note else "") + ". "
                   + (f"Predicted mean with ± 2 × the {sd_text} (wide band) and ± 2 c* (latent mean, narrow band)"
