@@ -135,3 +135,26 @@ def test_only_the_exact_classes_are_compiled(monkeypatch: pytest.MonkeyPatch) ->
     monkeypatch.delenv("VARISK_SIM_JIT")
     louder = simulate_batch(P, LouderHold(P), 6.7, rngs([1]), 0.8)
     assert not np.array_equal(louder.arm_q, simulate_batch(P, HoldArms(P), 6.7, rngs([1]), 0.8).arm_q)
+
+
+def test_a_broken_numba_falls_back_to_the_numpy_engine(monkeypatch: pytest.MonkeyPatch) -> None:
+    import builtins
+    import sys
+
+    expected = numpy_engine(monkeypatch, P, HoldArms(P), 6.7, rngs([4]), 0.5)
+    real_import = builtins.__import__
+
+    def no_numba(name: str, *args: object, **kw: object) -> object:
+        if name == "numba" or name.startswith("numba."):
+            raise ImportError("No module named 'numba'")
+        return real_import(name, *args, **kw)  # type: ignore[arg-type]
+
+    import varisk_cli.sim
+
+    monkeypatch.delitem(sys.modules, "varisk_cli.sim.compiled")
+    monkeypatch.delattr(varisk_cli.sim, "compiled")
+    monkeypatch.setattr(builtins, "__import__", no_numba)
+    monkeypatch.setattr(engine, "_COMPILED_ERROR", None)
+    with pytest.warns(RuntimeWarning, match="numpy engine"):
+        got = simulate_batch(P, HoldArms(P), 6.7, rngs([4]), 0.5)
+    assert_same(got, expected)

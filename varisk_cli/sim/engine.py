@@ -27,9 +27,10 @@ from __future__ import annotations
 import math
 import os
 import threading
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import mujoco.rollout
@@ -507,9 +508,8 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
     b = len(rngs)
     nthread = min(os.cpu_count() or 1, b) if nthread is None else nthread
     if b and type(controller).__name__ in _COMPILED_CONTROLLERS:
-        from varisk_cli.sim import compiled  # numba: imported only when an episode can use it
-
-        spec = compiled.spec_for(controller)
+        compiled = _compiled_module()
+        spec = compiled.spec_for(controller) if compiled is not None else None
         if spec is not None:
             return _simulate_compiled(params, controller, spec, impact_momentum, rngs, horizon, record_hz, nthread)
     take = getattr(controller, "take", None)
@@ -539,6 +539,26 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
 #: controllers `varisk_cli.sim.compiled` can run (checked there by exact class; this name check
 #: only spares the numba import for every other controller)
 _COMPILED_CONTROLLERS = ("HoldArms", "ExponentialArms")
+
+
+def _compiled_module() -> Any:
+    """`varisk_cli.sim.compiled` (numba: imported only when an episode can use it), or None where it
+    cannot be imported — a broken numba or llvmlite install: the numpy engine then runs every
+    episode (the same results, slower), with one warning saying why."""
+    global _COMPILED_ERROR
+    try:
+        from varisk_cli.sim import compiled
+    except ImportError as err:
+        if _COMPILED_ERROR is None:
+            _COMPILED_ERROR = str(err)
+            warnings.warn(f"the uBot engine's compiled episode loop is unavailable ({err}); running every episode "
+                          f"on the numpy engine (the same results, slower). Reinstall numba: pip install numba",
+                          RuntimeWarning, stacklevel=3)
+        return None
+    return compiled
+
+
+_COMPILED_ERROR: str | None = None
 
 
 def _simulate_compiled(params: UbotParams, controller: ArmController, spec: KernelSpec,
