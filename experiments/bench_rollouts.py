@@ -21,7 +21,8 @@ Each is timed with ``time.thread_time`` (everything runs on the calling thread: 
 Goals (issue 25): ≥ 0.8 at B = 1, ≥ 0.95 at B ≥ 32. Also printed once: (i) plain ``mj_step`` and
 (iv) the per-step Python reference (`simulate_reference`).
 
-Controllers: ``hold`` (`HoldArms`, fixed arms; the figure the issue quotes) and ``exponential``
+Controllers: ``hold`` (`HoldArms`, fixed arms; the figure the issue quotes), ``spline``
+(`SplineArms`, the cubic-spline responses of ``ubot_impact``, ch. 3) and ``exponential``
 (`ExponentialArms`, the power profiles of ``ubot_variable_risk``, θ drawn in its default bounds).
 
     OMP_NUM_THREADS=1 python experiments/bench_rollouts.py --batch 1 32 64 --horizon 2.0 --repeats 3
@@ -42,7 +43,7 @@ import numpy as np
 from varisk_cli.sim import HoldArms, UbotParams, simulate_batch, simulate_reference
 from varisk_cli.sim.arms import ArmController
 from varisk_cli.sim.model import build_model, initial_state, release_angle
-from varisk_cli.sim.policy_controllers import ExponentialArms
+from varisk_cli.sim.policy_controllers import ExponentialArms, SplineArms
 
 MOMENTUM = 6.7
 GOAL_B1, GOAL_BATCH = 0.8, 0.95
@@ -60,10 +61,15 @@ def cpu_time(fn: Callable[[], object]) -> float:
 def make_controller(name: str, p: UbotParams, batch: int) -> ArmController:
     if name == "hold":
         return HoldArms(p)
+    if name == "spline":  # the cubic-spline responses of ubot_impact (ch. 3), θ inside its speed limits
+        rng = np.random.default_rng(0)
+        t_wp = rng.uniform(0.2, 0.5, batch)
+        thetas = np.column_stack([rng.uniform(-0.6, 0.6, (batch, 2)), t_wp, t_wp + rng.uniform(0.4, 1.0, batch)])
+        return SplineArms(thetas, p, [0.0, 0.0])
     if name == "exponential":
         thetas = np.random.default_rng(0).uniform(1.0, 15.0, (batch, 3))
         return ExponentialArms(thetas, p, DIRECTION, 0.25)
-    raise SystemExit(f"--controllers: unknown {name!r}; known: hold, exponential")
+    raise SystemExit(f"--controllers: unknown {name!r}; known: hold, spline, exponential")
 
 
 def record_closed_loop(p: UbotParams, ctl: ArmController, batch: int, horizon: float
@@ -156,7 +162,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batch", type=int, nargs="+", default=[1, 32, 64])
     ap.add_argument("--horizon", type=float, default=2.0, help="simulated seconds per episode")
-    ap.add_argument("--controllers", nargs="+", default=["hold", "exponential"])
+    ap.add_argument("--controllers", nargs="+", default=["hold", "spline", "exponential"])
     ap.add_argument("--reference-episodes", type=int, default=1, help="episodes of (iv); 0: skip it")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()

@@ -1,4 +1,4 @@
-"""The compiled episode loop (`varisk_cli.sim.compiled`) gives the per-step reference's and the numpy
+"""The compiled episode loop (`varisk_cli.sim.compiled`; fixed, spline and exponential arms) gives the per-step reference's and the numpy
 engine's results bit for bit, is really used for the controllers it covers, and hands the episodes
 it cannot finish back to the numpy engine."""
 
@@ -11,7 +11,7 @@ from varisk_cli.sim import compiled, engine
 from varisk_cli.sim.arms import HoldArms
 from varisk_cli.sim.engine import BatchResult, simulate_batch, simulate_reference
 from varisk_cli.sim.params import UbotParams
-from varisk_cli.sim.policy_controllers import ExponentialArms
+from varisk_cli.sim.policy_controllers import ExponentialArms, SplineArms
 
 P = UbotParams()
 DIRECTION = [-1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0, -1.0]
@@ -64,6 +64,19 @@ def test_exponential_arms_equal_the_reference(momentum: float) -> None:
         assert fast.failed.all() and (fast.energy_after_failure > 0).all()
     else:
         assert np.isfinite(fast.impact_time).all()
+
+
+#: spline policies: an early fast swing, a slow one, both arms back early, the thesis' θ_low
+SPLINES = np.array([[-0.5, 0.5, 0.15, 0.3], [0.0, 0.0, 0.5, 1.0], [-0.3, -0.3, 0.2, 0.4], [-0.681, 0.681, 0.174, 1.5]])
+
+
+@pytest.mark.parametrize("momentum", [5.6, 7.7, 12.0])
+@pytest.mark.parametrize("nominal", [[0.0, 0.0], [0.2, -0.4]])
+def test_spline_arms_equal_the_reference(momentum: float, nominal: list[float], request: pytest.FixtureRequest) -> None:
+    ctl = SplineArms(SPLINES, P, nominal)
+    slow = simulate_reference(P, ctl, momentum, rngs([1, 2, 3, 4]), 1.5)
+    request.getfixturevalue("no_numpy_ticks")
+    assert_same(simulate_batch(P, ctl, momentum, rngs([1, 2, 3, 4]), 1.5), slow)
 
 
 def test_compiled_loop_runs_the_episodes_and_equals_the_numpy_engine(
@@ -129,6 +142,7 @@ class LouderHold(HoldArms):
 def test_only_the_exact_classes_are_compiled(monkeypatch: pytest.MonkeyPatch) -> None:
     assert compiled.spec_for(HoldArms(P)) is not None
     assert compiled.spec_for(ExponentialArms(THETAS, P, DIRECTION, 0.25)) is not None
+    assert compiled.spec_for(SplineArms(SPLINES, P, [0.0, 0.0])) is not None
     assert compiled.spec_for(LouderHold(P)) is None
     monkeypatch.setenv("VARISK_SIM_JIT", "0")
     assert compiled.spec_for(HoldArms(P)) is None

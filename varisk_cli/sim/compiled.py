@@ -10,9 +10,11 @@ IEEE-754 operations in the same order, ``math.atan2`` and ``math.exp`` as there)
 (`engine.simulate_reference`) does. So an episode's result is bit-identical to the reference and
 to the numpy engine (tested in tests/sim/test_compiled.py).
 
-It covers the two controllers the variable-risk studies run episode after episode: `HoldArms`
-(fixed arms, pd mode) and `ExponentialArms` (sec. 4.4.3, power mode), exactly those classes (a
-subclass may change the commands). Everything else runs on the numpy engine. An episode whose
+It covers the controllers the learning studies run episode after episode: `HoldArms` (fixed
+arms, pd mode), `SplineArms` (sec. 3.3.3, pd mode: the spline's cubic coefficients depend on θ
+only, so they are computed once per episode by `varisk_cli.policies.spline` itself and the loop
+evaluates eq. 3.5 from them) and `ExponentialArms` (sec. 4.4.3, power mode), exactly those classes
+(a subclass may change the commands). Everything else runs on the numpy engine. An episode whose
 physics or controls stop being finite, whose MuJoCo step warns, or whose time drifts is handed
 back (`BAIL`): the engine then runs it again from its own generator on the numpy path, which
 flags the divergence as always, so the rare path keeps one implementation.
@@ -97,18 +99,56 @@ def _clip1(v: float) -> float:
     return v
 
 
+#: spl layout: per joint (shoulder, elbow) the out segment's a, b, c, d and the back segment's,
+#: then t_wp, t_f and the nominal angles
+N_SPLINE = 2 * 8 + 4
+
+
+@_jit(inline="always")
+def _npmax(a: float, b: float) -> float:
+    return a if a != a else (a if a > b else b)  # numpy's maximum: NaN propagates
+
+
+@_jit(inline="always")
+def _npmin(a: float, b: float) -> float:
+    return a if a != a else (a if a < b else b)
+
+
+@_jit()
+def _spline_at(spl: Array, j: int, t: float) -> tuple[float, float]:
+    """(angle, velocity) reference of pitch joint j (0 shoulder, 1 elbow) at response time t >= 0:
+    `SplineArms._pitch` / `spline.reference` operation by operation, from the coefficients."""
+    o = 8 * j
+    a1, b1, c1, d1, a2, b2, c2, d2 = spl[o], spl[o + 1], spl[o + 2], spl[o + 3], spl[o + 4], spl[o + 5], \
+        spl[o + 6], spl[o + 7]
+    t_wp, t_f, home = spl[16], spl[17], spl[18 + j]
+    s1 = _npmin(_npmax(t, 0.0), t_wp)  # np.clip(tt, 0.0, t_wp)
+    out_pos = a1 + s1 * (b1 + s1 * (c1 + s1 * d1))
+    out_vel = b1 + s1 * (2.0 * c1 + s1 * 3.0 * d1)
+    s2 = _npmin(_npmax(t - t_wp, 0.0), t_f - t_wp)
+    back_pos = a2 + s2 * (b2 + s2 * (c2 + s2 * d2))
+    back_vel = b2 + s2 * (2.0 * c2 + s2 * 3.0 * d2)
+    first = t <= t_wp
+    pos = out_pos if first else back_pos
+    vel = out_vel if first else back_vel
+    if not (t > 0.0 and t < t_f):
+        pos, vel = 0.0, 0.0
+    return pos + home, vel
+
+
 @_jit()
 def _episode(step: Any, get_state: Any, m_addr: int, d_addr: int, d_ctrl: Array, d_sens: Array, d_warn: Array,
              fp: Array, ip: Array, arm_q: Array, arm_v: Array, arm_ctrl: Array, frc: Array, vel: Array,
              motorconst: Array, noise: Array, sway: Array, nominal: Array, lam: Array, direction: Array,
-             group: Array, state: Array, sens: Array, ctrl: Array, cmd: Array, total: Array,
+             group: Array, spl: Array, state: Array, sens: Array, ctrl: Array, cmd: Array, total: Array,
              rec_pitch: Array, rec_rate: Array, rec_wq: Array, rec_wv: Array, rec_aq: Array, rec_av: Array,
              rec_frc: Array, rec_vel: Array, motor_energy: Array, energy_after: Array, out: Array) -> int:
     """One episode (see the module docstring); ``state``/``sens`` hold the initial state (nstate,)
     and the sensors (nsensordata,) seen at tick 0 and ``d`` that state. Returns the number of ticks
     run, or `BAIL`. Shapes: arm_q, arm_v (8,) state addresses; arm_ctrl (8, 2) ctrl addresses of
     [position, velocity] (pd) or [voltage, ·] (power); frc, vel (n_motor,) sensor addresses;
-    noise (ticks, 3) scaled; sway (ticks,); rec_* (n_rec, …)."""
+    noise (ticks, 3) scaled; sway (ticks,); rec_* (n_rec, …); spl (`N_SPLINE`,): the spline
+    (`_spline_row`), or empty for the other controllers."""
     dt = fp[F_DT]
     qs, gy, acc_i = ip[I_QS], ip[I_GY], ip[I_ACC]
     k_sub, per_record, n_ticks = ip[I_SUBSTEPS], ip[I_PER_RECORD], ip[I_TICKS]
@@ -163,6 +203,15 @@ def _episode(step: Any, get_state: Any, m_addr: int, d_addr: int, d_ctrl: Array,
             for j in range(8):
                 ctrl[arm_ctrl[j, 0]] = nominal[j] * fp[F_ARM_GEAR]
                 ctrl[arm_ctrl[j, 1]] = 0.0 * fp[F_ARM_GEAR]
+            if spl.shape[0]:  # SplineArms: the pitch joints at the nominal pose, then on eq. 3.5
+                for jj in range(2):
+                    if t_resp >= 0.0:
+                        ref_pos, ref_vel = _spline_at(spl, jj, t_resp)
+                    else:
+                        ref_pos, ref_vel = spl[18 + jj], 0.0
+                    for col in (jj * 3, 4 + jj * 3):  # shoulder pitch 0, 4; elbow 3, 7 (SHOULDER_PITCH, ELBOW)
+                        ctrl[arm_ctrl[col, 0]] = ref_pos * fp[F_ARM_GEAR]
+                        ctrl[arm_ctrl[col, 1]] = ref_vel * fp[F_ARM_GEAR]
         else:
             if t_resp >= 0.0 and t_resp >= fp[F_RETRACT_AT]:
                 kp, kd, drive = fp[F_KP_RET], fp[F_KD_RET], False
@@ -261,6 +310,7 @@ class KernelSpec:
     direction: Array  # (8,)
     group: Array  # (8,) joint group (power)
     retract_below: float
+    spline: Array | None = None  # (B, N_SPLINE) `_spline_row` of each episode (SplineArms), else None
 
 
 def enabled() -> bool:
@@ -272,13 +322,20 @@ def spec_for(controller: object) -> KernelSpec | None:
     """The kernel's view of ``controller``, or None when it must run on the numpy engine (any class
     other than exactly `HoldArms` or `ExponentialArms`, or the compiled loop switched off)."""
     from varisk_cli.sim.arms import HoldArms
-    from varisk_cli.sim.policy_controllers import POWER_GROUP, ExponentialArms
+    from varisk_cli.sim.policy_controllers import POWER_GROUP, ExponentialArms, SplineArms
 
     if not enabled():
         return None
     if type(controller) is HoldArms:
         nominal = np.asarray(controller.params.arm_initial, dtype=float)
         return KernelSpec(False, nominal, np.zeros((0, 3)), np.zeros(0), np.zeros(8), np.zeros(8, dtype=np.int64), 0.0)
+    if type(controller) is SplineArms:
+        th = controller.thetas
+        if th.ndim != 2 or th.shape[1] != 4 or controller.nominal.shape != (2,) or controller.hold.shape != (8,):
+            return None
+        return KernelSpec(False, np.asarray(controller.hold, dtype=float), np.zeros((0, 3)), np.zeros(0), np.zeros(8),
+                          np.zeros(8, dtype=np.int64), 0.0, np.stack([_spline_row(row, controller.nominal) for row in th])
+                          if len(th) else np.zeros((0, N_SPLINE)))
     if type(controller) is ExponentialArms:
         th = controller.thetas
         if th.ndim != 2 or th.shape[1] != 3 or controller.direction.shape != (8,):
@@ -287,6 +344,26 @@ def spec_for(controller: object) -> KernelSpec | None:
                      np.asarray(controller._retracted_after(), dtype=float), np.asarray(controller.direction, dtype=float),
                      np.asarray(POWER_GROUP, dtype=np.int64), controller.retract_below)
     return None
+
+
+def _spline_row(theta: Array, nominal: Array) -> Array:
+    """(`N_SPLINE`,) of one θ = [α_shoulder, α_elbow, t_wp, t_f]: the two segments' coefficients of
+    each pitch joint as `varisk_cli.policies.spline.reference` computes them (eqs. 3.1-3.4, by
+    `spline.cubic_coefficients` itself: the same bits whatever numpy's power does), t_wp, t_f and
+    the nominal angles (`SplineArms.nominal`, added to the spline's offsets)."""
+    from varisk_cli.policies import spline
+
+    th = np.asarray(theta, dtype=float).reshape(1, 4)
+    waypoint, t_wp, t_f = th[:, 0:2], th[:, 2:3], th[:, 3:4]
+    home, zero = np.zeros(2), np.zeros(())
+    out_c = spline.cubic_coefficients(home, waypoint, zero, zero, t_wp)  # each (1, 2)
+    back_c = spline.cubic_coefficients(waypoint, home, zero, zero, t_f - t_wp)
+    row = np.empty(N_SPLINE)
+    for j in range(2):
+        row[8 * j:8 * j + 8] = [float(np.broadcast_to(c, (1, 2))[0, j]) for c in (*out_c, *back_c)]
+    row[16], row[17] = float(t_wp[0, 0]), float(t_f[0, 0])
+    row[18:20] = np.asarray(nominal, dtype=float)
+    return row
 
 
 def run_episode(loop: Any, m: mujoco.MjModel, d: mujoco.MjData, ix: Any, spec: KernelSpec, row: int,
@@ -327,7 +404,8 @@ def run_episode(loop: Any, m: mujoco.MjModel, d: mujoco.MjData, ix: Any, spec: K
         np.ascontiguousarray(ix.arm_ctrl, dtype=np.int64), np.asarray(ix.frc_sensor, dtype=np.int64),
         np.asarray(ix.vel_sensor, dtype=np.int64), np.asarray(ix.motorconst, dtype=float),
         np.ascontiguousarray(loop.noise[:, :, 0]), np.ascontiguousarray(loop.sway[:, 0]), spec.nominal,
-        np.ascontiguousarray(lam, dtype=float), spec.direction, spec.group, state, sens, np.zeros(ix.nu),
+        np.ascontiguousarray(lam, dtype=float), spec.direction, spec.group,
+        np.zeros(0) if spec.spline is None else np.ascontiguousarray(spec.spline[row]), state, sens, np.zeros(ix.nu),
         np.zeros(8), np.zeros(len(ix.frc_sensor)), rec["pitch"][0], rec["pitch_rate"][0], rec["wheel_q"][0],
         rec["wheel_qd"][0], rec["arm_q"][0], rec["arm_qd"][0], rec["frc"][0], rec["vel"][0], loop.motor_energy[0],
         loop.motor_energy_after_failure[0], out)

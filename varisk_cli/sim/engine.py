@@ -538,7 +538,7 @@ def simulate_batch(params: UbotParams, controller: ArmController, impact_momentu
 
 #: controllers `varisk_cli.sim.compiled` can run (checked there by exact class; this name check
 #: only spares the numba import for every other controller)
-_COMPILED_CONTROLLERS = ("HoldArms", "ExponentialArms")
+_COMPILED_CONTROLLERS = ("HoldArms", "SplineArms", "ExponentialArms")
 
 
 def _compiled_module() -> Any:
