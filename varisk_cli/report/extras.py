@@ -112,9 +112,10 @@ def model_sections(store: RunStore, out: Path, name: str, sel: list[dict[str, An
         sel_txt += (f" Orange ring and “!”: {len(flagged)} pick(s) where the model extrapolates (farther than "
                     f"{model_data.EXTRAPOLATION_LENGTHSCALES:g} length-scale from every trial, or where the model's "
                     "uncertainty about the mean is a real part of the predicted variance and the data have not pinned "
-                    f"it down: more than {100 * model_data.PRIOR_SHARE_HIGH:.0f} % of its prior uncertainty left, or "
-                    f"{100 * model_data.PRIOR_SHARE:.0f} % with more than {100 * model_data.LATENT_SHARE:.0f} % of the "
-                    "variance): their predicted mean and sd are the model's guess, not evidence of a risky or a safe "
+                    f"it down: over {100 * model_data.PRIOR_SHARE_HIGH:.0f} % of its prior uncertainty left while it "
+                    f"is over {100 * model_data.LATENT_SHARE_LOW:.0f} % of the predicted variance, or over "
+                    f"{100 * model_data.PRIOR_SHARE:.0f} % left while it is over {100 * model_data.LATENT_SHARE:.0f} % "
+                    "of it): their predicted mean and sd are the model's guess, not evidence of a risky or a safe "
                     "policy.")
     sd_text = model_data.sd_label(rm.kind)
     html = figure(path, f"{rm.describe()}" + (f" ({note})" if note else "") + ". "

@@ -18,7 +18,13 @@ import numpy as np
 
 from varisk_cli import criteria, modelling
 from varisk_cli.errors import ModelError
-from varisk_cli.modelling import EXTRAPOLATION_LENGTHSCALES, LATENT_SHARE, PRIOR_SHARE, PRIOR_SHARE_HIGH  # noqa: F401  (used as model_data.X by extras and tests)
+from varisk_cli.modelling import (  # noqa: F401  (used as model_data.X by extras and tests)
+    EXTRAPOLATION_LENGTHSCALES,
+    LATENT_SHARE,
+    LATENT_SHARE_LOW,
+    PRIOR_SHARE,
+    PRIOR_SHARE_HIGH,
+)
 from varisk_cli.policies.base import Policy
 from varisk_cli.scaling import UnitBox
 from varisk_cli.store.run import RunStore
