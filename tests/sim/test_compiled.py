@@ -4,6 +4,9 @@ it cannot finish back to the numpy engine."""
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -172,3 +175,30 @@ def test_a_broken_numba_falls_back_to_the_numpy_engine(monkeypatch: pytest.Monke
     with pytest.warns(RuntimeWarning, match="numpy engine"):
         got = simulate_batch(P, HoldArms(P), 6.7, rngs([4]), 0.5)
     assert_same(got, expected)
+
+
+def test_a_corrupt_machine_code_cache_is_compiled_afresh(tmp_path: Path) -> None:
+    """An unreadable numba cache (here: garbage index files) costs a warning and a compile, not
+    every rollout of the process."""
+    import shutil
+    import subprocess
+    import sys
+
+    import varisk_cli
+
+    pkg = tmp_path / "varisk_cli"
+    shutil.copytree(Path(varisk_cli.__file__).parent, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    code = ("import warnings, numpy as np; warnings.simplefilter('always')\n"
+            "from varisk_cli.sim import UbotParams, HoldArms, simulate_batch\n"
+            "p = UbotParams(); r = simulate_batch(p, HoldArms(p), 6.7, [np.random.default_rng(1)], 0.05)\n"
+            "print(repr(float(r.energy[0])))")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"} | {"PYTHONPATH": str(tmp_path)}
+    first = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True,
+                           check=True)
+    index = list((pkg / "sim" / "__pycache__").glob("compiled._episode-*.nbi"))
+    assert index, "the first run cached its machine code"
+    for f in index:
+        f.write_bytes(b"\xad not a pickle")
+    again = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert "cache could not be read" in again.stderr and again.stdout == first.stdout

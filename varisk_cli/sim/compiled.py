@@ -64,13 +64,15 @@ _mj_get_state.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, cty
 _mj_get_state.restype = None
 
 def _jit(**options: Any) -> Any:
-    """``numba.njit(nogil=True, cache=True, **options)``; without the on-disk cache where numba finds
-    no writable place for it (a read-only install without a user cache folder): compiled per process."""
+    """``numba.njit(nogil=True, cache=True, **options)`` with numpy's error model (a float division
+    by zero gives inf or NaN, as in the numpy engine, instead of raising); without the on-disk cache
+    where numba finds no writable place for it (a read-only install without a user cache folder):
+    compiled per process."""
     def wrap(fn: Any) -> Any:
         try:
-            return numba.njit(nogil=True, cache=True, **options)(fn)
+            return numba.njit(nogil=True, cache=True, error_model="numpy", **options)(fn)
         except RuntimeError:  # "cannot cache function ...: no locator available"
-            return numba.njit(nogil=True, **options)(fn)
+            return numba.njit(nogil=True, error_model="numpy", **options)(fn)
     return wrap
 
 
@@ -346,6 +348,40 @@ def spec_for(controller: object) -> KernelSpec | None:
     return None
 
 
+_CACHE_CHECKED = False
+_IP_ARG = 8  # position of ``ip`` among `_episode`'s arguments
+
+
+def _call_episode(*args: Any) -> int:
+    """`_episode` (*args), surviving a corrupt machine-code cache. The first call in a process first
+    runs the loop for zero ticks (no side effects) to load the cache; an index or data file numba
+    cannot read (bit rot, a copy cut short: a pickle error, an empty file) would otherwise fail
+    every uBot rollout with a traceback. Then caching is switched off for this process and the loop
+    compiled afresh (~1 s), with a warning."""
+    global _CACHE_CHECKED
+    if not _CACHE_CHECKED:
+        dry = list(args)
+        ip = np.array(dry[_IP_ARG], copy=True)
+        ip[I_TICKS] = 0
+        dry[_IP_ARG] = ip
+        try:
+            _episode(*dry)
+        except Exception as err:  # whatever reading the cache raised
+            import warnings
+
+            from numba.core.caching import NullCache
+
+            where = getattr(_episode._cache, "_cache_path", "numba's cache folder")
+            for fn in (_episode, _spline_at, _clip1, _npmax, _npmin):
+                fn._cache = NullCache()  # this process compiles without reading or writing the cache
+            warnings.warn(f"the uBot engine's compiled-code cache could not be read ({type(err).__name__}: {err}); "
+                          f"compiling it afresh for this process. Deleting the compiled._episode files in {where} "
+                          f"fixes it for good", RuntimeWarning, stacklevel=3)
+            _episode(*dry)
+        _CACHE_CHECKED = True
+    return int(_episode(*args))
+
+
 def _spline_row(theta: Array, nominal: Array) -> Array:
     """(`N_SPLINE`,) of one θ = [α_shoulder, α_elbow, t_wp, t_f]: the two segments' coefficients of
     each pitch joint as `varisk_cli.policies.spline.reference` computes them (eqs. 3.1-3.4, by
@@ -398,7 +434,7 @@ def run_episode(loop: Any, m: mujoco.MjModel, d: mujoco.MjData, ix: Any, spec: K
     out = np.full(2, np.nan)
     state = np.array(state0, dtype=float)
     sens = np.array(sens0, dtype=float)
-    ticks = _episode(
+    ticks = _call_episode(
         _mj_step, _mj_get_state, m._address, d._address, d.ctrl, d.sensordata, d.warning.number, fp, ip,
         np.asarray(ix.arm_q, dtype=np.int64), np.asarray(ix.arm_v, dtype=np.int64),
         np.ascontiguousarray(ix.arm_ctrl, dtype=np.int64), np.asarray(ix.frc_sensor, dtype=np.int64),
