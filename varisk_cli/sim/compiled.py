@@ -21,7 +21,10 @@ flags the divergence as always, so the rare path keeps one implementation.
 
 ``VARISK_SIM_JIT=0`` turns the compiled loop off (the numpy engine runs every episode). The
 machine code is cached by numba next to this module (or in its user-wide cache when that folder is
-read-only): a fresh checkout compiles once, in ~2 s.
+read-only; compiled per process where neither is writable): a fresh checkout compiles once, in
+~1-1.5 s (the 45-trial uBot run: 5.4 s cold, 4.0 s after); an unreadable cache is compiled afresh
+with a warning (`_call_episode`), and an unimportable numba leaves every episode to the numpy
+engine (`engine._compiled_module`).
 """
 
 from __future__ import annotations
