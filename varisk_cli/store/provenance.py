@@ -46,7 +46,7 @@ def provenance(extra: dict[str, str] | None = None) -> dict[str, str]:
         "host": socket.gethostname(),
         "platform": platform.platform(),
     }
-    for dist in ("numpy", "scipy", "h5py", "mujoco", "nlopt"):
+    for dist in ("numpy", "scipy", "h5py", "mujoco", "numba", "nlopt"):  # numba: the uBot engine's compiled loop
         out[dist] = _version(dist)
     for var in ENV_VARS:
         out[f"env_{var}"] = os.environ.get(var, "unset")
